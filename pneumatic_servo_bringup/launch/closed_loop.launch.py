@@ -1,0 +1,56 @@
+"""Launch the closed loop: reference generator, ABSMC controller, plant simulator, evaluator.
+
+    ros2 launch pneumatic_servo_bringup closed_loop.launch.py signal:=sine preset:=default
+    ros2 launch pneumatic_servo_bringup closed_loop.launch.py params_file:=/path/to/my.yaml
+
+The parameter file is node-keyed (config/default.yaml, config/paper.yaml); `signal`, `seed`
+and `duration` are applied on top. The simulator runs in lockstep sim time and owns /clock.
+The carriage starts at mid-stroke, where the sine and the multi-sine start; for the s-curve
+set `plant_simulator.initial_position` in the parameter file (the experiment runner,
+`ros2 run pneumatic_servo_bringup run_experiment`, does that by itself).
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+
+NODES = (
+    ('pneumatic_servo_control', 'reference_generator', 'reference_generator'),
+    ('pneumatic_servo_control', 'absmc_controller', 'absmc_controller'),
+    ('pneumatic_servo_control', 'rmse_evaluator', 'rmse_evaluator'),
+    ('pneumatic_servo_sim', 'plant_simulator', 'plant_simulator'),
+)
+
+
+def generate_launch_description():
+    """Describe the four nodes with the chosen parameter file."""
+    config_dir = os.path.join(get_package_share_directory('pneumatic_servo_bringup'), 'config')
+    args = [
+        DeclareLaunchArgument('preset', default_value='default',
+                              description='parameter preset: default or paper'),
+        DeclareLaunchArgument(
+            'params_file',
+            default_value=PathJoinSubstitution([config_dir, [LaunchConfiguration('preset'),
+                                                             '.yaml']]),
+            description='node-keyed parameter file'),
+        DeclareLaunchArgument('signal', default_value='sine',
+                              description='sine, s_curve or multi_sine'),
+        DeclareLaunchArgument('seed', default_value='0', description='plant noise seed'),
+        DeclareLaunchArgument('duration', default_value='20.0', description='run length, s'),
+    ]
+    run_values = {
+        'reference_generator': {'signal': LaunchConfiguration('signal'),
+                                'duration': LaunchConfiguration('duration')},
+        'plant_simulator': {'seed': LaunchConfiguration('seed'),
+                            'duration': LaunchConfiguration('duration')},
+    }
+    nodes = [
+        Node(package=package, executable=executable, name=name, output='screen',
+             parameters=[LaunchConfiguration('params_file'), run_values.get(name, {})])
+        for package, executable, name in NODES
+    ]
+    return LaunchDescription(args + nodes)

@@ -1,0 +1,158 @@
+"""Parameter files of the bringup, derived from the nodes' schemas (one source of truth).
+
+`preset_parameters(preset)` is the node-keyed parameter tree of the whole graph with every
+parameter at its schema default and the controller at the named preset; the YAML files in
+``config/`` are written from it (`python -m pneumatic_servo_bringup.config --write`) and a
+test fails when they drift apart. `experiment_parameters` adds what one run needs (signal,
+seed, duration, initial position, result files).
+
+The schemas are plain data and importing them needs no running ROS graph, but the node
+modules import rclpy, so this module does too, lazily.
+"""
+
+import argparse
+import copy
+import pathlib
+import sys
+
+import yaml
+
+CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / 'config'
+HEADER = ('# Generated from the parameter schemas by `python -m pneumatic_servo_bringup.config '
+          '--write`;\n# do not edit by hand (a test compares). Units: SI (m, s, V); see the '
+          'README parameter table.\n')
+
+
+def _nest(flat):
+    tree = {}
+    for name, value in flat.items():
+        node = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def _defaults(specs, values=None):
+    flat = {spec.name: spec.default for spec in specs}
+    flat.update(values or {})
+    return flat
+
+
+def schemas():
+    """Parameter specs per node name."""
+    from pneumatic_servo_control.controller_node import PRESET_PARAMETER
+    from pneumatic_servo_control.core.parameters import CONTROLLER_PARAMETERS
+    from pneumatic_servo_control.evaluator_node import EVALUATOR_PARAMETERS
+    from pneumatic_servo_control.reference_node import REFERENCE_PARAMETERS
+    from pneumatic_servo_sim.plant_factory import PLANT_PARAMETERS
+    from pneumatic_servo_sim.plant_node import SIMULATOR_PARAMETERS
+    return {
+        'reference_generator': REFERENCE_PARAMETERS,
+        'absmc_controller': (PRESET_PARAMETER,) + tuple(CONTROLLER_PARAMETERS),
+        'rmse_evaluator': EVALUATOR_PARAMETERS,
+        'plant_simulator': tuple(PLANT_PARAMETERS) + tuple(SIMULATOR_PARAMETERS),
+    }
+
+
+def preset_parameters(preset='default'):
+    """Node-keyed parameter tree of the graph with the controller at `preset`."""
+    from pneumatic_servo_control.core.parameters import PRESETS
+    if preset not in PRESETS:
+        raise ValueError(f'preset {preset!r} is unknown; valid presets: '
+                         + ', '.join(sorted(PRESETS)))
+    tree = {}
+    for node, specs in schemas().items():
+        values = {}
+        if node == 'absmc_controller':
+            values = dict(PRESETS[preset])
+            values['preset'] = preset
+        flat = _defaults(specs, values)
+        flat = {'use_sim_time': node != 'plant_simulator', **flat}
+        tree[node] = {'ros__parameters': _nest(flat)}
+    return tree
+
+
+def merge(base, extra):
+    """Deep-merge the node-keyed tree `extra` into a copy of `base`."""
+    out = copy.deepcopy(base)
+    for key, value in (extra or {}).items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
+                          config_file=None, overrides=None, result_file='', stats_file=''):
+    """Complete parameter tree of one lockstep run of `signal`."""
+    from pneumatic_servo_control.reference_node import reference_from_values
+    params = preset_parameters(preset)
+    if config_file is not None:
+        with open(config_file) as f:
+            loaded = yaml.safe_load(f) or {}
+        if not isinstance(loaded, dict):
+            raise ValueError(f'{config_file}: expected a node-keyed mapping of '
+                             'ros__parameters')
+        params = merge(params, loaded)
+    run = {
+        'reference_generator': {'signal': signal, 'duration': float(duration)},
+        'plant_simulator': {'seed': int(seed), 'duration': float(duration),
+                            'mode': 'lockstep', 'exit_when_done': True,
+                            'stats_file': stats_file},
+        'rmse_evaluator': {'result_file': result_file,
+                           'window_end': float(min(20.0, duration))},
+    }
+    params = merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
+    params = merge(params, overrides or {})
+    # Start the carriage on the reference (the paper: "the slider is forced to reach the
+    # middle point"; the references start at mid-stroke except the s-curve).
+    ref_tree = params['reference_generator']['ros__parameters']
+    ref_flat = {}
+    flatten_into('', ref_tree, ref_flat)
+    reference = reference_from_values({**_defaults(schemas()['reference_generator']),
+                                       **ref_flat})
+    plant = params['plant_simulator']['ros__parameters']
+    plant.setdefault('initial_position', None)
+    if overrides is None or 'initial_position' not in overrides.get(
+            'plant_simulator', {}).get('ros__parameters', {}):
+        plant['initial_position'] = float(reference.evaluate(0.0).position)
+    return params
+
+
+def flatten_into(prefix, tree, out):
+    for key, value in tree.items():
+        name = f'{prefix}.{key}' if prefix else key
+        if isinstance(value, dict):
+            flatten_into(name, value, out)
+        else:
+            out[name] = value
+
+
+def render(preset):
+    """YAML text of a preset's parameter file."""
+    return HEADER + f'# Preset: {preset}\n' + yaml.safe_dump(preset_parameters(preset),
+                                                             sort_keys=False)
+
+
+def main(argv=None):
+    """Print or (--write) regenerate the config files."""
+    from pneumatic_servo_control.core.parameters import PRESETS
+    parser = argparse.ArgumentParser(description='Generate the bringup parameter files.')
+    parser.add_argument('--write', action='store_true', help=f'write them into {CONFIG_DIR}')
+    args = parser.parse_args(argv)
+    for preset in sorted(PRESETS):
+        text = render(preset)
+        if args.write:
+            path = CONFIG_DIR / f'{preset}.yaml'
+            path.write_text(text)
+            print(f'wrote {path}')
+        else:
+            sys.stdout.write(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,246 @@
+"""Experiment runner: the four-node closed loop, composed in one process or as four processes.
+
+    run_experiment --signals sine s_curve multi_sine --preset default --seed 0
+
+For each signal it writes the complete parameter set of the run (node-keyed ``ros__parameters``)
+to ``runs/<run-id>/<signal>/params.yaml``, starts reference generator, controller, plant
+simulator and RMSE evaluator with it, runs the loop in lockstep sim time until the plant's
+duration is over, stops the nodes cleanly and prints the RMSE per signal. The summary goes to
+``runs/<run-id>/summary.json``.
+
+``--mode composed`` (default) puts the nodes on one executor in this process;
+``--mode processes`` starts the installed executables, as ``ros2 run`` would.
+"""
+
+import argparse
+import datetime
+import json
+import math
+import os
+import pathlib
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import yaml
+
+from pneumatic_servo_bringup import config as run_config
+
+NODE_EXECUTABLES = {
+    'reference_generator': ('pneumatic_servo_control', 'reference_generator'),
+    'absmc_controller': ('pneumatic_servo_control', 'absmc_controller'),
+    'rmse_evaluator': ('pneumatic_servo_control', 'rmse_evaluator'),
+    'plant_simulator': ('pneumatic_servo_sim', 'plant_simulator'),
+}
+SIGNALS = ('sine', 's_curve', 'multi_sine')
+
+
+def node_overrides(params, node_name):
+    """rclpy `Parameter` overrides of one node from a node-keyed parameter tree."""
+    from rclpy.parameter import Parameter
+    tree = params.get(node_name, {}).get('ros__parameters', {})
+    flat = {}
+    run_config.flatten_into('', tree, flat)
+    return [Parameter(name, value=value) for name, value in flat.items()]
+
+
+def _make_nodes(params, context):
+    from pneumatic_servo_control.controller_node import AbsmcControllerNode
+    from pneumatic_servo_control.evaluator_node import RmseEvaluator
+    from pneumatic_servo_control.reference_node import ReferenceGenerator
+    from pneumatic_servo_sim.plant_node import PlantSimulator
+    classes = {'reference_generator': ReferenceGenerator, 'absmc_controller':
+               AbsmcControllerNode, 'rmse_evaluator': RmseEvaluator,
+               'plant_simulator': PlantSimulator}
+    nodes = {}
+    # The plant starts last, so it finds the others subscribed as soon as discovery is done.
+    for name in ('reference_generator', 'absmc_controller', 'rmse_evaluator',
+                 'plant_simulator'):
+        nodes[name] = classes[name](context=context,
+                                    parameter_overrides=node_overrides(params, name))
+    return nodes
+
+
+def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events'):
+    """Run the graph on one executor in this process; return the run's figures."""
+    import rclpy
+    from rclpy.context import Context
+
+    from pneumatic_servo_control.ros_util import make_executor, spin_until_done
+    context = Context()
+    init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
+    if domain_id is not None:
+        init_kwargs['domain_id'] = int(domain_id)
+    rclpy.init(**init_kwargs)
+    nodes = {}
+    try:
+        nodes = _make_nodes(params, context)
+        plant, evaluator = nodes['plant_simulator'], nodes['rmse_evaluator']
+        executor = make_executor(context, kind=executor_kind)
+        for node in nodes.values():
+            executor.add_node(node)
+        spin_until_done(executor, plant.done_future, context=context, timeout=timeout)
+        if not plant.done:
+            raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time '
+                               f'(step {plant.k})')
+        # The evaluator may still have the last sample in flight.
+        deadline = time.monotonic() + 5.0
+        while evaluator.samples < plant.k and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        result = dict(evaluator.result())
+        result.update(plant.stats())
+        result['controller_steps'] = nodes['absmc_controller'].steps
+        return result
+    finally:
+        for node in nodes.values():
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def executable_path(package, executable):
+    """Installed executable of a package, where `ros2 run` looks for it (lib/<package>/)."""
+    from ament_index_python.packages import get_package_prefix
+    path = pathlib.Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not path.exists():
+        raise FileNotFoundError(f'{path} not found: is the workspace built and sourced?')
+    return str(path)
+
+
+def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=600.0,
+                  log_dir=None):
+    """Run each node as its own process (the installed executables); return the figures."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(int(domain_id))
+    procs = {}
+    logs = {}
+    order = ('reference_generator', 'absmc_controller', 'rmse_evaluator', 'plant_simulator')
+    try:
+        for name in order:
+            package, exe = NODE_EXECUTABLES[name]
+            cmd = [executable_path(package, exe), '--ros-args', '--params-file',
+                   str(params_file), '--disable-rosout-logs']
+            out = subprocess.DEVNULL
+            if log_dir is not None:
+                logs[name] = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
+                out = logs[name]
+            procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
+        start = time.monotonic()
+        plant = procs['plant_simulator']
+        while plant.poll() is None:
+            if time.monotonic() - start > timeout:
+                raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time')
+            for name, proc in procs.items():
+                if proc.poll() not in (None, 0):
+                    raise RuntimeError(f'{name} exited with code {proc.returncode}'
+                                       + (f'; see {log_dir}/{name}.log' if log_dir else ''))
+            time.sleep(0.01)
+        wall = time.monotonic() - start
+        if plant.returncode != 0:
+            raise RuntimeError(f'plant_simulator exited with code {plant.returncode}')
+        time.sleep(0.2)  # let the evaluator take the last sample
+    finally:
+        for name, proc in procs.items():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for name, proc in procs.items():
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        for f in logs.values():
+            f.close()
+    with open(result_file) as f:
+        result = json.load(f)
+    with open(stats_file) as f:
+        result.update(json.load(f))
+    result['wall_s_processes'] = wall
+    result['exit_codes'] = {name: proc.returncode for name, proc in procs.items()}
+    return result
+
+
+def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='composed',
+               run_dir, config_file=None, domain_id=None, overrides=None):
+    """Run one signal; write params.yaml (and the evaluator's result) into run_dir."""
+    run_dir = pathlib.Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    result_file = run_dir / 'evaluator_result.json'
+    stats_file = run_dir / 'plant_stats.json'
+    params = run_config.experiment_parameters(
+        signal_name, preset=preset, seed=seed, duration=duration, config_file=config_file,
+        overrides=overrides, result_file=str(result_file.resolve()),
+        stats_file=str(stats_file.resolve()))
+    params_file = run_dir / 'params.yaml'
+    with open(params_file, 'w') as f:
+        yaml.safe_dump(params, f, sort_keys=False)
+    if mode == 'composed':
+        result = run_composed(params, domain_id=domain_id)
+    elif mode == 'processes':
+        result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
+                               log_dir=run_dir)
+    else:
+        raise ValueError(f"mode {mode!r} is unknown; use 'composed' or 'processes'")
+    result['params_file'] = str(params_file)
+    return result
+
+
+def main(argv=None):
+    """Command line entry point (installed as `run_experiment`)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--signals', nargs='+', default=list(SIGNALS), choices=SIGNALS)
+    parser.add_argument('--preset', default='default', help='controller gain preset')
+    parser.add_argument('--config', default=None,
+                        help='node-keyed params YAML applied on top of the preset')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--duration', type=float, default=20.0, help='s')
+    parser.add_argument('--mode', default='composed', choices=('composed', 'processes'))
+    parser.add_argument('--runs-dir', default='runs')
+    parser.add_argument('--run-id', default=None)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID for the run (default: the environment\'s)')
+    args = parser.parse_args(argv)
+
+    run_id = args.run_id or (datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+                             + f'-{random.randrange(16 ** 4):04x}')
+    run_root = pathlib.Path(args.runs_dir) / run_id
+    summary = {'run_id': run_id, 'controller': 'absmc', 'preset': args.preset,
+               'plant': None, 'seed': args.seed, 'duration_s': args.duration,
+               'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
+    print(f'run {run_id}: ABSMC preset {args.preset!r}, seed {args.seed}, {args.duration:g} s '
+          f'per signal, {args.mode}, lockstep sim time')
+    failed = False
+    for name in args.signals:
+        try:
+            result = run_signal(name, preset=args.preset, seed=args.seed,
+                                duration=args.duration, mode=args.mode,
+                                run_dir=run_root / name, config_file=args.config,
+                                domain_id=args.domain_id)
+        except Exception as exc:  # report per signal and carry on with the others
+            print(f'  {name:<11} FAILED: {exc}', file=sys.stderr)
+            summary['signals'][name] = {'error': str(exc)}
+            failed = True
+            continue
+        with open(result['params_file']) as f:
+            params = yaml.safe_load(f)
+        summary['plant'] = params['plant_simulator']['ros__parameters']['model']
+        summary['estimator'] = params['absmc_controller']['ros__parameters']['estimator'][
+            'type']
+        summary['signals'][name] = result
+        rtf = result['sim_time_s'] / result['wall_s'] if result.get('wall_s') else math.nan
+        print(f"  {name:<11} RMSE {result['rmse_mm']:8.3f} mm over "
+              f"[{result['window_s'][0]:g}, {result['window_s'][1]:g}) s, "
+              f"max |e| {result['max_abs_error_mm']:7.3f} mm, real-time factor {rtf:6.1f}, "
+              f"missed answers {result['missed_answers']}")
+    run_root.mkdir(parents=True, exist_ok=True)
+    with open(run_root / 'summary.json', 'w') as f:
+        json.dump(summary, f, indent=2)
+    print(f'summary: {run_root / "summary.json"}')
+    return 1 if failed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""RMSE evaluator node: tracking error and the running RMSE of paper eq. 31.
+
+Pairs measurement and reference by stamp, publishes e_k = y_k - y_m(t_k) with the RMSE over
+the window [window_start, window_end) accumulated so far. The window is in reference time
+(seconds since the first sample). With ``result_file`` set, the final figures are written there
+as JSON at shutdown, so a runner in another process can read them.
+
+Topics (relative names):
+    subscribes ``measurement`` (Measurement), ``reference`` (Reference)
+    publishes  ``tracking_error`` (TrackingError)
+"""
+
+import json
+
+from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
+import rclpy
+from rclpy.node import Node
+
+from pneumatic_servo_control.core.metrics import RunningRmse
+from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.ros_parameters import DeclaredParameters
+from pneumatic_servo_control.ros_util import loop_qos, run_node, stamp_to_ns
+
+EVALUATOR_PARAMETERS = (
+    ParamSpec(name='window_start', type='double', default=5.0, unit='s', read_only=True,
+              description='Start of the RMSE window (eq. 31 N1), inclusive', min=0.0,
+              max=1e6, choices=None),
+    ParamSpec(name='window_end', type='double', default=20.0, unit='s', read_only=True,
+              description='End of the RMSE window (eq. 31 N2), exclusive', min=0.0, max=1e6,
+              choices=None),
+    ParamSpec(name='result_file', type='string', default='', unit='', read_only=True,
+              description='Where to write the final figures as JSON at shutdown (empty: '
+              'nowhere)', min=None, max=None, choices=None),
+)
+
+
+class RmseEvaluator(Node):
+    """Publishes the tracking error and the running RMSE for each paired sample."""
+
+    def __init__(self, **kwargs):
+        super().__init__('rmse_evaluator', **kwargs)
+
+        def check(values):
+            if not values['window_start'] < values['window_end']:
+                return [f"window_start = {values['window_start']} s must be < window_end = "
+                        f"{values['window_end']} s"]
+            return []
+
+        values = DeclaredParameters(self, EVALUATOR_PARAMETERS, validate=check).values
+        self.window = (values['window_start'], values['window_end'])
+        self.result_file = values['result_file']
+        self.rmse = RunningRmse(*self.window)
+        self.samples = 0
+        self.max_abs_error = 0.0
+        self._measurements = {}
+        self._references = {}
+        self._last_stamp_ns = -1
+        self._msg = TrackingError()
+        self._msg.window_start, self._msg.window_end = self.window
+        self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
+        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos())
+        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos())
+
+    def _on_measurement(self, msg):
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns > self._last_stamp_ns:
+            self._measurements[stamp_ns] = (msg.header.stamp, msg.position)
+            self._try_pair(stamp_ns)
+
+    def _on_reference(self, msg):
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns > self._last_stamp_ns:
+            self._references[stamp_ns] = (msg.time, msg.position)
+            self._try_pair(stamp_ns)
+
+    def _try_pair(self, stamp_ns):
+        if stamp_ns not in self._measurements or stamp_ns not in self._references:
+            return
+        stamp, y = self._measurements.pop(stamp_ns)
+        t, ym = self._references.pop(stamp_ns)
+        self._last_stamp_ns = stamp_ns
+        error = y - ym
+        in_window = self.rmse.add(t, error)
+        if in_window:
+            self.max_abs_error = max(self.max_abs_error, abs(error))
+        self.samples += 1
+        msg = self._msg
+        msg.header.stamp = stamp
+        msg.error = error
+        msg.reference_position = ym
+        msg.measured_position = y
+        msg.time = t
+        msg.in_window = in_window
+        msg.window_samples = self.rmse.count
+        msg.rmse = self.rmse.value
+        self._pub.publish(msg)
+
+    def result(self):
+        """Figures so far: RMSE over the window (m), samples, max |e| in the window (m)."""
+        return {
+            'rmse_m': self.rmse.value,
+            'rmse_mm': 1e3 * self.rmse.value,
+            'max_abs_error_mm': 1e3 * self.max_abs_error,
+            'window_s': list(self.window),
+            'window_samples': self.rmse.count,
+            'samples': self.samples,
+        }
+
+    def close(self):
+        """Write the result file, if one was asked for."""
+        if self.result_file:
+            with open(self.result_file, 'w') as f:
+                json.dump(self.result(), f, indent=2)
+
+
+def main(args=None):
+    """Run the evaluator as its own process."""
+    run_node(RmseEvaluator, args)
+
+
+if __name__ == '__main__':
+    main()

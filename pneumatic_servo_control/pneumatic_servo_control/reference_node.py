@@ -1,0 +1,115 @@
+"""Reference generator node: publishes y_m and its first three derivatives.
+
+It is driven by the measurement stream, not by a timer: for every measurement stamped t_k it
+publishes the reference for t_k with the same stamp. That is what lockstep sim time needs
+(timers on sim time skip missed periods), and on the real rig it aligns the reference with
+the sampling instants. Reference time is measured from the first measurement's stamp.
+
+Topics (relative, so they can be namespaced and remapped):
+    subscribes ``measurement`` (pneumatic_servo_msgs/Measurement)
+    publishes  ``reference`` (pneumatic_servo_msgs/Reference)
+"""
+
+import math
+
+from pneumatic_servo_msgs.msg import Measurement, Reference
+import rclpy
+from rclpy.node import Node
+
+from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.core.references import (make_reference, MID_STROKE,
+                                                      MULTI_SINE_AMPLITUDE, S_CURVE_AMPLITUDE,
+                                                      S_CURVE_OMEGA, SINE_AMPLITUDE,
+                                                      SINE_OMEGA)
+from pneumatic_servo_control.ros_parameters import DeclaredParameters
+from pneumatic_servo_control.ros_util import loop_qos, run_node, stamp_to_ns
+
+SIGNALS = ('sine', 's_curve', 'multi_sine')
+
+
+def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=None):
+    return ParamSpec(name=name, type=type_, default=default, unit=unit,
+                     description=description, min=lo, max=hi, read_only=True, choices=choices)
+
+
+#: One source of truth for the reference generator's parameters (all structural: read-only).
+REFERENCE_PARAMETERS = (
+    _spec('signal', 'string', 'sine', '', "Reference signal: paper eq. 28 'sine', eq. 29 "
+          "'s_curve', eq. 30 'multi_sine'", choices=SIGNALS),
+    _spec('duration', 'double', 20.0, 's', 'Run length the reference must stay inside the '
+          'usable stroke for (checked at start-up; an infeasible reference is refused)',
+          0.0, 3600.0),
+    _spec('sine.amplitude', 'double', SINE_AMPLITUDE, 'm', 'A1 of eq. 28', 0.0, 0.225),
+    _spec('sine.omega', 'double', SINE_OMEGA, 'rad/s', 'omega1 of eq. 28', 0.0, 100.0),
+    _spec('sine.centre', 'double', MID_STROKE, 'm', 'Centre of the sine', 0.0, 0.45),
+    _spec('s_curve.amplitude', 'double', S_CURVE_AMPLITUDE, 'm/s^2',
+          "A2 of eq. 29 (the paper's undefined A is read as A2)", 0.0, 1.0),
+    _spec('s_curve.omega', 'double', S_CURVE_OMEGA, 'rad/s', 'omega2 of eq. 29', 0.0, 100.0),
+    _spec('s_curve.variant', 'string', 'rise_return', '', "'rise_return': rise one period, "
+          "return the next (runs for ever); 'paper': the literal ramp (leaves the stroke "
+          'after about 11.6 s)', choices=('rise_return', 'paper')),
+    _spec('s_curve.start', 'double', math.nan, 'm', 'Position at t = 0; NaN = the '
+          "variant's default (rise_return: centred on mid-stroke; paper: 0.03 m)"),
+    _spec('multi_sine.amplitude', 'double', MULTI_SINE_AMPLITUDE, 'm', 'A3 of eq. 30 '
+          '(default A1/5; the printed 0.167475 m spans 1.12 m and is refused)', 0.0, 0.2),
+    _spec('multi_sine.centre', 'double', MID_STROKE, 'm', 'Centre of the multi-sine',
+          0.0, 0.45),
+)
+
+
+def reference_from_values(values):
+    """Build the core reference signal described by a parameter set."""
+    name = values['signal']
+    if name == 'sine':
+        return make_reference(name, amplitude=values['sine.amplitude'],
+                              omega=values['sine.omega'], centre=values['sine.centre'])
+    if name == 's_curve':
+        start = values['s_curve.start']
+        return make_reference(name, amplitude=values['s_curve.amplitude'],
+                              omega=values['s_curve.omega'], variant=values['s_curve.variant'],
+                              start=None if math.isnan(start) else start)
+    return make_reference(name, amplitude=values['multi_sine.amplitude'],
+                          centre=values['multi_sine.centre'])
+
+
+class ReferenceGenerator(Node):
+    """Publishes the reference for each measurement's stamp."""
+
+    def __init__(self, **kwargs):
+        super().__init__('reference_generator', **kwargs)
+        self._params = DeclaredParameters(self, REFERENCE_PARAMETERS)
+        values = self._params.values
+        self.signal = reference_from_values(values)
+        # Refuse, never clip: raises InfeasibleReferenceError naming the time and the bound.
+        self.signal.check_feasible(values['duration'])
+        self._t0_ns = None
+        self._msg = Reference()
+        self._msg.signal = self.signal.name
+        self._pub = self.create_publisher(Reference, 'reference', loop_qos())
+        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos())
+        self.get_logger().info(f'reference {self.signal.description}, checked feasible for '
+                               f"{values['duration']:g} s")
+
+    def _on_measurement(self, msg):
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self._t0_ns is None:
+            self._t0_ns = stamp_ns
+        t = (stamp_ns - self._t0_ns) / 1e9
+        ref = self.signal.evaluate(t)
+        out = self._msg
+        out.header.stamp = msg.header.stamp
+        out.position = float(ref.position)
+        out.velocity = float(ref.velocity)
+        out.acceleration = float(ref.acceleration)
+        out.jerk = float(ref.jerk)
+        out.time = t
+        self._pub.publish(out)
+
+
+def main(args=None):
+    """Run the reference generator as its own process."""
+    run_node(ReferenceGenerator, args)
+
+
+if __name__ == '__main__':
+    main()

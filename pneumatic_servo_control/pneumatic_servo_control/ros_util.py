@@ -1,0 +1,89 @@
+"""Small ROS helpers shared by the nodes: QoS, stamps, executor choice and process main()."""
+
+import signal
+import sys
+import time
+
+from builtin_interfaces.msg import Time
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+
+
+def loop_qos(depth=50):
+    """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing)."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+
+
+def stamp_to_ns(stamp):
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(ns, out=None):
+    """Integer nanoseconds -> builtin_interfaces/Time (filled in place when `out` is given)."""
+    out = out if out is not None else Time()
+    out.sec, out.nanosec = divmod(int(ns), 1_000_000_000)
+    return out
+
+
+def make_executor(context=None, kind='events'):
+    """Return an executor: rclpy's experimental EventsExecutor (default) or the stock one.
+
+    The EventsExecutor does a same-process publish/receive round trip about ten times faster
+    than the SingleThreadedExecutor here, and the lockstep loop is a chain of such trips.
+    """
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:  # older rclpy: fall back to the stock executor
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_done(executor, future=None, context=None, timeout=None):
+    """Spin until `future` completes (never, if None), the context shuts down or `timeout`.
+
+    Spins in slices: the experimental EventsExecutor's spin_until_future_complete without a
+    timeout does not return here even when the future completes.
+    """
+    future = future if future is not None else Future()
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while not future.done() and (context.ok() if context is not None else rclpy.ok()):
+        slice_s = 0.5
+        if deadline is not None:
+            slice_s = min(slice_s, deadline - time.monotonic())
+            if slice_s <= 0:
+                break
+        executor.spin_until_future_complete(future, timeout_sec=slice_s)
+    return future.done()
+
+
+def run_node(node_class, args=None, executor_kind='events'):
+    """Own the process: init, spin one node until SIGINT/SIGTERM, then clean up (Jazzy idiom)."""
+    rclpy.init(args=args)
+    node = None
+    exit_code = 0
+    # SIGTERM (as sent by process managers) ends the spin like SIGINT does.
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    try:
+        node = node_class()
+        executor = make_executor(kind=executor_kind)
+        executor.add_node(node)
+        spin_until_done(executor, getattr(node, 'done_future', None))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # a start-up refusal: report it plainly, exit non-zero
+        print(f'{node_class.__name__}: {exc}', file=sys.stderr)
+        exit_code = 1
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(exit_code)

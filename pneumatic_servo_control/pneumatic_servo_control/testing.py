@@ -1,0 +1,75 @@
+"""Helpers for tests that run nodes: a private rclpy context on its own domain, and spinning.
+
+    with RosHarness() as ros:
+        node = ros.add(MyNode(context=ros.context))
+        ros.spin_until(lambda: node.count > 3, timeout=5.0)
+"""
+
+import os
+import random
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+
+def unique_domain_id():
+    """A ROS_DOMAIN_ID in [1, 100] unlikely to be used by a concurrent test run."""
+    return random.Random(os.getpid() * 7919 + time.monotonic_ns()).randint(1, 100)
+
+
+class RosHarness:
+    """A private context, its executor, and the nodes added to it; closes them all."""
+
+    def __init__(self, domain_id=None):
+        self.domain_id = unique_domain_id() if domain_id is None else domain_id
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id,
+                   args=['--ros-args', '--disable-rosout-logs'])
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes = []
+
+    def add(self, node):
+        """Add a node to the executor; it is destroyed on close."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def node(self, name, **kwargs):
+        """Create, add and return a plain rclpy node in this context."""
+        return self.add(rclpy.create_node(name, context=self.context, **kwargs))
+
+    def spin_until(self, predicate, timeout=10.0):
+        """Spin until `predicate()` is true; return False on timeout."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def spin_for(self, seconds):
+        """Spin for a while (to let messages arrive)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait(self, future, timeout=10.0):
+        """Spin until a future completes; return its result or raise TimeoutError."""
+        if not self.spin_until(future.done, timeout):
+            raise TimeoutError(f'no result within {timeout} s')
+        return future.result()
+
+    def close(self):
+        """Destroy the nodes and shut the context down."""
+        for node in self.nodes:
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

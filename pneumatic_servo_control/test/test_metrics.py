@@ -1,0 +1,61 @@
+"""Core tests of the RMSE metric (paper eq. 31, half-open window)."""
+
+import math
+
+import numpy as np
+from pneumatic_servo_control.core.metrics import rmse, RunningRmse
+import pytest
+
+
+def test_window_is_half_open_with_exactly_n_samples():
+    dt = 0.01
+    times = np.arange(3000) * dt
+    errors = np.arange(3000, dtype=float) * 1e-6
+    value = rmse(errors, times, 5.0, 20.0)
+    # [5, 20) s at 10 ms holds k = 500 .. 1999: 1500 samples, a true root mean square.
+    expected = math.sqrt(sum((k * 1e-6) ** 2 for k in range(500, 2000)) / 1500)
+    assert value == pytest.approx(expected, rel=1e-12)
+    accumulator = RunningRmse(5.0, 20.0)
+    for t, e in zip(times, errors):
+        accumulator.add(t, e)
+    assert accumulator.count == 1500
+
+
+def test_constant_error_and_no_window():
+    assert rmse([0.002] * 7) == pytest.approx(0.002, rel=1e-15)
+    assert rmse([3.0, -4.0]) == pytest.approx(math.sqrt(12.5))
+
+
+def test_running_rmse_is_bit_identical_to_batch():
+    rng = np.random.default_rng(31)
+    times = np.arange(2500) * 0.01
+    errors = rng.normal(0.0, 1e-3, times.size)
+    batch = rmse(errors, times, 5.0, 20.0)
+    online = RunningRmse(t_start=5.0, t_end=20.0)
+    assert math.isnan(online.value)
+    for t, e in zip(times, errors):
+        online.add(float(t), float(e))
+    assert online.value == batch
+    assert abs(online.value - batch) <= 1e-12
+    numpy_value = float(np.sqrt(np.mean(errors[500:2000] ** 2)))
+    assert batch == pytest.approx(numpy_value, rel=1e-12)
+
+
+def test_times_close_to_bounds_count_on_the_intended_side():
+    accumulator = RunningRmse(0.3, 0.6)
+    assert accumulator.in_window(3 * 0.1)  # 0.30000000000000004
+    assert not accumulator.in_window(6 * 0.1)  # 0.6000000000000001
+    assert not accumulator.in_window(0.2999)
+
+
+def test_errors_are_reported():
+    with pytest.raises(ValueError, match='no samples in the window'):
+        rmse([1.0, 2.0], [0.0, 1.0], 5.0, 20.0)
+    with pytest.raises(ValueError, match='need the sample times'):
+        rmse([1.0], t_start=0.0)
+    with pytest.raises(ValueError, match='2 errors but 3 times'):
+        rmse([1.0, 2.0], [0.0, 1.0, 2.0])
+    accumulator = RunningRmse()
+    accumulator.add(0.0, 1.0)
+    accumulator.reset()
+    assert accumulator.count == 0 and math.isnan(accumulator.value)

@@ -1,0 +1,57 @@
+"""Plant selection: one parameter schema for the plant side, and the factory built on it.
+
+Pure Python (no ROS): the plant simulator node, the offline closed loop and the tests all
+build their plant here, so the same parameters give the same plant everywhere.
+"""
+
+from pneumatic_servo_control.core.parameters import ParamSpec
+
+from pneumatic_servo_sim.core import LinearPlant, PositionSensor
+
+PLANT_MODELS = ('linear',)
+
+
+def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=None,
+          read_only=True):
+    return ParamSpec(name=name, type=type_, default=default, unit=unit,
+                     description=description, min=lo, max=hi, read_only=read_only,
+                     choices=choices)
+
+
+#: Parameters of the plant model and its sensor (all structural: read-only at runtime).
+PLANT_PARAMETERS = (
+    _spec('model', 'string', 'linear', '', "Plant model: 'linear' (paper eq. 2)",
+          choices=PLANT_MODELS),
+    _spec('seed', 'integer', 0, '', 'Seed of the plant\'s random generator (sensor noise); '
+          'the same seed gives the same run, bit for bit', 0, 2 ** 31 - 1),
+    _spec('initial_position', 'double', 0.225, 'm', 'Carriage position at t = 0', 0.0, 0.45),
+    _spec('linear.a1', 'double', 0.0, '1/s^3', 'a1 of eq. 2 (M = 2 kg linearisation)',
+          -1e6, 1e6),
+    _spec('linear.a2', 'double', -1217.0, '1/s^2', 'a2 of eq. 2 (M = 2 kg linearisation)',
+          -1e6, 1e6),
+    _spec('linear.a3', 'double', -30.0, '1/s', 'a3 of eq. 2 (M = 2 kg linearisation)',
+          -1e4, 1e4),
+    _spec('linear.g', 'double', 1458.0, 'm/(s^3 V)', 'g = 1/b of eq. 2 (M = 2 kg '
+          'linearisation)', 1e-3, 1e6),
+    _spec('sensor.noise_std', 'double', 0.05e-3, 'm', 'Potentiometer noise, standard '
+          'deviation', 0.0, 0.01),
+    _spec('sensor.adc_bits', 'integer', 12, 'bit', 'ADC resolution over the 450 mm span',
+          1, 32),
+)
+
+PLANT_DEFAULTS = {spec.name: spec.default for spec in PLANT_PARAMETERS}
+
+
+def make_plant(values=None):
+    """Build the plant described by a (possibly partial) parameter set."""
+    v = dict(PLANT_DEFAULTS)
+    v.update(values or {})
+    if v['model'] not in PLANT_MODELS:
+        raise ValueError(f"plant model {v['model']!r} is unknown; valid models: "
+                         + ', '.join(PLANT_MODELS))
+    sensor = PositionSensor(noise_std=v['sensor.noise_std'], adc_bits=v['sensor.adc_bits'],
+                            rng=int(v['seed']))
+    plant = LinearPlant(a1=v['linear.a1'], a2=v['linear.a2'], a3=v['linear.a3'],
+                        g=v['linear.g'], sensor=sensor)
+    plant.reset(v['initial_position'])
+    return plant

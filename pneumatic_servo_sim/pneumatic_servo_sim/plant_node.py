@@ -1,0 +1,226 @@
+"""Plant simulator node: the plant side of the loop, in lockstep sim time or paced by the wall.
+
+Lockstep (default): the node owns ``/clock``. For step k it publishes ``/clock = t_k``, the
+measurement stamped t_k and the true state; it then waits for the valve command stamped t_k
+and only then integrates to t_k + period with that command held. Nothing is skipped: if no
+answer arrives within ``lockstep.step_timeout`` seconds of wall time, the same sample is sent
+again and the miss is counted (``missed_answers``). The run is deterministic: the same seed
+gives the same run, bit for bit, at whatever speed the graph allows.
+
+Realtime: a steady-clock timer samples every ``period``; the most recent command is applied
+(the valve goes to its centre when no command arrived within ``realtime.command_timeout``).
+
+Topics (relative names; ``/clock`` is absolute):
+    publishes  ``measurement`` (Measurement), ``plant_state`` (PlantState), ``/clock``
+    subscribes ``valve_command`` (ValveCommand)
+"""
+
+import json
+import time
+
+from pneumatic_servo_msgs.msg import Measurement, PlantState, ValveCommand
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from pneumatic_servo_control.core.controller import VALVE_CENTRE
+from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.ros_parameters import DeclaredParameters
+from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node, stamp_to_ns
+from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
+
+
+def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=None):
+    return ParamSpec(name=name, type=type_, default=default, unit=unit,
+                     description=description, min=lo, max=hi, read_only=True, choices=choices)
+
+
+#: Timing parameters of the simulator node (the plant's own are in plant_factory).
+SIMULATOR_PARAMETERS = (
+    _spec('mode', 'string', 'lockstep', '', "'lockstep': sim time, owns /clock, waits for "
+          "each command; 'realtime': paced by the steady clock", choices=('lockstep',
+                                                                            'realtime')),
+    _spec('period', 'double', 0.01, 's', 'Sampling period (the paper samples at 10 ms)',
+          1e-4, 1.0),
+    _spec('duration', 'double', 20.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
+    _spec('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
+    _spec('lockstep.expected_subscribers', 'integer', 3, '', 'Subscribers of measurement to '
+          'wait for before step 0 (reference generator, controller, evaluator)', 0, 100),
+    _spec('lockstep.start_timeout', 'double', 30.0, 's', 'Wall time to wait for them', 0.0,
+          3600.0),
+    _spec('lockstep.step_timeout', 'double', 1.0, 's', 'Wall time to wait for a command '
+          'before the sample is sent again (counted as a missed answer)', 1e-3, 60.0),
+    _spec('stats_file', 'string', '', '', 'Where to write the run statistics as JSON at '
+          'shutdown (empty: nowhere)'),
+    _spec('realtime.command_timeout', 'double', 0.05, 's', 'With no command for this long '
+          'the valve goes to its centre (realtime mode)', 1e-3, 10.0),
+)
+
+
+class PlantSimulator(Node):
+    """Simulated plant side: publishes measurements, applies valve commands."""
+
+    def __init__(self, **kwargs):
+        super().__init__('plant_simulator', **kwargs)
+        plant_values = DeclaredParameters(self, PLANT_PARAMETERS).values
+        values = DeclaredParameters(self, SIMULATOR_PARAMETERS).values
+        self.mode = values['mode']
+        self.period = values['period']
+        self.period_ns = int(round(self.period * 1e9))
+        duration = values['duration']
+        self.total_steps = int(round(duration / self.period)) if duration > 0 else None
+        self.plant = make_plant(plant_values)
+        self.model = plant_values['model']
+        self.done_future = Future() if values['exit_when_done'] else None
+        self.done = False
+        self.k = 0
+        self.missed_answers = 0
+        self.wall_start = None
+        self.wall_end = None
+        self._values = values
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._meas = Measurement()
+        self._truth = PlantState()
+        self._truth.model = self.model
+        self._clock_msg = ClockMsg()
+        self._u = 0.0
+        self._last_command_wall = None
+        self._sent_wall = None
+        self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
+        self._truth_pub = self.create_publisher(PlantState, 'plant_state', loop_qos())
+        self.create_subscription(ValveCommand, 'valve_command', self._on_command, loop_qos())
+        if self.mode == 'lockstep':
+            self._clock_pub = self.create_publisher(ClockMsg, '/clock', loop_qos(depth=10))
+            self._wait_started = time.monotonic()
+            self._timer = self.create_timer(0.005, self._lockstep_watchdog, clock=self._steady)
+        else:
+            self._clock_pub = None
+            self._timer = self.create_timer(self.period, self._realtime_tick, clock=self._steady)
+        self.get_logger().info(
+            f"plant '{self.model}', mode {self.mode}, period {self.period:g} s, "
+            f"duration {duration:g} s, seed {plant_values['seed']}")
+
+    # -- lockstep ---------------------------------------------------------------------------
+    def _lockstep_watchdog(self):
+        if self.done:
+            return
+        now = time.monotonic()
+        if self._sent_wall is None:  # not started: wait for the graph to be connected
+            ready = (self.count_subscribers(self._meas_pub.topic_name)
+                     >= self._values['lockstep.expected_subscribers']
+                     and self.count_publishers('valve_command') >= 1)
+            waited = now - self._wait_started
+            if ready or waited > self._values['lockstep.start_timeout']:
+                if not ready:
+                    self.get_logger().warning(
+                        f'starting after {waited:.1f} s without the full graph connected')
+                self.wall_start = now
+                self._y = self.plant.measure()
+                self._publish_sample()
+            return
+        if now - self._sent_wall > self._values['lockstep.step_timeout']:
+            self.missed_answers += 1
+            self.get_logger().warning(
+                f'no valve command for t = {self.k * self.period:.3f} s within '
+                f"{self._values['lockstep.step_timeout']:g} s; sending the sample again "
+                f'(missed answers: {self.missed_answers})')
+            self._publish_sample()
+
+    def _publish_sample(self):
+        """Publish /clock, the measurement and the true state for the current step k."""
+        stamp = ns_to_stamp(self.k * self.period_ns)
+        self._clock_msg.clock = stamp
+        self._clock_pub.publish(self._clock_msg)
+        self._publish_measurement(stamp)
+        self._sent_wall = time.monotonic()
+
+    def _publish_measurement(self, stamp):
+        meas = self._meas
+        meas.header.stamp = stamp
+        meas.position = self._y
+        meas.sequence = self.k
+        self._meas_pub.publish(meas)
+        truth = self.plant.true_sample()
+        msg = self._truth
+        msg.header.stamp = stamp
+        msg.position = float(truth.position)
+        msg.velocity = float(truth.velocity)
+        msg.acceleration = float(truth.acceleration)
+        msg.pressure_a = float(truth.pressure_a)
+        msg.pressure_b = float(truth.pressure_b)
+        msg.valve_voltage = VALVE_CENTRE + self._u
+        self._truth_pub.publish(msg)
+
+    def _on_command(self, msg):
+        if self.mode != 'lockstep':
+            self._u = msg.voltage - VALVE_CENTRE
+            self._last_command_wall = time.monotonic()
+            return
+        if self.done or self._sent_wall is None:
+            return
+        if stamp_to_ns(msg.header.stamp) != self.k * self.period_ns:
+            return  # an answer to a sample sent twice, already applied
+        self._u = msg.voltage - VALVE_CENTRE
+        self.plant.step(self._u, self.period)
+        self.k += 1
+        if self.total_steps is not None and self.k >= self.total_steps:
+            self._finish()
+            return
+        self._y = self.plant.measure()
+        self._publish_sample()
+
+    # -- realtime ---------------------------------------------------------------------------
+    def _realtime_tick(self):
+        if self.done:
+            return
+        now = time.monotonic()
+        if self.wall_start is None:
+            self.wall_start = now
+        else:
+            stale = (self._last_command_wall is None or now - self._last_command_wall
+                     > self._values['realtime.command_timeout'])
+            if stale:
+                self._u = 0.0  # no fresh command: valve to its safe centre
+            self.plant.step(self._u, self.period)
+            self.k += 1
+        if self.total_steps is not None and self.k >= self.total_steps:
+            self._finish()
+            return
+        self._y = self.plant.measure()
+        self._publish_measurement(self.get_clock().now().to_msg())
+
+    def _finish(self):
+        self.done = True
+        self.wall_end = time.monotonic()
+        wall = self.wall_end - self.wall_start
+        self.get_logger().info(
+            f'run complete: {self.k} steps ({self.k * self.period:g} s) in {wall:.2f} s wall, '
+            f'real-time factor {self.k * self.period / max(wall, 1e-9):.1f}, '
+            f'missed answers {self.missed_answers}')
+        if self.done_future is not None:
+            self.done_future.set_result(True)
+
+    def close(self):
+        """Write the statistics file, if one was asked for."""
+        if self._values['stats_file']:
+            with open(self._values['stats_file'], 'w') as f:
+                json.dump(self.stats(), f, indent=2)
+
+    def stats(self):
+        """Run statistics for reports."""
+        wall = None
+        if self.wall_start is not None and self.wall_end is not None:
+            wall = self.wall_end - self.wall_start
+        return {'steps': self.k, 'sim_time_s': self.k * self.period, 'wall_s': wall,
+                'missed_answers': self.missed_answers}
+
+
+def main(args=None):
+    """Run the plant simulator as its own process."""
+    run_node(PlantSimulator, args)
+
+
+if __name__ == '__main__':
+    main()
