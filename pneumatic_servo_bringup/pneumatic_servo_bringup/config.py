@@ -17,10 +17,10 @@ import sys
 
 import yaml
 
-CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / 'config'
-HEADER = ('# Generated from the parameter schemas by `python -m pneumatic_servo_bringup.config '
-          '--write`;\n# do not edit by hand (a test compares). Units: SI (m, s, V); see the '
-          'README parameter table.\n')
+HEADER = ('# Generated from the parameter schemas by\n'
+          '#   python -m pneumatic_servo_bringup.config --write pneumatic_servo_bringup/config\n'
+          '# Do not edit by hand (a test compares). Units: SI (m, s, V); see the README '
+          'parameter table.\n')
 
 
 def _nest(flat):
@@ -109,11 +109,7 @@ def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
     params = merge(params, overrides or {})
     # Start the carriage on the reference (the paper: "the slider is forced to reach the
     # middle point"; the references start at mid-stroke except the s-curve).
-    ref_tree = params['reference_generator']['ros__parameters']
-    ref_flat = {}
-    flatten_into('', ref_tree, ref_flat)
-    reference = reference_from_values({**_defaults(schemas()['reference_generator']),
-                                       **ref_flat})
+    reference = reference_from_values(node_values(params, 'reference_generator'))
     plant = params['plant_simulator']['ros__parameters']
     plant.setdefault('initial_position', None)
     if overrides is None or 'initial_position' not in overrides.get(
@@ -131,22 +127,73 @@ def flatten_into(prefix, tree, out):
             out[name] = value
 
 
+def node_values(params, node_name):
+    """Complete flat values of one node's schema from a node-keyed tree (defaults filled in)."""
+    flat = {}
+    flatten_into('', params.get(node_name, {}).get('ros__parameters', {}), flat)
+    specs = schemas()[node_name]
+    return {spec.name: flat.get(spec.name, spec.default) for spec in specs}
+
+
 def render(preset):
     """YAML text of a preset's parameter file."""
     return HEADER + f'# Preset: {preset}\n' + yaml.safe_dump(preset_parameters(preset),
                                                              sort_keys=False)
 
 
+README_BEGIN = '<!-- parameters:begin -->'
+README_END = '<!-- parameters:end -->'
+
+
+def markdown_table():
+    """README table of every node's parameters: name, type, default, unit, range, description."""
+    from pneumatic_servo_control.core.parameters import PRESETS
+    lines = []
+    for node, specs in schemas().items():
+        lines += [f'**{node}**', '',
+                  '| parameter | type | default | unit | range | runtime | description |',
+                  '|---|---|---|---|---|---|---|']
+        for spec in specs:
+            default = PRESETS['default'].get(spec.name, spec.default)
+            if spec.choices:
+                bounds = ' / '.join(str(c) for c in spec.choices)
+            elif spec.min is not None or spec.max is not None:
+                lo = '' if spec.min is None else f'{spec.min:g}'
+                hi = '' if spec.max is None else f'{spec.max:g}'
+                bounds = f'[{lo}, {hi}]'
+            else:
+                bounds = ''
+            runtime = 'read-only' if spec.read_only else 'live'
+            shown = f'{default:g}' if isinstance(default, float) else f'{default}'
+            lines.append(f'| `{spec.name}` | {spec.type} | {shown} | {spec.unit} | {bounds} '
+                         f'| {runtime} | {spec.description} |')
+        lines.append('')
+    return '\n'.join(lines)
+
+
 def main(argv=None):
     """Print or (--write) regenerate the config files."""
     from pneumatic_servo_control.core.parameters import PRESETS
     parser = argparse.ArgumentParser(description='Generate the bringup parameter files.')
-    parser.add_argument('--write', action='store_true', help=f'write them into {CONFIG_DIR}')
+    parser.add_argument('--write', metavar='DIR', help='write <preset>.yaml files into DIR')
+    parser.add_argument('--table', action='store_true', help='print the README table')
+    parser.add_argument('--readme', metavar='PATH', help='rewrite the table in this README')
     args = parser.parse_args(argv)
+    if args.table:
+        sys.stdout.write(markdown_table())
+        return 0
+    if args.readme:
+        path = pathlib.Path(args.readme)
+        text = path.read_text()
+        head, rest = text.split(README_BEGIN)
+        _, tail = rest.split(README_END)
+        path.write_text(f'{head}{README_BEGIN}\n{markdown_table().strip()}\n{README_END}{tail}')
+        print(f'wrote the parameter table into {path}')
+        return 0
     for preset in sorted(PRESETS):
         text = render(preset)
         if args.write:
-            path = CONFIG_DIR / f'{preset}.yaml'
+            path = pathlib.Path(args.write) / f'{preset}.yaml'
             path.write_text(text)
             print(f'wrote {path}')
         else:

@@ -57,9 +57,10 @@ def test_documented_step_order_is_reproduced_exactly():
     controller.reset(start)
     for k in range(300):
         y = plant.measure()
-        out = controller.step(y, reference.evaluate(k * 0.01), 0.01)
+        # Time from integer nanoseconds, the command through its volts: as the nodes do.
+        out = controller.step(y, reference.evaluate((k * 10_000_000) / 1e9), 0.01)
         assert y == result.measured[k] and out.u == result.u[k]
-        plant.step(out.u, 0.01)
+        plant.step((5.0 + out.u) - 5.0, 0.01)
 
 
 def test_infeasible_reference_is_refused_before_running():

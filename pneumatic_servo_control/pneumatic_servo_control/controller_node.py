@@ -23,7 +23,7 @@ from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLE
                                                       ParamSpec, PRESETS,
                                                       validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
-from pneumatic_servo_control.ros_parameters import DeclaredParameters
+from pneumatic_servo_control.ros_parameters import DeclaredParameters, describe
 from pneumatic_servo_control.ros_util import loop_qos, run_node, stamp_to_ns
 
 PRESET_PARAMETER = ParamSpec(
@@ -38,7 +38,10 @@ class AbsmcControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('absmc_controller', **kwargs)
-        preset = DeclaredParameters(self, (PRESET_PARAMETER,)).values['preset']
+        # Declared on its own first: it chooses the defaults of all the others.
+        preset = self.declare_parameter(
+            PRESET_PARAMETER.name, PRESET_PARAMETER.default,
+            describe(PRESET_PARAMETER)).value
         if preset not in PRESETS:
             raise ValueError(f'preset {preset!r} is unknown; valid presets: '
                              + ', '.join(sorted(PRESETS)))

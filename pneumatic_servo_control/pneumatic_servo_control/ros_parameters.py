@@ -72,6 +72,12 @@ class DeclaredParameters:
     def __init__(self, node: Node, specs: Sequence, *, defaults: Dict = None,
                  validate: Callable[[Dict], List[str]] = None,
                  on_applied: Callable[[Dict], None] = None):
+        if getattr(node, '_declared_parameters', None) is not None:
+            # rclpy concatenates the outputs of all pre-set callbacks: two would duplicate
+            # every parameter of a change.
+            raise RuntimeError(f'{node.get_name()}: declare all parameters in one '
+                               'DeclaredParameters')
+        node._declared_parameters = self
         self._node = node
         self._specs = {spec.name: spec for spec in specs}
         self._validate = validate or (lambda values: [])

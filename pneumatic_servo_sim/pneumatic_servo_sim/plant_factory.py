@@ -8,7 +8,7 @@ from pneumatic_servo_control.core.parameters import ParamSpec
 
 from pneumatic_servo_sim.core import LinearPlant, PositionSensor
 
-PLANT_MODELS = ('linear',)
+PLANT_MODELS = ('linear', 'nonlinear')
 
 
 def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=None,
@@ -20,8 +20,13 @@ def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=Non
 
 #: Parameters of the plant model and its sensor (all structural: read-only at runtime).
 PLANT_PARAMETERS = (
-    _spec('model', 'string', 'linear', '', "Plant model: 'linear' (paper eq. 2)",
+    _spec('model', 'string', 'linear', '', "Plant model: 'linear' (paper eq. 2) or "
+          "'nonlinear' (valve, chambers, friction; config/rig_parameters.yaml)",
           choices=PLANT_MODELS),
+    _spec('rig.randomise', 'bool', False, '', 'Nonlinear model: draw the rig parameters '
+          'within their stated ranges from the seed (a Monte-Carlo trial)'),
+    _spec('rig.moving_mass', 'double', 0.0, 'kg', 'Nonlinear model: moving mass; 0 = the '
+          'value of rig_parameters.yaml', 0.0, 50.0),
     _spec('seed', 'integer', 0, '', 'Seed of the plant\'s random generator (sensor noise); '
           'the same seed gives the same run, bit for bit', 0, 2 ** 31 - 1),
     _spec('initial_position', 'double', 0.225, 'm', 'Carriage position at t = 0', 0.0, 0.45),
@@ -49,9 +54,26 @@ def make_plant(values=None):
     if v['model'] not in PLANT_MODELS:
         raise ValueError(f"plant model {v['model']!r} is unknown; valid models: "
                          + ', '.join(PLANT_MODELS))
-    sensor = PositionSensor(noise_std=v['sensor.noise_std'], adc_bits=v['sensor.adc_bits'],
-                            rng=int(v['seed']))
-    plant = LinearPlant(a1=v['linear.a1'], a2=v['linear.a2'], a3=v['linear.a3'],
-                        g=v['linear.g'], sensor=sensor)
+    seed = int(v['seed'])
+    if v['model'] == 'linear':
+        sensor = PositionSensor(noise_std=v['sensor.noise_std'],
+                                adc_bits=v['sensor.adc_bits'], rng=seed)
+        plant = LinearPlant(a1=v['linear.a1'], a2=v['linear.a2'], a3=v['linear.a3'],
+                            g=v['linear.g'], sensor=sensor)
+    else:
+        # Imported here: the nonlinear model compiles its inner loop (numba) on first use.
+        import numpy as np
+
+        from pneumatic_servo_sim.core.plant import NonlinearPlant
+        from pneumatic_servo_sim.core.rig_parameters import default_parameters, sample_parameters
+        overrides = {'position_noise_std': v['sensor.noise_std'],
+                     'position_adc_bits': v['sensor.adc_bits']}
+        if v['rig.moving_mass'] > 0.0:
+            overrides['moving_mass'] = v['rig.moving_mass']
+        rig = default_parameters(**overrides)
+        if v['rig.randomise']:
+            # A separate stream from the sensor's, so randomising does not shift the noise.
+            rig = sample_parameters(np.random.default_rng([seed, 1]), base=rig)
+        plant = NonlinearPlant(rig, seed=seed)
     plant.reset(v['initial_position'])
     return plant

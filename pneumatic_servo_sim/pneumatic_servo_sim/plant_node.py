@@ -64,8 +64,8 @@ class PlantSimulator(Node):
 
     def __init__(self, **kwargs):
         super().__init__('plant_simulator', **kwargs)
-        plant_values = DeclaredParameters(self, PLANT_PARAMETERS).values
-        values = DeclaredParameters(self, SIMULATOR_PARAMETERS).values
+        values = DeclaredParameters(self, PLANT_PARAMETERS + SIMULATOR_PARAMETERS).values
+        plant_values = {spec.name: values[spec.name] for spec in PLANT_PARAMETERS}
         self.mode = values['mode']
         self.period = values['period']
         self.period_ns = int(round(self.period * 1e9))

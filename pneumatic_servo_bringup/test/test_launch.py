@@ -1,0 +1,71 @@
+"""The launch file, read without a full ROS install: its nodes, executables and parameters.
+
+`ros2 launch` is not available here, so `launch`/`launch_ros` are replaced by recorders that
+keep what the file asks for; on an apt install the real ones are used instead.
+"""
+
+import importlib.util
+import pathlib
+import re
+import sys
+import types
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+LAUNCH = ROOT / 'pneumatic_servo_bringup' / 'launch' / 'closed_loop.launch.py'
+
+
+class _Recorder:
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+def _fake_modules(monkeypatch):
+    launch = types.ModuleType('launch')
+    launch.LaunchDescription = _Recorder
+    actions = types.ModuleType('launch.actions')
+    actions.DeclareLaunchArgument = _Recorder
+    subs = types.ModuleType('launch.substitutions')
+    subs.LaunchConfiguration = _Recorder
+    subs.PathJoinSubstitution = _Recorder
+    launch_ros = types.ModuleType('launch_ros')
+    ros_actions = types.ModuleType('launch_ros.actions')
+    ros_actions.Node = _Recorder
+    ament = types.ModuleType('ament_index_python.packages')
+    ament.get_package_share_directory = lambda pkg: f'/share/{pkg}'
+    for name, module in {'launch': launch, 'launch.actions': actions,
+                         'launch.substitutions': subs, 'launch_ros': launch_ros,
+                         'launch_ros.actions': ros_actions,
+                         'ament_index_python.packages': ament}.items():
+        monkeypatch.setitem(sys.modules, name, module)
+
+
+def _console_scripts(package):
+    text = (ROOT / package / 'setup.py').read_text()
+    return set(re.findall(r"'(\w+) = ", text))
+
+
+def test_launch_file_starts_the_four_installed_executables(monkeypatch):
+    _fake_modules(monkeypatch)
+    spec = importlib.util.spec_from_file_location('closed_loop_launch', LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    entities = description.args[0]
+    nodes = [e.kwargs for e in entities if 'executable' in e.kwargs]
+    assert {(n['package'], n['executable']) for n in nodes} == {
+        ('pneumatic_servo_control', 'reference_generator'),
+        ('pneumatic_servo_control', 'absmc_controller'),
+        ('pneumatic_servo_control', 'rmse_evaluator'),
+        ('pneumatic_servo_sim', 'plant_simulator')}
+    for node in nodes:
+        assert node['executable'] in _console_scripts(node['package'])
+        assert node['name'] == node['executable']  # the params file is keyed by node name
+    arguments = {e.args[0] for e in entities if e.args}
+    assert {'preset', 'params_file', 'signal', 'seed', 'duration'} <= arguments
+
+
+@pytest.mark.parametrize('preset', ['default', 'paper'])
+def test_launch_default_params_files_exist(preset):
+    assert (ROOT / 'pneumatic_servo_bringup' / 'config' / f'{preset}.yaml').exists()

@@ -1,0 +1,75 @@
+"""One node: the plant simulator in lockstep, driven by a test node playing the controller."""
+
+import pytest
+
+pytest.importorskip('rclpy')
+pytest.importorskip('pneumatic_servo_msgs')
+
+from pneumatic_servo_msgs.msg import Measurement, PlantState, ValveCommand  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+
+from pneumatic_servo_control.ros_util import loop_qos, stamp_to_ns  # noqa: E402
+from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_sim.plant_node import PlantSimulator  # noqa: E402
+
+
+@pytest.fixture
+def rig():
+    with RosHarness() as ros:
+        driver = ros.node('driver')
+        got = {'meas': [], 'clock': [], 'truth': []}
+        driver.create_subscription(Measurement, 'measurement', got['meas'].append, loop_qos())
+        driver.create_subscription(PlantState, 'plant_state', got['truth'].append, loop_qos())
+        driver.create_subscription(Clock, '/clock', got['clock'].append,
+                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        pub = driver.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        plant = ros.add(PlantSimulator(context=ros.context, parameter_overrides=[
+            Parameter('lockstep.expected_subscribers', value=1),
+            Parameter('lockstep.step_timeout', value=0.1),
+            Parameter('duration', value=0.05), Parameter('seed', value=3)]))
+        yield ros, plant, pub, got
+
+
+def _answer(pub, meas, voltage=5.3):
+    cmd = ValveCommand(voltage=voltage, u=voltage - 5.0)
+    cmd.header.stamp = meas.header.stamp
+    pub.publish(cmd)
+
+
+def test_lockstep_waits_for_each_command_and_owns_clock(rig):
+    ros, plant, pub, got = rig
+    assert ros.spin_until(lambda: len(got['meas']) >= 1)
+    first = got['meas'][0]
+    assert stamp_to_ns(first.header.stamp) == 0 and first.sequence == 0
+    ros.spin_for(0.05)
+    assert plant.k == 0  # nothing moves without an answer
+    for k in range(5):
+        assert ros.spin_until(lambda: any(m.sequence == k for m in got['meas']))
+        meas = [m for m in got['meas'] if m.sequence == k][-1]
+        assert stamp_to_ns(meas.header.stamp) == k * 10_000_000
+        _answer(pub, meas)
+        assert ros.spin_until(lambda: plant.k == k + 1 or plant.done)
+    assert plant.done and plant.k == 5
+    assert ros.spin_until(lambda: len(got['clock']) >= 5)
+    assert [stamp_to_ns(c.clock) for c in got['clock']][:5] == [0, 10**7, 2 * 10**7, 3 * 10**7,
+                                                               4 * 10**7]
+    assert got['truth'][-1].velocity > 0.0  # 0.3 V of command pushes towards +y
+    assert got['truth'][-1].model == 'linear'
+
+
+def test_missing_answer_resends_the_same_sample_and_counts_it(rig):
+    ros, plant, pub, got = rig
+    assert ros.spin_until(lambda: len(got['meas']) >= 1)
+    assert ros.spin_until(lambda: len(got['meas']) >= 3, timeout=2.0)
+    assert plant.missed_answers >= 2
+    # The re-sent samples are the same sample: same stamp, same measured value.
+    assert {m.sequence for m in got['meas']} == {0}
+    assert len({m.position for m in got['meas']}) == 1
+    _answer(pub, got['meas'][-1])
+    assert ros.spin_until(lambda: plant.k == 1)
+    # An answer to an old stamp is not applied twice.
+    _answer(pub, got['meas'][0])
+    ros.spin_for(0.05)
+    assert plant.k == 1
