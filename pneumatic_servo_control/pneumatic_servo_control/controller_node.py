@@ -125,15 +125,31 @@ class AbsmcControllerNode(Node):
                                           <= STROKE_MAX + 0.01):
             self.fault_reason = f'measurement {y!r} m is not finite or outside the stroke'
             self.get_logger().error(f'fault latched, valve to centre: {self.fault_reason}')
+        out = None
+        if not self.fault_reason:
+            try:
+                out = controller.step(y, ref, self.period)
+            except ValueError as exc:  # the law refuses a non-finite command
+                self.fault_reason = f'control step failed: {exc}'
+                self.get_logger().error(f'fault latched, valve to centre: {self.fault_reason}')
+        u = 0.0 if out is None else float(out.u)
         cmd = self._cmd
+        cmd.header.stamp = stamp
+        cmd.u = u
+        cmd.voltage = VALVE_CENTRE + u
+        cmd.saturated = out is not None and bool(out.saturated)
+        cmd.fault = bool(self.fault_reason)
+        self._cmd_pub.publish(cmd)
+        self._last_stamp_ns = stamp_ns
+        self._last_command = cmd
+        self.steps += 1
+        # The internal signals cost a message per step: only built when someone listens.
+        if self._state_pub.get_subscription_count():
+            self._publish_state(stamp, ref, y, out, cmd)
+
+    def _publish_state(self, stamp, ref, y, out, cmd):
         state = self._state
-        if self.fault_reason:
-            u = 0.0
-            cmd.saturated = False
-        else:
-            out = controller.step(y, ref, self.period)
-            u = float(out.u)
-            cmd.saturated = bool(out.saturated)
+        if out is not None:
             x_hat = out.x_hat
             state.position_estimate = float(x_hat[0])
             state.velocity_estimate = float(x_hat[1])
@@ -144,18 +160,10 @@ class AbsmcControllerNode(Node):
             state.b_hat = float(out.b_hat)
             state.u_unsaturated = float(out.u_unsat)
             state.gains_hash = out.gains_fingerprint
-        cmd.header.stamp = stamp
-        cmd.u = u
-        cmd.voltage = VALVE_CENTRE + u
-        cmd.fault = bool(self.fault_reason)
-        self._cmd_pub.publish(cmd)
-        self._last_stamp_ns = stamp_ns
-        self._last_command = cmd
-        self.steps += 1
         state.header.stamp = stamp
         state.reference_position = float(ref.position)
         state.measured_position = float(y)
-        state.u_applied = u
+        state.u_applied = cmd.u
         state.saturated = cmd.saturated
         state.gains_revision = self.gains_revision
         state.fault = cmd.fault

@@ -84,6 +84,8 @@ class RmseEvaluator(Node):
         if in_window:
             self.max_abs_error = max(self.max_abs_error, abs(error))
         self.samples += 1
+        if not self._pub.get_subscription_count():
+            return  # the figures are kept; the message is only built when someone listens
         msg = self._msg
         msg.header.stamp = stamp
         msg.error = error

@@ -142,16 +142,17 @@ class PlantSimulator(Node):
         meas.position = self._y
         meas.sequence = self.k
         self._meas_pub.publish(meas)
-        truth = self.plant.true_sample()
-        msg = self._truth
-        msg.header.stamp = stamp
-        msg.position = float(truth.position)
-        msg.velocity = float(truth.velocity)
-        msg.acceleration = float(truth.acceleration)
-        msg.pressure_a = float(truth.pressure_a)
-        msg.pressure_b = float(truth.pressure_b)
-        msg.valve_voltage = VALVE_CENTRE + self._u
-        self._truth_pub.publish(msg)
+        if self._truth_pub.get_subscription_count():  # analysis only: skip when unheard
+            truth = self.plant.true_sample()
+            msg = self._truth
+            msg.header.stamp = stamp
+            msg.position = float(truth.position)
+            msg.velocity = float(truth.velocity)
+            msg.acceleration = float(truth.acceleration)
+            msg.pressure_a = float(truth.pressure_a)
+            msg.pressure_b = float(truth.pressure_b)
+            msg.valve_voltage = VALVE_CENTRE + self._u
+            self._truth_pub.publish(msg)
 
     def _on_command(self, msg):
         if self.mode != 'lockstep':
