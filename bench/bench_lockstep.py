@@ -1,39 +1,80 @@
 """Real-time factor of the four-node graph in lockstep sim time (sine, 20 s, default preset).
 
-Prints one JSON line per figure: lockstep_rtf_composed (all nodes on one executor in one
-process) and lockstep_rtf_processes (four processes, as `ros2 run` starts them), each the
-median of several runs; plus the per-step wall time for reference.
+One JSON line per figure, each the median of several runs:
+- lockstep_rtf_composed: all four nodes on one EventsExecutor in one process (target >= 50);
+- lockstep_rtf_processes: four processes, as `ros2 run` starts them;
+and, to show where the time goes, measured side by side in the same session:
+- lockstep_rtf_composed_single_threaded: the stock SingleThreadedExecutor instead;
+- lockstep_rtf_composed_no_sim_time: without /clock subscriptions in the three other nodes;
+- core_step_us: the same closed loop with no ROS at all (offline loop), per 10 ms step.
 """
 
 import json
 import statistics
 import sys
 import tempfile
+import time
 
+from pneumatic_servo_bringup import experiment
 from pneumatic_servo_bringup.experiment import run_signal
+from pneumatic_servo_bringup.offline import run_closed_loop
+from pneumatic_servo_control.core.parameters import build_controller, preset_values
+from pneumatic_servo_control.core.references import make_reference
 from pneumatic_servo_control.testing import unique_domain_id
+from pneumatic_servo_sim.plant_factory import make_plant
+
+NO_SIM_TIME = {node: {'ros__parameters': {'use_sim_time': False}}
+               for node in ('reference_generator', 'absmc_controller', 'rmse_evaluator')}
 
 
-def rtf(mode, runs, duration=20.0):
+def emit(name, value, unit, target=None, runs=None):
+    line = {'name': name, 'value': round(value, 1), 'unit': unit, 'target': target}
+    if runs is not None:
+        line['runs'] = [round(v, 1) for v in runs]
+    print(json.dumps(line), flush=True)
+
+
+def rtf(runs, mode='composed', overrides=None, executor_kind='events'):
     values = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for i in range(runs):
-            result = run_signal('sine', mode=mode, duration=duration, run_dir=f'{tmp}/{i}',
-                                domain_id=unique_domain_id())
-            values.append(result['sim_time_s'] / result['wall_s'])
+    original = experiment.run_composed
+    if executor_kind != 'events':
+        def run_with(params, **kwargs):
+            return original(params, executor_kind=executor_kind, **kwargs)
+        experiment.run_composed = run_with
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for i in range(runs):
+                result = run_signal('sine', mode=mode, run_dir=f'{tmp}/{i}',
+                                    domain_id=unique_domain_id(), overrides=overrides)
+                values.append(result['sim_time_s'] / result['wall_s'])
+    finally:
+        experiment.run_composed = original
+    return statistics.median(values), values
+
+
+def core_step_us(runs):
+    values = []
+    for _ in range(runs):
+        controller = build_controller(preset_values('default'))
+        plant = make_plant({'initial_position': 0.225})
+        start = time.perf_counter()
+        run_closed_loop(controller, plant, make_reference('sine'), 20.0)
+        values.append(1e6 * (time.perf_counter() - start) / 2000)
     return statistics.median(values), values
 
 
 def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
-    for mode, target in (('composed', 50), ('processes', None)):
-        median, values = rtf(mode, runs if mode == 'composed' else max(3, runs // 2))
-        print(json.dumps({'name': f'lockstep_rtf_{mode}', 'value': round(median, 1),
-                          'unit': 'x real time', 'target': target,
-                          'runs': [round(v, 1) for v in values]}))
-        print(json.dumps({'name': f'lockstep_step_us_{mode}',
-                          'value': round(1e6 * 0.01 / median, 1), 'unit': 'us per 10 ms step',
-                          'target': 200 if target else None}))
+    median, values = rtf(runs)
+    emit('lockstep_rtf_composed', median, 'x real time', 50, values)
+    median, values = rtf(max(3, runs // 2), mode='processes')
+    emit('lockstep_rtf_processes', median, 'x real time', None, values)
+    median, values = rtf(max(3, runs // 2), executor_kind='single')
+    emit('lockstep_rtf_composed_single_threaded', median, 'x real time', None, values)
+    median, values = rtf(max(3, runs // 2), overrides=NO_SIM_TIME)
+    emit('lockstep_rtf_composed_no_sim_time', median, 'x real time', None, values)
+    median, values = core_step_us(runs)
+    emit('core_step_us', median, 'us per 10 ms step', None, values)
 
 
 if __name__ == '__main__':

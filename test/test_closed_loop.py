@@ -25,11 +25,22 @@ def sine_seed0(tmp_path_factory):
     return _run(tmp_path_factory.mktemp('runs'), 'a', seed=0)
 
 
+LINEAR = {'plant_simulator': {'ros__parameters': {'model': 'linear'}}}
+
+
 def test_sine_tracks_below_2mm_with_position_only_feedback(sine_seed0):
+    """Default plant: the nonlinear rig model (valve overlap, friction, 12-bit sensor)."""
     assert sine_seed0['missed_answers'] == 0
     assert sine_seed0['steps'] == 2000 and sine_seed0['samples'] == 2000
     assert sine_seed0['window_samples'] == 1500
     assert sine_seed0['rmse_mm'] < 2.0
+
+
+@pytest.mark.parametrize('signal', ['sine', 's_curve', 'multi_sine'])
+def test_linear_model_plant_tracks_all_signals(tmp_path, signal):
+    result = _run(tmp_path, signal, signal=signal, overrides=LINEAR)
+    assert result['missed_answers'] == 0
+    assert result['rmse_mm'] < (2.0 if signal == 'sine' else 5.0)
 
 
 def test_lockstep_same_seed_identical_different_seed_different(tmp_path, sine_seed0):
@@ -78,7 +89,7 @@ def test_run_experiment_writes_summary(tmp_path, capfd):
                             '--duration', '6', '--domain-id', str(unique_domain_id())])
     assert code == 0
     summary = json.loads((tmp_path / 'r1' / 'summary.json').read_text())
-    assert summary['controller'] == 'absmc' and summary['plant'] == 'linear'
+    assert summary['controller'] == 'absmc' and summary['plant'] == 'nonlinear'
     assert summary['seed'] == 0
     assert set(summary['signals']) == {'sine'}
     assert summary['signals']['sine']['rmse_mm'] > 0.0

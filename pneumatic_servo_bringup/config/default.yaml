@@ -24,23 +24,23 @@ absmc_controller:
     use_sim_time: true
     preset: default
     gains:
-      c1: 40.0
-      c2: 40.0
-      c3: 0.01
-      c4: 0.005
+      c1: 60.0
+      c2: 60.0
+      c3: 0.03
+      c4: 0.08
       k1: 1.0
       k2: 1.0
-      beta1: 10.0
-      beta2: 10.0
-      beta3: 10000.0
-      lambda: 100000000.0
+      beta1: 1.0
+      beta2: 0.5
+      beta3: 100000.0
+      lambda: 1000000000.0
     adaptation:
       enabled: true
       projection: true
       b_min: 0.0002
       b_max: 0.0035
       freeze_on_saturation: true
-      leakage: 0.01
+      leakage: 0.05
     model:
       a1: 0.0
       a2: -1217.0
@@ -66,7 +66,7 @@ rmse_evaluator:
 plant_simulator:
   ros__parameters:
     use_sim_time: false
-    model: linear
+    model: nonlinear
     rig:
       randomise: false
       moving_mass: 0.0

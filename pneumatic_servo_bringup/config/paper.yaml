@@ -66,7 +66,7 @@ rmse_evaluator:
 plant_simulator:
   ros__parameters:
     use_sim_time: false
-    model: linear
+    model: nonlinear
     rig:
       randomise: false
       moving_mass: 0.0

@@ -138,7 +138,7 @@ def test_integer_for_a_double_gain_is_accepted_and_applied(loop):
 
 def test_atomic_multi_gain_change_reaches_a_set_single_steps_could_not(loop):
     ros, controller, driver, client = loop
-    # Lowering c3 alone to 0.001 breaks det Q at c1 = c2 = 40; with c2 raised it holds.
+    # Lowering c3 alone to 0.001 breaks det Q at c1 = c2 = 60; with c2 raised it holds.
     single = _set_atomically(ros, client, gains__c3=0.001)
     assert not single.successful
     both = _set_atomically(ros, client, gains__c3=0.001, gains__c2=400.0)

@@ -126,5 +126,5 @@ def test_build_controller_refuses_an_invalid_set_with_all_reasons():
 
 
 def test_unknown_preset():
-    with pytest.raises(ValueError, match="'fast'.*'default', 'paper'"):
+    with pytest.raises(ValueError, match="'fast'.*'default', 'paper', 'smooth'"):
         preset_values('fast')

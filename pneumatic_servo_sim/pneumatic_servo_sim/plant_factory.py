@@ -20,7 +20,7 @@ def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=Non
 
 #: Parameters of the plant model and its sensor (all structural: read-only at runtime).
 PLANT_PARAMETERS = (
-    _spec('model', 'string', 'linear', '', "Plant model: 'linear' (paper eq. 2) or "
+    _spec('model', 'string', 'nonlinear', '', "Plant model: 'linear' (paper eq. 2) or "
           "'nonlinear' (valve, chambers, friction; config/rig_parameters.yaml)",
           choices=PLANT_MODELS),
     _spec('rig.randomise', 'bool', False, '', 'Nonlinear model: draw the rig parameters '

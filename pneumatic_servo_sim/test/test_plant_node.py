@@ -15,8 +15,8 @@ from pneumatic_servo_control.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.plant_node import PlantSimulator  # noqa: E402
 
 
-@pytest.fixture
-def rig():
+@pytest.fixture(params=['linear', 'nonlinear'])
+def rig(request):
     with RosHarness() as ros:
         driver = ros.node('driver')
         got = {'meas': [], 'clock': [], 'truth': []}
@@ -28,7 +28,8 @@ def rig():
         plant = ros.add(PlantSimulator(context=ros.context, parameter_overrides=[
             Parameter('lockstep.expected_subscribers', value=1),
             Parameter('lockstep.step_timeout', value=0.1),
-            Parameter('duration', value=0.05), Parameter('seed', value=3)]))
+            Parameter('duration', value=0.05), Parameter('seed', value=3),
+            Parameter('model', value=request.param)]))
         yield ros, plant, pub, got
 
 
@@ -55,8 +56,20 @@ def test_lockstep_waits_for_each_command_and_owns_clock(rig):
     assert ros.spin_until(lambda: len(got['clock']) >= 5)
     assert [stamp_to_ns(c.clock) for c in got['clock']][:5] == [0, 10**7, 2 * 10**7, 3 * 10**7,
                                                                4 * 10**7]
-    assert got['truth'][-1].velocity > 0.0  # 0.3 V of command pushes towards +y
-    assert got['truth'][-1].model == 'linear'
+    truth = got['truth'][-1]
+    assert truth.model == plant.model
+    if plant.model == 'linear':
+        assert truth.velocity > 0.0  # 0.3 V of command pushes towards +y
+    else:  # the chambers: A fills, B empties under +0.3 V, within supply and atmosphere
+        first = got['truth'][0]
+        assert truth.pressure_a > first.pressure_a and truth.pressure_b < first.pressure_b
+        assert 1.0e5 < truth.pressure_b < truth.pressure_a < 7.1e5
+
+
+def test_default_plant_is_the_nonlinear_rig():
+    with RosHarness() as ros:
+        plant = ros.add(PlantSimulator(context=ros.context))
+        assert plant.model == 'nonlinear'
 
 
 def test_missing_answer_resends_the_same_sample_and_counts_it(rig):

@@ -4,38 +4,86 @@ ROS parameter descriptors, validation of proposed changes, the YAML defaults and
 table are all derived from :data:`CONTROLLER_PARAMETERS`; nothing here imports ROS.
 
 Presets (:data:`PRESETS`), measured with :func:`pneumatic_servo_bringup.offline.run_closed_loop`
-on the default :class:`LinearPlant` (M = 2 kg linearisation, 12-bit ADC, 0.05 mm noise),
-10 ms period, position-only feedback through the model Kalman filter, RMSE of
-measured - reference over [5, 20) s, seeds 0, 1, 2:
+at a 10 ms period with position-only feedback through the model Kalman filter, RMSE of
+measured - reference over [5, 20) s of 20 s runs, on two plants: the default
+:class:`LinearPlant` (M = 2 kg linearisation, 12-bit ADC, 0.05 mm noise; the law's model is
+exact) and the :class:`NonlinearPlant` (``make_plant({'model': 'nonlinear', ...})``: valve with
+0.1 V spool overlap and leakage, chambers, LuGre friction, 12-bit sensor), on its default rig
+and on randomised rigs (``'rig.randomise': True``, M = 1.5-3 kg, overlap 0-0.2 V, friction,
+volumes, supply and valve drawn from rig_parameters.yaml).
 
-``'default'`` -- SI-tuned gains c1 = c2 = 40 1/s, c3 = 0.01 V s^2/m, c4 = 0.005 V,
-k1 = 1 1/s^2, k2 = 1 1/s; slow adaptation (beta1 = beta2 = 10, beta3 = 1e4, lambda = 1e8 in
-SI) with projection of b_hat to [2e-4, 3.5e-3] V s^3/m (the 0.6-10 kg range of moving mass),
-freezing while saturated and leakage 0.01 1/s towards the identified values.
+``'default'`` -- c1 = c2 = 60 1/s, c3 = 0.03 V s^2/m, c4 = 0.08 V, k1 = 1 1/s^2, k2 = 1 1/s;
+adaptation beta1 = 1, beta2 = 0.5, beta3 = 1e5, lambda = 1e9 (SI), projection of b_hat to
+[2e-4, 3.5e-3] V s^3/m, freezing while saturated, leakage 0.05 1/s towards the initial
+values; nominal model = the physical linearisation a1 = 0, a2 = -1217, a3 = -30, g = 1458.
 
-- sine (signal 1): 0.085 / 0.088 / 0.088 mm; s_curve (rise_return): 0.073 / 0.076 / 0.076 mm;
-  multi_sine (A3 = A1/5): 0.081 / 0.086 / 0.083 mm. On this plant the figure is close to the
-  sensor's own noise (0.05 mm electrical plus 0.032 mm quantisation rms); the 0-5 s start
-  transient (the sine starts at full speed from rest) peaks at about 7 mm.
-- Robustness checked on mismatched plants with the 2 kg nominal model kept in the law and the
-  filter: 0.6 kg 0.11-0.13 mm, 10 kg 0.14-0.19 mm; with a 0.05 V valve null offset 2.4 mm
-  (5.3 mm with adaptation off: tau1_hat acts as the missing integral action).
-- Faster adaptation is not safe here: with lambda <= 1e7 or beta3 <= 1e3 the estimates,
-  driven by estimated (not true) x2 and x3, drift and the 10 kg case loses stability; c3 = 0.02
-  also loses the 10 kg case. Kinematic estimators (kinematic KF, HGO) destabilise these gains
-  (RMSE 50-100 mm, valve saturated most of the time), as DESIGN.md §5 predicted.
+- Linear plant, seeds 0, 1, 2, 2016: sine 0.106-0.112 mm, s_curve (rise_return)
+  0.111-0.116 mm, multi_sine (A3 = A1/5) 0.116-0.121 mm; no saturation after 5 s, and none in
+  300 s (b_hat and tau_hat do not drift). With a 0.05 V valve null offset 0.48-0.60 mm (1.0 mm
+  with adaptation off: tau1_hat x1, x1 > 0 over the whole stroke, is the integral action).
+- Nonlinear default rig, seeds 0 / 1 / 2: sine 1.12 / 1.08 / 1.10 mm, s_curve
+  0.67 / 0.64 / 0.63 mm, multi_sine 1.59 / 1.53 / 1.54 mm (the paper's rig: 2.04, 0.61,
+  1.04 mm). Randomised rigs 0 / 1 / 2: sine 1.98 / 2.53 / 1.26, s_curve 1.59 / 2.13 / 0.86,
+  multi_sine 2.59 / 2.79 / 1.91 mm; rigs 3-12, all signals: mean 1.59, max 2.78 mm; sine on
+  rigs 13-42: median 1.29, max 2.19 mm; no saturation after 5 s in any of them. The previous
+  default (c1 = c2 = 40, c3 = 0.01, c4 = 0.005, beta1 = beta2 = 10, beta3 = 1e4, lambda = 1e8,
+  leakage 0.01) gave 0.07-0.09 mm on the linear plant but 4.7 / 6.9 / 5.6 mm on the default
+  rig and 3.7-8.3 mm on randomised rigs 0-2.
+- Why these gains: with the model cancelled, the loop has a double pole near -c1 = -c2 and
+  one at -c3 g (44 rad/s), and its stiffness against a disturbance at the valve input is
+  c3 (c1 (c2 + k2) + 1 + k1) V/m: 16 V/m before (the 0.1 V overlap alone then costs about
+  6 mm), 110 V/m now. The period and the estimator bound it: c3 = 0.05 or c1 = c2 = 70 with
+  c3 = 0.04 chatter into the limits on the linear plant, and every step up excites a 10-20 Hz
+  oscillation on light rigs with strong stiction (c3 = 0.04: |u| > 1 V 7 % of the time on
+  randomised rig 100). c4 sgn(s) of eq. 16 works against the overlap and the stiction at
+  reversals (c4 0.005 -> 0.08 V: -17 % mean RMSE over the default rig and randomised rigs
+  0-2; 0.1 V starts bursts on rig 100). tau2_hat is the estimate that pays (beta2 10 -> 0.5:
+  -21 %): it moves from b a2 = -0.83 to about -1.9 V s/m on the default rig (to -4 on rigs
+  with 0.19 V overlap), supplying the volts the overlap and the friction take, so it
+  compensates rather than identifies. b_hat and tau3_hat are held nearly constant on
+  purpose: their regressors (w s and x3 s) contain the square of the estimation noise of x3,
+  whose mean drives them upwards; with lambda = 1e8 b_hat went from 6.9e-4 to 1.1e-3 in 80 s
+  at c1 = c2 = 60, c3 = 0.04 on the linear plant and the loop began to chatter between the
+  limits after 25 s. With lambda = 1e9, beta3 = 1e5 and leakage 0.05 they stay within 3 % of
+  nominal.
+- Nominal model: the model identified from the nonlinear rig (identification.py, M = 2 kg,
+  seeds 0-2: a2 = -1391...-1482, a3 = -83...-93, g = 1204...1296, fit 82.7-84.5 %) was
+  measured in its place and rejected: with these gains it loses the linear plant (13-22 mm,
+  saturated) and makes the default rig's sine oscillate (2.7 mm), presumably because the
+  fitted a3 = -87 lumps friction into damping, so the law injects less damping than the plant
+  needs. With the earlier gains it was 3.0-4.5 mm on the default rig but 0.6-1.1 mm on the
+  linear plant.
+- Estimator: model_kf, jerk noise 100 m^2/s^5 (50: +14 % mean RMSE; 200: -12 %, but rig
+  100 then oscillates and saturates 26 % of the time).
+- Limits of this tuning: (1) on 2 of 30 randomised rigs (light, 1.5-1.7 kg, little viscous
+  friction) a bounded 10-20 Hz oscillation rides on the motion (|u| > 1 V 1-6 % of the time)
+  while tracking stays at 1.3 mm. (2) The command is busy: rms step change about 0.5 V (0.02-
+  0.05 V before), from the high gains on the estimated x3 and the c4 switching. (3) It relies
+  on the nominal model for robustness to the payload: with the 2 kg model kept, a 0.6 kg
+  plant is lost (linear 15-20 mm, nonlinear sine 9.5 mm, saturated), and so is the sine on a
+  10 kg linear plant (64 mm; the 10 kg nonlinear rig, with its friction, still tracks at
+  2.2-3.4 mm). The previous default kept 0.10-0.19 mm there. With model.* set to the matching
+  linearisation (and c3 scaled to keep c3 g near 44 rad/s for the light one) it works: 0.6 kg,
+  c3 = 0.009: linear 0.08-0.12 mm, nonlinear 1.6-3.0 mm; 10 kg, c3 = 0.03: linear 0.11 mm,
+  nonlinear 0.4-0.8 mm (saturated at most 1 % of the time).
+  (4) What remains of the error comes from the overlap and the stiction at reversals. An
+  overlap inverse (u + d0 sgn(u)) or a friction feed-forward would reduce it further but is
+  not part of eq. 16 and is not in the law.
 
 ``'paper'`` -- the printed gains c1 = c2 = 60, c3 = 0.01, k1 = k2 = 1, beta1..3 = lambda = 1,
 taken as SI numbers; c4, never given in the paper, set to 0.005 V (about two steps of a 12-bit
 0-10 V DAC, the smallest switching term that is not lost in the output quantisation); eq. 17
-exactly as printed (no projection, no freezing, no leakage). It does not work in SI: the first
-Euler step of eq. 17 takes b_hat from 6.9e-4 to about 3e2 V s^3/m (it ends near 5e5), the
-command flips between the +-2 V limits at every sample from t = 0.01 s, the carriage stays
-within 1.5 mm of its start, and the RMSE is about 118 mm (sine), 80-95 mm (s_curve, seed
-dependent) and 48 mm (multi_sine). The same gains with adaptation disabled track to
-0.074-0.077 mm on all three signals; with the default robust options but beta = lambda = 1
-they still fail (b_hat pinned at b_max, RMSE 100-230 mm): the slow adaptation gains, not
-the robust options alone, are what makes the default preset work.
+exactly as printed (no projection, no freezing, no leakage). It does not work in SI, on either
+plant: the first Euler step of eq. 17 takes b_hat from 6.9e-4 to about 3e2 V s^3/m (it ends
+near 5e5-9e5), and the command flips between the +-2 V limits at every sample from
+t = 0.01 s. Linear plant: the carriage stays within 1.5 mm of its start; RMSE about 118 mm
+(sine), 80-95 mm (s_curve, seed dependent) and 48 mm (multi_sine). Nonlinear default rig,
+seeds 0-2: 118 / 91 / 48 mm, the carriage moving at most 9 mm; randomised rigs 0-2:
+118-130 / 95-159 / 47-74 mm (the valve offset makes the bang-bang command creep 15-143 mm).
+The same gains with adaptation disabled track to 0.072-0.077 mm on the linear plant and
+8.2 / 6.2 / 7.3 mm on the nonlinear default rig; with the default robust options but
+beta = lambda = 1 they still fail (b_hat pinned at a projection bound, RMSE 130-250 mm): the
+slow adaptation of b_hat, not the robust options alone, is what makes the default work.
 """
 
 import dataclasses
@@ -76,22 +124,22 @@ class ParamSpec:
 
 
 _DEFAULT_PRESET = {
-    'gains.c1': 40.0,
-    'gains.c2': 40.0,
-    'gains.c3': 0.01,
-    'gains.c4': 0.005,
+    'gains.c1': 60.0,
+    'gains.c2': 60.0,
+    'gains.c3': 0.03,
+    'gains.c4': 0.08,
     'gains.k1': 1.0,
     'gains.k2': 1.0,
-    'gains.beta1': 10.0,
-    'gains.beta2': 10.0,
-    'gains.beta3': 1.0e4,
-    'gains.lambda': 1.0e8,
+    'gains.beta1': 1.0,
+    'gains.beta2': 0.5,
+    'gains.beta3': 1.0e5,
+    'gains.lambda': 1.0e9,
     'adaptation.enabled': True,
     'adaptation.projection': True,
     'adaptation.b_min': 2.0e-4,
     'adaptation.b_max': 3.5e-3,
     'adaptation.freeze_on_saturation': True,
-    'adaptation.leakage': 0.01,
+    'adaptation.leakage': 0.05,
     'model.a1': 0.0,
     'model.a2': -1217.0,
     'model.a3': -30.0,
@@ -124,8 +172,25 @@ _PAPER_PRESET.update({
     'adaptation.leakage': 0.0,
 })
 
+# The first default, tuned on the linear plant: a smooth command (rms step change 0.02-0.05 V)
+# and robust to the payload with the 2 kg model (0.6 kg 0.11-0.13 mm, 10 kg 0.14-0.19 mm on
+# the linear plant), but soft against the valve overlap: 4.7 / 6.9 / 5.6 mm on the nonlinear
+# default rig (see 'default' above).
+_SMOOTH_PRESET = dict(_DEFAULT_PRESET)
+_SMOOTH_PRESET.update({
+    'gains.c1': 40.0,
+    'gains.c2': 40.0,
+    'gains.c3': 0.01,
+    'gains.c4': 0.005,
+    'gains.beta1': 10.0,
+    'gains.beta2': 10.0,
+    'gains.beta3': 1.0e4,
+    'gains.lambda': 1.0e8,
+    'adaptation.leakage': 0.01,
+})
+
 #: Named complete parameter sets (see the module docstring for what each one does).
-PRESETS = {'default': _DEFAULT_PRESET, 'paper': _PAPER_PRESET}
+PRESETS = {'default': _DEFAULT_PRESET, 'smooth': _SMOOTH_PRESET, 'paper': _PAPER_PRESET}
 
 _BIG = 1.0e15
 
@@ -199,7 +264,7 @@ PARAMETERS_BY_NAME = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
 
 
 def preset_values(name='default'):
-    """Return a copy of the named preset ('default' or 'paper')."""
+    """Return a copy of the named preset ('default', 'smooth' or 'paper')."""
     if name not in PRESETS:
         raise ValueError(f'unknown preset {name!r}; valid presets: '
                          + ', '.join(repr(p) for p in sorted(PRESETS)))
