@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_simulator = pneumatic_servo_sim.plant_node:main',
+            'identify_plant = pneumatic_servo_sim.identify:main',
         ],
     },
 )
