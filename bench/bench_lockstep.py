@@ -5,6 +5,8 @@ One JSON line per figure, each the median of several runs:
 - lockstep_rtf_processes: four processes, as `ros2 run` starts them;
 and, to show where the time goes, measured side by side in the same session:
 - lockstep_rtf_composed_single_threaded: the stock SingleThreadedExecutor instead;
+- lockstep_rtf_composed_own_clock_subscriptions: each node with its own /clock subscription
+  (rclpy's default) instead of one shared by the composed nodes;
 - lockstep_rtf_composed_no_sim_time: without /clock subscriptions in the three other nodes;
 - core_step_us: the same closed loop with no ROS at all (offline loop), per 10 ms step.
 """
@@ -34,12 +36,13 @@ def emit(name, value, unit, target=None, runs=None):
     print(json.dumps(line), flush=True)
 
 
-def rtf(runs, mode='composed', overrides=None, executor_kind='events'):
+def rtf(runs, mode='composed', overrides=None, executor_kind='events', share_clock=True):
     values = []
     original = experiment.run_composed
-    if executor_kind != 'events':
+    if executor_kind != 'events' or not share_clock:
         def run_with(params, **kwargs):
-            return original(params, executor_kind=executor_kind, **kwargs)
+            return original(params, executor_kind=executor_kind, share_clock=share_clock,
+                            **kwargs)
         experiment.run_composed = run_with
     try:
         with tempfile.TemporaryDirectory() as tmp:
@@ -65,12 +68,15 @@ def core_step_us(runs):
 
 def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
+    rtf(1)  # warm-up: imports, the plant's compiled kernels, DDS start-up
     median, values = rtf(runs)
     emit('lockstep_rtf_composed', median, 'x real time', 50, values)
     median, values = rtf(max(3, runs // 2), mode='processes')
     emit('lockstep_rtf_processes', median, 'x real time', None, values)
     median, values = rtf(max(3, runs // 2), executor_kind='single')
     emit('lockstep_rtf_composed_single_threaded', median, 'x real time', None, values)
+    median, values = rtf(max(3, runs // 2), share_clock=False)
+    emit('lockstep_rtf_composed_own_clock_subscriptions', median, 'x real time', None, values)
     median, values = rtf(max(3, runs // 2), overrides=NO_SIM_TIME)
     emit('lockstep_rtf_composed_no_sim_time', median, 'x real time', None, values)
     median, values = core_step_us(runs)

@@ -63,12 +63,13 @@ def _make_nodes(params, context):
     return nodes
 
 
-def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events'):
+def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
+                 share_clock=True):
     """Run the graph on one executor in this process; return the run's figures."""
     import rclpy
     from rclpy.context import Context
 
-    from pneumatic_servo_control.ros_util import make_executor, spin_until_done
+    from pneumatic_servo_control.ros_util import make_executor, share_sim_time, spin_until_done
     context = Context()
     init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
     if domain_id is not None:
@@ -78,6 +79,8 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events'):
     try:
         nodes = _make_nodes(params, context)
         plant, evaluator = nodes['plant_simulator'], nodes['rmse_evaluator']
+        if share_clock:
+            share_sim_time(nodes.values())
         executor = make_executor(context, kind=executor_kind)
         for node in nodes.values():
             executor.add_node(node)

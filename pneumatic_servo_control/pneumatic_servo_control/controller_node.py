@@ -23,8 +23,9 @@ from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLE
                                                       ParamSpec, PRESETS,
                                                       validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
+from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters, describe
-from pneumatic_servo_control.ros_util import loop_qos, run_node, stamp_to_ns
+from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 
 PRESET_PARAMETER = ParamSpec(
     name='preset', type='string', default='default', unit='', read_only=True,
@@ -58,14 +59,19 @@ class AbsmcControllerNode(Node):
         self._started = False
         self.fault_reason = ''
         self.steps = 0
-        self._cmd = ValveCommand()
+        self._meas_codec = get_codec(Measurement)
+        self._ref_codec = get_codec(Reference)
+        self._cmd_codec = get_codec(ValveCommand)
         self._state = ControllerState()
         self._state.controller = 'absmc'
         self._state.estimator = self._params.values['estimator.type']
         self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', loop_qos())
         self._state_pub = self.create_publisher(ControllerState, 'controller_state', loop_qos())
-        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos())
-        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos())
+        # Raw (serialized) messages on the loop topics: see fast_cdr for why.
+        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
+                                 raw=True)
+        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos(),
+                                 raw=True)
         self.get_logger().info(
             f'ABSMC preset {preset!r}, estimator {self._state.estimator!r}, gains '
             f'{self.controller.law.gains.fingerprint()}')
@@ -84,15 +90,17 @@ class AbsmcControllerNode(Node):
         self.gains_revision += 1
 
     # -- loop -----------------------------------------------------------------------------
-    def _on_measurement(self, msg):
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_measurement(self, raw):
+        msg = self._meas_codec.decode(raw)
+        stamp_ns = msg.stamp_ns
         if self._answer_duplicate(stamp_ns):
             return
-        self._measurements[stamp_ns] = (msg.header.stamp, msg.position)
+        self._measurements[stamp_ns] = msg.position
         self._try_step(stamp_ns)
 
-    def _on_reference(self, msg):
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_reference(self, raw):
+        msg = self._ref_codec.decode(raw)
+        stamp_ns = msg.stamp_ns
         if self._answer_duplicate(stamp_ns):
             return
         self._references[stamp_ns] = ReferenceSample(
@@ -111,7 +119,7 @@ class AbsmcControllerNode(Node):
     def _try_step(self, stamp_ns):
         if stamp_ns not in self._measurements or stamp_ns not in self._references:
             return
-        stamp, y = self._measurements.pop(stamp_ns)
+        y = self._measurements.pop(stamp_ns)
         ref = self._references.pop(stamp_ns)
         # Anything older than this instant can no longer be answered.
         for pending in (self._measurements, self._references):
@@ -133,21 +141,18 @@ class AbsmcControllerNode(Node):
                 self.fault_reason = f'control step failed: {exc}'
                 self.get_logger().error(f'fault latched, valve to centre: {self.fault_reason}')
         u = 0.0 if out is None else float(out.u)
-        cmd = self._cmd
-        cmd.header.stamp = stamp
-        cmd.u = u
-        cmd.voltage = VALVE_CENTRE + u
-        cmd.saturated = out is not None and bool(out.saturated)
-        cmd.fault = bool(self.fault_reason)
+        saturated = out is not None and bool(out.saturated)
+        cmd = self._cmd_codec.encode(stamp_ns, voltage=VALVE_CENTRE + u, u=u,
+                                     saturated=saturated, fault=bool(self.fault_reason))
         self._cmd_pub.publish(cmd)
         self._last_stamp_ns = stamp_ns
         self._last_command = cmd
         self.steps += 1
         # The internal signals cost a message per step: only built when someone listens.
         if self._state_pub.get_subscription_count():
-            self._publish_state(stamp, ref, y, out, cmd)
+            self._publish_state(stamp_ns, ref, y, out, u, saturated)
 
-    def _publish_state(self, stamp, ref, y, out, cmd):
+    def _publish_state(self, stamp_ns, ref, y, out, u, saturated):
         state = self._state
         if out is not None:
             x_hat = out.x_hat
@@ -160,13 +165,13 @@ class AbsmcControllerNode(Node):
             state.b_hat = float(out.b_hat)
             state.u_unsaturated = float(out.u_unsat)
             state.gains_hash = out.gains_fingerprint
-        state.header.stamp = stamp
+        ns_to_stamp(stamp_ns, state.header.stamp)
         state.reference_position = float(ref.position)
         state.measured_position = float(y)
-        state.u_applied = cmd.u
-        state.saturated = cmd.saturated
+        state.u_applied = u
+        state.saturated = saturated
         state.gains_revision = self.gains_revision
-        state.fault = cmd.fault
+        state.fault = bool(self.fault_reason)
         state.fault_reason = self.fault_reason
         self._state_pub.publish(state)
 

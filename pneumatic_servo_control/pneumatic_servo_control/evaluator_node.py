@@ -18,8 +18,9 @@ from rclpy.node import Node
 
 from pneumatic_servo_control.core.metrics import RunningRmse
 from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, run_node, stamp_to_ns
+from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 
 EVALUATOR_PARAMETERS = (
     ParamSpec(name='window_start', type='double', default=5.0, unit='s', read_only=True,
@@ -58,17 +59,24 @@ class RmseEvaluator(Node):
         self._msg = TrackingError()
         self._msg.window_start, self._msg.window_end = self.window
         self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
-        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos())
-        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos())
+        # Raw (serialized) messages on the loop topics: see fast_cdr for why.
+        self._meas_codec = get_codec(Measurement)
+        self._ref_codec = get_codec(Reference)
+        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
+                                 raw=True)
+        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos(),
+                                 raw=True)
 
-    def _on_measurement(self, msg):
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_measurement(self, raw):
+        msg = self._meas_codec.decode(raw)
+        stamp_ns = msg.stamp_ns
         if stamp_ns > self._last_stamp_ns:
-            self._measurements[stamp_ns] = (msg.header.stamp, msg.position)
+            self._measurements[stamp_ns] = msg.position
             self._try_pair(stamp_ns)
 
-    def _on_reference(self, msg):
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_reference(self, raw):
+        msg = self._ref_codec.decode(raw)
+        stamp_ns = msg.stamp_ns
         if stamp_ns > self._last_stamp_ns:
             self._references[stamp_ns] = (msg.time, msg.position)
             self._try_pair(stamp_ns)
@@ -76,7 +84,7 @@ class RmseEvaluator(Node):
     def _try_pair(self, stamp_ns):
         if stamp_ns not in self._measurements or stamp_ns not in self._references:
             return
-        stamp, y = self._measurements.pop(stamp_ns)
+        y = self._measurements.pop(stamp_ns)
         t, ym = self._references.pop(stamp_ns)
         self._last_stamp_ns = stamp_ns
         error = y - ym
@@ -87,7 +95,7 @@ class RmseEvaluator(Node):
         if not self._pub.get_subscription_count():
             return  # the figures are kept; the message is only built when someone listens
         msg = self._msg
-        msg.header.stamp = stamp
+        ns_to_stamp(stamp_ns, msg.header.stamp)
         msg.error = error
         msg.reference_position = ym
         msg.measured_position = y

@@ -21,8 +21,9 @@ from pneumatic_servo_control.core.references import (make_reference, MID_STROKE,
                                                       MULTI_SINE_AMPLITUDE, S_CURVE_AMPLITUDE,
                                                       S_CURVE_OMEGA, SINE_AMPLITUDE,
                                                       SINE_OMEGA)
+from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, run_node, stamp_to_ns
+from pneumatic_servo_control.ros_util import loop_qos, run_node
 
 SIGNALS = ('sine', 's_curve', 'multi_sine')
 
@@ -83,27 +84,25 @@ class ReferenceGenerator(Node):
         # Refuse, never clip: raises InfeasibleReferenceError naming the time and the bound.
         self.signal.check_feasible(values['duration'])
         self._t0_ns = None
-        self._msg = Reference()
-        self._msg.signal = self.signal.name
+        # Raw (serialized) messages on the loop topics: see fast_cdr for why.
+        self._meas_codec = get_codec(Measurement)
+        self._ref_codec = get_codec(Reference)
         self._pub = self.create_publisher(Reference, 'reference', loop_qos())
-        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos())
+        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
+                                 raw=True)
         self.get_logger().info(f'reference {self.signal.description}, checked feasible for '
                                f"{values['duration']:g} s")
 
-    def _on_measurement(self, msg):
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_measurement(self, raw):
+        stamp_ns = self._meas_codec.decode(raw).stamp_ns
         if self._t0_ns is None:
             self._t0_ns = stamp_ns
         t = (stamp_ns - self._t0_ns) / 1e9
         ref = self.signal.evaluate(t)
-        out = self._msg
-        out.header.stamp = msg.header.stamp
-        out.position = float(ref.position)
-        out.velocity = float(ref.velocity)
-        out.acceleration = float(ref.acceleration)
-        out.jerk = float(ref.jerk)
-        out.time = t
-        self._pub.publish(out)
+        self._pub.publish(self._ref_codec.encode(
+            stamp_ns, position=float(ref.position), velocity=float(ref.velocity),
+            acceleration=float(ref.acceleration), jerk=float(ref.jerk), time=t,
+            signal=self.signal.name))
 
 
 def main(args=None):

@@ -44,6 +44,34 @@ def make_executor(context=None, kind='events'):
     return SingleThreadedExecutor(context=context)
 
 
+def share_sim_time(nodes):
+    """Let nodes composed in one process follow /clock through one subscription.
+
+    Each rclpy node with ``use_sim_time`` subscribes to /clock on its own, and in lockstep
+    every /clock message then costs one delivery per node (about a quarter of a lockstep
+    step with three such nodes). Here the first node's time source keeps its subscription and
+    drives the clocks of the others; their own subscriptions are removed. Their parameters
+    and their clocks' behaviour are unchanged (ROS time follows /clock). Returns the number
+    of /clock subscriptions removed. Uses rclpy's TimeSource internals; when they are not
+    there, nothing is changed.
+    """
+    shared = None
+    removed = 0
+    for node in nodes:
+        source = getattr(node, '_time_source', None)
+        if source is None or not source.ros_time_is_active:
+            continue
+        if shared is None:
+            shared = source
+            continue
+        if getattr(source, '_clock_sub', None) is None or not hasattr(shared, 'attach_clock'):
+            continue
+        source.detach_node()  # destroys this node's /clock subscription
+        shared.attach_clock(node.get_clock())
+        removed += 1
+    return removed
+
+
 def spin_until_done(executor, future=None, context=None, timeout=None):
     """Spin until `future` completes (never, if None), the context shuts down or `timeout`.
 

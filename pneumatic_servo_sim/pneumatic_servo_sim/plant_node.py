@@ -18,6 +18,7 @@ Topics (relative names; ``/clock`` is absolute):
 import json
 import time
 
+from builtin_interfaces.msg import Time
 from pneumatic_servo_msgs.msg import Measurement, PlantState, ValveCommand
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -27,8 +28,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node, stamp_to_ns
+from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
 
 
@@ -81,16 +83,20 @@ class PlantSimulator(Node):
         self.wall_end = None
         self._values = values
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._meas = Measurement()
+        # Raw (serialized) messages on the loop topics: see fast_cdr for why. /clock's CDR is
+        # that of its only field, a builtin_interfaces/Time.
+        self._meas_codec = get_codec(Measurement)
+        self._cmd_codec = get_codec(ValveCommand)
+        self._clock_codec = get_codec(Time)
         self._truth = PlantState()
         self._truth.model = self.model
-        self._clock_msg = ClockMsg()
         self._u = 0.0
         self._last_command_wall = None
         self._sent_wall = None
         self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
         self._truth_pub = self.create_publisher(PlantState, 'plant_state', loop_qos())
-        self.create_subscription(ValveCommand, 'valve_command', self._on_command, loop_qos())
+        self.create_subscription(ValveCommand, 'valve_command', self._on_command, loop_qos(),
+                                 raw=True)
         if self.mode == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', loop_qos(depth=10))
             self._wait_started = time.monotonic()
@@ -130,22 +136,19 @@ class PlantSimulator(Node):
 
     def _publish_sample(self):
         """Publish /clock, the measurement and the true state for the current step k."""
-        stamp = ns_to_stamp(self.k * self.period_ns)
-        self._clock_msg.clock = stamp
-        self._clock_pub.publish(self._clock_msg)
-        self._publish_measurement(stamp)
+        stamp_ns = self.k * self.period_ns
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._clock_pub.publish(self._clock_codec.encode(sec=sec, nanosec=nanosec))
+        self._publish_measurement(stamp_ns)
         self._sent_wall = time.monotonic()
 
-    def _publish_measurement(self, stamp):
-        meas = self._meas
-        meas.header.stamp = stamp
-        meas.position = self._y
-        meas.sequence = self.k
-        self._meas_pub.publish(meas)
+    def _publish_measurement(self, stamp_ns):
+        self._meas_pub.publish(self._meas_codec.encode(stamp_ns, position=self._y,
+                                                       sequence=self.k))
         if self._truth_pub.get_subscription_count():  # analysis only: skip when unheard
             truth = self.plant.true_sample()
             msg = self._truth
-            msg.header.stamp = stamp
+            ns_to_stamp(stamp_ns, msg.header.stamp)
             msg.position = float(truth.position)
             msg.velocity = float(truth.velocity)
             msg.acceleration = float(truth.acceleration)
@@ -154,14 +157,15 @@ class PlantSimulator(Node):
             msg.valve_voltage = VALVE_CENTRE + self._u
             self._truth_pub.publish(msg)
 
-    def _on_command(self, msg):
+    def _on_command(self, raw):
+        msg = self._cmd_codec.decode(raw)
         if self.mode != 'lockstep':
             self._u = msg.voltage - VALVE_CENTRE
             self._last_command_wall = time.monotonic()
             return
         if self.done or self._sent_wall is None:
             return
-        if stamp_to_ns(msg.header.stamp) != self.k * self.period_ns:
+        if msg.stamp_ns != self.k * self.period_ns:
             return  # an answer to a sample sent twice, already applied
         self._u = msg.voltage - VALVE_CENTRE
         self.plant.step(self._u, self.period)
@@ -190,7 +194,7 @@ class PlantSimulator(Node):
             self._finish()
             return
         self._y = self.plant.measure()
-        self._publish_measurement(self.get_clock().now().to_msg())
+        self._publish_measurement(self.get_clock().now().nanoseconds)
 
     def _finish(self):
         self.done = True
