@@ -38,7 +38,7 @@ SIGNALS = ('sine', 's_curve', 'multi_sine')
 
 
 def node_overrides(params, node_name):
-    """rclpy `Parameter` overrides of one node from a node-keyed parameter tree."""
+    """Return the rclpy `Parameter` overrides of one node from a node-keyed tree."""
     from rclpy.parameter import Parameter
     tree = params.get(node_name, {}).get('ros__parameters', {})
     flat = {}
@@ -204,7 +204,7 @@ def main(argv=None):
     parser.add_argument('--runs-dir', default='runs')
     parser.add_argument('--run-id', default=None)
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID for the run (default: the environment\'s)')
+                        help="ROS_DOMAIN_ID for the run (default: the environment's)")
     args = parser.parse_args(argv)
 
     run_id = args.run_id or (datetime.datetime.now().strftime('%Y%m%d-%H%M%S')

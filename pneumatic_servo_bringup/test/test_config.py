@@ -9,7 +9,7 @@ pytest.importorskip('rclpy')
 
 from pneumatic_servo_bringup import config  # noqa: E402
 from pneumatic_servo_control.core.parameters import (PRESETS,  # noqa: E402
-                                                      validate_controller_parameters)
+                                                     validate_controller_parameters)
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'pneumatic_servo_bringup' / 'config'

@@ -14,14 +14,13 @@ Topics (relative names):
 import math
 
 from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference, ValveCommand
-import rclpy
 from rclpy.node import Node
 
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLER_PARAMETERS,
-                                                      gains_from_values, options_from_values,
-                                                      ParamSpec, PRESETS,
-                                                      validate_controller_parameters)
+                                                     gains_from_values, options_from_values,
+                                                     ParamSpec, PRESETS,
+                                                     validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters, describe

@@ -13,7 +13,6 @@ Topics (relative names):
 import json
 
 from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
-import rclpy
 from rclpy.node import Node
 
 from pneumatic_servo_control.core.metrics import RunningRmse

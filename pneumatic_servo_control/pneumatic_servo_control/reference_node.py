@@ -13,14 +13,13 @@ Topics (relative, so they can be namespaced and remapped):
 import math
 
 from pneumatic_servo_msgs.msg import Measurement, Reference
-import rclpy
 from rclpy.node import Node
 
 from pneumatic_servo_control.core.parameters import ParamSpec
 from pneumatic_servo_control.core.references import (make_reference, MID_STROKE,
-                                                      MULTI_SINE_AMPLITUDE, S_CURVE_AMPLITUDE,
-                                                      S_CURVE_OMEGA, SINE_AMPLITUDE,
-                                                      SINE_OMEGA)
+                                                     MULTI_SINE_AMPLITUDE, S_CURVE_AMPLITUDE,
+                                                     S_CURVE_OMEGA, SINE_AMPLITUDE,
+                                                     SINE_OMEGA)
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
 from pneumatic_servo_control.ros_util import loop_qos, run_node

@@ -18,7 +18,7 @@ def loop_qos(depth=50):
 
 
 def stamp_to_ns(stamp):
-    """builtin_interfaces/Time -> integer nanoseconds."""
+    """Convert a builtin_interfaces/Time to integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 

@@ -11,7 +11,7 @@ from pneumatic_servo_msgs.msg import Measurement, Reference  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from pneumatic_servo_control.core.references import (InfeasibleReferenceError,  # noqa: E402
-                                                      SineReference)
+                                                     SineReference)
 from pneumatic_servo_control.reference_node import ReferenceGenerator  # noqa: E402
 from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp  # noqa: E402
 from pneumatic_servo_control.testing import RosHarness  # noqa: E402

@@ -2,7 +2,7 @@
 
     identify_plant                          # excite the nonlinear simulator, fit, report
     identify_plant --mass 10 --seed 3       # another payload / noise seed
-    identify_plant --csv run.csv            # recorded data: columns t [s], u [V from centre], y [m]
+    identify_plant --csv run.csv            # recorded: columns t [s], u [V from centre], y [m]
 
 Prints the fit next to the numbers printed for ref. [16] (n2 = 29.5, n1 = 218.43, n0 = 0,
 m0 = 5531.3, read as a3 = -29.5, a2 = -218.43, a1 = 0, 1/b = 5531.3) and the parameter
@@ -63,7 +63,8 @@ def main(argv=None):
     print(f"{'b = 1/g':14}{model.b:14.6g}{1 / REF16['g']:14.6g}")
     print(f"{'velocity gain':14}{model.velocity_gain:14.4g}{REF16['g'] / -REF16['a2']:14.4g}"
           '  m/s per V')
-    print(f'fit {model.fit_percent:.1f} % (1 s windows), free run {model.free_run_fit_percent:.1f} %')
+    print(f'fit {model.fit_percent:.1f} % (1 s windows), '
+          f'free run {model.free_run_fit_percent:.1f} %')
     print('controller parameters:')
     for name in ('a1', 'a2', 'a3', 'g'):
         print(f'  model.{name}: {getattr(model, name):.6g}')

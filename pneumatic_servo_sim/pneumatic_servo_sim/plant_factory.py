@@ -27,7 +27,7 @@ PLANT_PARAMETERS = (
           'within their stated ranges from the seed (a Monte-Carlo trial)'),
     _spec('rig.moving_mass', 'double', 0.0, 'kg', 'Nonlinear model: moving mass; 0 = the '
           'value of rig_parameters.yaml', 0.0, 50.0),
-    _spec('seed', 'integer', 0, '', 'Seed of the plant\'s random generator (sensor noise); '
+    _spec('seed', 'integer', 0, '', "Seed of the plant's random generator (sensor noise); "
           'the same seed gives the same run, bit for bit', 0, 2 ** 31 - 1),
     _spec('initial_position', 'double', 0.225, 'm', 'Carriage position at t = 0', 0.0, 0.45),
     _spec('linear.a1', 'double', 0.0, '1/s^3', 'a1 of eq. 2 (M = 2 kg linearisation)',

@@ -20,7 +20,6 @@ import time
 
 from builtin_interfaces.msg import Time
 from pneumatic_servo_msgs.msg import Measurement, PlantState, ValveCommand
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
