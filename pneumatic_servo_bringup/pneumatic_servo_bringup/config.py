@@ -165,8 +165,10 @@ def markdown_table():
                 bounds = ''
             runtime = 'read-only' if spec.read_only else 'live'
             shown = f'{default:g}' if isinstance(default, float) else f'{default}'
+            text = spec.description.removesuffix(f', {spec.unit}') if spec.unit else \
+                spec.description
             lines.append(f'| `{spec.name}` | {spec.type} | {shown} | {spec.unit} | {bounds} '
-                         f'| {runtime} | {spec.description} |')
+                         f'| {runtime} | {text} |')
         lines.append('')
     return '\n'.join(lines)
 

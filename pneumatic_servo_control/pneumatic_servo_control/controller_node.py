@@ -19,18 +19,16 @@ from rclpy.node import Node
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLER_PARAMETERS,
                                                      gains_from_values, options_from_values,
-                                                     ParamSpec, PRESETS,
+                                                     PRESETS, structural,
                                                      validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters, describe
 from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 
-PRESET_PARAMETER = ParamSpec(
-    name='preset', type='string', default='default', unit='', read_only=True,
-    description='Gain preset giving the defaults of every other parameter; values from a '
-                'params file still override it', min=None, max=None,
-    choices=tuple(sorted(PRESETS)))
+PRESET_PARAMETER = structural(
+    'preset', 'string', 'default', '', 'Gain preset giving the defaults of every other '
+    'parameter; values from a params file still override it', choices=tuple(sorted(PRESETS)))
 
 
 class AbsmcControllerNode(Node):

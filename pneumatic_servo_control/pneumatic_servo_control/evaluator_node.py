@@ -16,21 +16,18 @@ from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
 from rclpy.node import Node
 
 from pneumatic_servo_control.core.metrics import RunningRmse
-from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.core.parameters import structural
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
 from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 
 EVALUATOR_PARAMETERS = (
-    ParamSpec(name='window_start', type='double', default=5.0, unit='s', read_only=True,
-              description='Start of the RMSE window (eq. 31 N1), inclusive', min=0.0,
-              max=1e6, choices=None),
-    ParamSpec(name='window_end', type='double', default=20.0, unit='s', read_only=True,
-              description='End of the RMSE window (eq. 31 N2), exclusive', min=0.0, max=1e6,
-              choices=None),
-    ParamSpec(name='result_file', type='string', default='', unit='', read_only=True,
-              description='Where to write the final figures as JSON at shutdown (empty: '
-              'nowhere)', min=None, max=None, choices=None),
+    structural('window_start', 'double', 5.0, 's', 'Start of the RMSE window (eq. 31 N1), '
+               'inclusive', 0.0, 1e6),
+    structural('window_end', 'double', 20.0, 's', 'End of the RMSE window (eq. 31 N2), '
+               'exclusive', 0.0, 1e6),
+    structural('result_file', 'string', '', '', 'Where to write the final figures as JSON at '
+               'shutdown (empty: nowhere)'),
 )
 
 

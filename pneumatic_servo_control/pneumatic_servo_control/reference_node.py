@@ -15,7 +15,7 @@ import math
 from pneumatic_servo_msgs.msg import Measurement, Reference
 from rclpy.node import Node
 
-from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.core.parameters import structural
 from pneumatic_servo_control.core.references import (make_reference, MID_STROKE,
                                                      MULTI_SINE_AMPLITUDE, S_CURVE_AMPLITUDE,
                                                      S_CURVE_OMEGA, SINE_AMPLITUDE,
@@ -27,32 +27,27 @@ from pneumatic_servo_control.ros_util import loop_qos, run_node
 SIGNALS = ('sine', 's_curve', 'multi_sine')
 
 
-def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=None):
-    return ParamSpec(name=name, type=type_, default=default, unit=unit,
-                     description=description, min=lo, max=hi, read_only=True, choices=choices)
-
-
 #: One source of truth for the reference generator's parameters (all structural: read-only).
 REFERENCE_PARAMETERS = (
-    _spec('signal', 'string', 'sine', '', "Reference signal: paper eq. 28 'sine', eq. 29 "
+    structural('signal', 'string', 'sine', '', "Reference signal: paper eq. 28 'sine', eq. 29 "
           "'s_curve', eq. 30 'multi_sine'", choices=SIGNALS),
-    _spec('duration', 'double', 20.0, 's', 'Run length the reference must stay inside the '
+    structural('duration', 'double', 20.0, 's', 'Run length the reference must stay inside the '
           'usable stroke for (checked at start-up; an infeasible reference is refused)',
           0.0, 3600.0),
-    _spec('sine.amplitude', 'double', SINE_AMPLITUDE, 'm', 'A1 of eq. 28', 0.0, 0.225),
-    _spec('sine.omega', 'double', SINE_OMEGA, 'rad/s', 'omega1 of eq. 28', 0.0, 100.0),
-    _spec('sine.centre', 'double', MID_STROKE, 'm', 'Centre of the sine', 0.0, 0.45),
-    _spec('s_curve.amplitude', 'double', S_CURVE_AMPLITUDE, 'm/s^2',
+    structural('sine.amplitude', 'double', SINE_AMPLITUDE, 'm', 'A1 of eq. 28', 0.0, 0.225),
+    structural('sine.omega', 'double', SINE_OMEGA, 'rad/s', 'omega1 of eq. 28', 0.0, 100.0),
+    structural('sine.centre', 'double', MID_STROKE, 'm', 'Centre of the sine', 0.0, 0.45),
+    structural('s_curve.amplitude', 'double', S_CURVE_AMPLITUDE, 'm/s^2',
           "A2 of eq. 29 (the paper's undefined A is read as A2)", 0.0, 1.0),
-    _spec('s_curve.omega', 'double', S_CURVE_OMEGA, 'rad/s', 'omega2 of eq. 29', 0.0, 100.0),
-    _spec('s_curve.variant', 'string', 'rise_return', '', "'rise_return': rise one period, "
+    structural('s_curve.omega', 'double', S_CURVE_OMEGA, 'rad/s', 'omega2 of eq. 29', 0.0, 100.0),
+    structural('s_curve.variant', 'string', 'rise_return', '', "'rise_return': rise one period, "
           "return the next (runs for ever); 'paper': the literal ramp (leaves the stroke "
           'after about 11.6 s)', choices=('rise_return', 'paper')),
-    _spec('s_curve.start', 'double', math.nan, 'm', 'Position at t = 0; NaN = the '
+    structural('s_curve.start', 'double', math.nan, 'm', 'Position at t = 0; NaN = the '
           "variant's default (rise_return: centred on mid-stroke; paper: 0.03 m)"),
-    _spec('multi_sine.amplitude', 'double', MULTI_SINE_AMPLITUDE, 'm', 'A3 of eq. 30 '
+    structural('multi_sine.amplitude', 'double', MULTI_SINE_AMPLITUDE, 'm', 'A3 of eq. 30 '
           '(default A1/5; the printed 0.167475 m spans 1.12 m and is refused)', 0.0, 0.2),
-    _spec('multi_sine.centre', 'double', MID_STROKE, 'm', 'Centre of the multi-sine',
+    structural('multi_sine.centre', 'double', MID_STROKE, 'm', 'Centre of the multi-sine',
           0.0, 0.45),
 )
 

@@ -30,8 +30,10 @@ _ROS_TYPES = {
 
 def describe(spec) -> ParameterDescriptor:
     """Build the ROS descriptor of one spec (unit in the description, range, read_only)."""
-    unit = f' [{spec.unit}]' if spec.unit else ''
-    text = f'{spec.description}{unit}'
+    text = spec.description
+    if spec.unit:
+        # One unit, in brackets at the end, whether or not the description also names it.
+        text = text.removesuffix(f', {spec.unit}') + f' [{spec.unit}]'
     constraints = []
     if spec.choices:
         constraints.append('one of: ' + ', '.join(str(c) for c in spec.choices))

@@ -26,36 +26,31 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
-from pneumatic_servo_control.core.parameters import ParamSpec
+from pneumatic_servo_control.core.parameters import structural
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
 from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
 
 
-def _spec(name, type_, default, unit, description, lo=None, hi=None, choices=None):
-    return ParamSpec(name=name, type=type_, default=default, unit=unit,
-                     description=description, min=lo, max=hi, read_only=True, choices=choices)
-
-
 #: Timing parameters of the simulator node (the plant's own are in plant_factory).
 SIMULATOR_PARAMETERS = (
-    _spec('mode', 'string', 'lockstep', '', "'lockstep': sim time, owns /clock, waits for "
+    structural('mode', 'string', 'lockstep', '', "'lockstep': sim time, owns /clock, waits for "
           "each command; 'realtime': paced by the steady clock", choices=('lockstep',
                                                                             'realtime')),
-    _spec('period', 'double', 0.01, 's', 'Sampling period (the paper samples at 10 ms)',
+    structural('period', 'double', 0.01, 's', 'Sampling period (the paper samples at 10 ms)',
           1e-4, 1.0),
-    _spec('duration', 'double', 20.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
-    _spec('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
-    _spec('lockstep.expected_subscribers', 'integer', 3, '', 'Subscribers of measurement to '
+    structural('duration', 'double', 20.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
+    structural('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
+    structural('lockstep.expected_subscribers', 'integer', 3, '', 'Subscribers of measurement to '
           'wait for before step 0 (reference generator, controller, evaluator)', 0, 100),
-    _spec('lockstep.start_timeout', 'double', 30.0, 's', 'Wall time to wait for them', 0.0,
+    structural('lockstep.start_timeout', 'double', 30.0, 's', 'Wall time to wait for them', 0.0,
           3600.0),
-    _spec('lockstep.step_timeout', 'double', 1.0, 's', 'Wall time to wait for a command '
+    structural('lockstep.step_timeout', 'double', 1.0, 's', 'Wall time to wait for a command '
           'before the sample is sent again (counted as a missed answer)', 1e-3, 60.0),
-    _spec('stats_file', 'string', '', '', 'Where to write the run statistics as JSON at '
+    structural('stats_file', 'string', '', '', 'Where to write the run statistics as JSON at '
           'shutdown (empty: nowhere)'),
-    _spec('realtime.command_timeout', 'double', 0.05, 's', 'With no command for this long '
+    structural('realtime.command_timeout', 'double', 0.05, 's', 'With no command for this long '
           'the valve goes to its centre (realtime mode)', 1e-3, 10.0),
 )
 

@@ -123,6 +123,12 @@ class ParamSpec:
     choices: tuple = None
 
 
+def structural(name, type_, default, unit, description, lo=None, hi=None, choices=None):
+    """Spec of a read-only (structural) parameter: fixed once the node has started."""
+    return ParamSpec(name=name, type=type_, default=default, unit=unit,
+                     description=description, min=lo, max=hi, read_only=True, choices=choices)
+
+
 _DEFAULT_PRESET = {
     'gains.c1': 60.0,
     'gains.c2': 60.0,
