@@ -123,8 +123,10 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
     try:
         for name in order:
             package, exe = NODE_EXECUTABLES[name]
-            cmd = [executable_path(package, exe), '--ros-args', '--params-file',
-                   str(params_file), '--disable-rosout-logs']
+            # Through this interpreter: the script's own shebang may name another Python
+            # (an apt install builds with /usr/bin/python3) without this one's packages.
+            cmd = [sys.executable, executable_path(package, exe), '--ros-args',
+                   '--params-file', str(params_file), '--disable-rosout-logs']
             out = subprocess.DEVNULL
             if log_dir is not None:
                 logs[name] = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
