@@ -27,6 +27,9 @@ setup(
     entry_points={
         'console_scripts': [
             'run_experiment = pneumatic_servo_bringup.experiment:main',
+            'record = pneumatic_servo_bringup.recorder:main',
+            'analyze = pneumatic_servo_bringup.analyze:main',
+            'replay = pneumatic_servo_bringup.replay:main',
         ],
     },
 )

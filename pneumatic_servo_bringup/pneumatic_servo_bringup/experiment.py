@@ -13,6 +13,7 @@ duration is over, stops the nodes cleanly and prints the RMSE per signal. The su
 """
 
 import argparse
+import copy
 import datetime
 import json
 import math
@@ -64,39 +65,76 @@ def _make_nodes(params, context):
 
 
 def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
-                 share_clock=True):
-    """Run the graph on one executor in this process; return the run's figures."""
+                 share_clock=True, bag_dir=None, hooks=(), recorder_kwargs=None,
+                 return_recorder=False):
+    """Run the graph on one executor in this process; return the run's figures.
+
+    With ``bag_dir`` a recorder node joins the graph and the run is recorded there (the plant
+    then waits for one more measurement subscriber, so nothing before step 0 is missed).
+    ``hooks``: [(step k, fn(nodes))], each called once the plant has reached step k (tests use
+    it to change gains mid-run). With ``return_recorder`` the result is (figures, recorder).
+    """
     import rclpy
     from rclpy.context import Context
 
     from pneumatic_servo_control.ros_util import make_executor, share_sim_time, spin_until_done
+    if bag_dir is not None:
+        params = copy.deepcopy(params)
+        lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
+        lockstep['expected_subscribers'] = int(lockstep.get('expected_subscribers', 3)) + 1
     context = Context()
     init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
     if domain_id is not None:
         init_kwargs['domain_id'] = int(domain_id)
     rclpy.init(**init_kwargs)
     nodes = {}
+    recorder = None
     try:
         nodes = _make_nodes(params, context)
+        if bag_dir is not None:
+            from pneumatic_servo_bringup.recorder import make_recorder
+            recorder = make_recorder(context, bag_dir, **(recorder_kwargs or {}))
+        graph = list(nodes.values()) + ([recorder] if recorder is not None else [])
         plant, evaluator = nodes['plant_simulator'], nodes['rmse_evaluator']
         if share_clock:
-            share_sim_time(nodes.values())
+            share_sim_time(graph)
         executor = make_executor(context, kind=executor_kind)
-        for node in nodes.values():
+        for node in graph:
             executor.add_node(node)
-        spin_until_done(executor, plant.done_future, context=context, timeout=timeout)
+        pending = sorted(hooks, key=lambda hook: hook[0])
+        deadline = time.monotonic() + timeout
+        while pending and not plant.done and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+            while pending and plant.k >= pending[0][0]:
+                pending.pop(0)[1](nodes)
+        spin_until_done(executor, plant.done_future, context=context,
+                        timeout=max(0.0, deadline - time.monotonic()))
         if not plant.done:
             raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time '
                                f'(step {plant.k})')
-        # The evaluator may still have the last sample in flight.
+
+        def settled():  # the last sample may still be in flight to the evaluator / recorder
+            if evaluator.samples < plant.k:
+                return False
+            if recorder is None:
+                return True
+            topic = recorder.resolve_topic_name('tracking_error')
+            return recorder.counts.get(topic, plant.k) >= evaluator.samples
+
         deadline = time.monotonic() + 5.0
-        while evaluator.samples < plant.k and time.monotonic() < deadline:
+        while not settled() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
         result = dict(evaluator.result())
         result.update(plant.stats())
         result['controller_steps'] = nodes['absmc_controller'].steps
-        return result
+        if recorder is not None:
+            recorder.close()
+            result['bag'] = str(bag_dir)
+        return (result, recorder) if return_recorder else result
     finally:
+        if recorder is not None:
+            recorder.close()  # idempotent; closes the bag on an error too
+            recorder.destroy_node()
         for node in nodes.values():
             node.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -168,8 +206,12 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
 
 
 def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='composed',
-               run_dir, config_file=None, domain_id=None, overrides=None):
-    """Run one signal; write params.yaml (and the evaluator's result) into run_dir."""
+               run_dir, config_file=None, domain_id=None, overrides=None, record=False):
+    """Run one signal; write params.yaml (and the evaluator's result) into run_dir.
+
+    With ``record`` (composed mode) the run is recorded to ``run_dir/bag``, a rosbag2 MCAP
+    directory, beside params.yaml.
+    """
     run_dir = pathlib.Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     result_file = run_dir / 'evaluator_result.json'
@@ -182,8 +224,12 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
     if mode == 'composed':
-        result = run_composed(params, domain_id=domain_id)
+        bag_dir = run_dir / 'bag' if record else None
+        result = run_composed(params, domain_id=domain_id, bag_dir=bag_dir)
     elif mode == 'processes':
+        if record:
+            print('  (recording is done in composed mode only; this run is not recorded)',
+                  file=sys.stderr)
         result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
                                log_dir=run_dir)
     else:
@@ -205,6 +251,8 @@ def main(argv=None):
     parser.add_argument('--mode', default='composed', choices=('composed', 'processes'))
     parser.add_argument('--runs-dir', default='runs')
     parser.add_argument('--run-id', default=None)
+    parser.add_argument('--no-record', dest='record', action='store_false',
+                        help='do not record the runs (default: a bag beside params.yaml)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help="ROS_DOMAIN_ID for the run (default: the environment's)")
     args = parser.parse_args(argv)
@@ -223,7 +271,7 @@ def main(argv=None):
             result = run_signal(name, preset=args.preset, seed=args.seed,
                                 duration=args.duration, mode=args.mode,
                                 run_dir=run_root / name, config_file=args.config,
-                                domain_id=args.domain_id)
+                                domain_id=args.domain_id, record=args.record)
         except Exception as exc:  # report per signal and carry on with the others
             print(f'  {name:<11} FAILED: {exc}', file=sys.stderr)
             summary['signals'][name] = {'error': str(exc)}
@@ -240,6 +288,9 @@ def main(argv=None):
               f"[{result['window_s'][0]:g}, {result['window_s'][1]:g}) s, "
               f"max |e| {result['max_abs_error_mm']:7.3f} mm, real-time factor {rtf:6.1f}, "
               f"missed answers {result['missed_answers']}")
+        if result.get('bag'):
+            print(f"  {'':<11} bag {result['bag']}  (analyze: tools/ros_env.sh python -m "
+                  f"pneumatic_servo_bringup.analyze {result['bag']})")
     run_root.mkdir(parents=True, exist_ok=True)
     with open(run_root / 'summary.json', 'w') as f:
         json.dump(summary, f, indent=2)

@@ -19,7 +19,7 @@ from pneumatic_servo_control.core.metrics import RunningRmse
 from pneumatic_servo_control.core.parameters import structural
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
+from pneumatic_servo_control.ros_util import loop_qos, run_node
 
 EVALUATOR_PARAMETERS = (
     structural('window_start', 'double', 5.0, 's', 'Start of the RMSE window (eq. 31 N1), '
@@ -52,8 +52,7 @@ class RmseEvaluator(Node):
         self._measurements = {}
         self._references = {}
         self._last_stamp_ns = -1
-        self._msg = TrackingError()
-        self._msg.window_start, self._msg.window_end = self.window
+        self._error_codec = get_codec(TrackingError)
         self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
         # Raw (serialized) messages on the loop topics: see fast_cdr for why.
         self._meas_codec = get_codec(Measurement)
@@ -90,16 +89,10 @@ class RmseEvaluator(Node):
         self.samples += 1
         if not self._pub.get_subscription_count():
             return  # the figures are kept; the message is only built when someone listens
-        msg = self._msg
-        ns_to_stamp(stamp_ns, msg.header.stamp)
-        msg.error = error
-        msg.reference_position = ym
-        msg.measured_position = y
-        msg.time = t
-        msg.in_window = in_window
-        msg.window_samples = self.rmse.count
-        msg.rmse = self.rmse.value
-        self._pub.publish(msg)
+        self._pub.publish(self._error_codec.encode(
+            stamp_ns, error=error, reference_position=ym, measured_position=y, time=t,
+            in_window=in_window, window_start=self.window[0], window_end=self.window[1],
+            window_samples=self.rmse.count, rmse=self.rmse.value))
 
     def result(self):
         """Figures so far: RMSE over the window (m), samples, max |e| in the window (m)."""

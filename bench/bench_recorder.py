@@ -1,0 +1,94 @@
+"""Cost of recording the lockstep loop, and speed of the analysis tool.
+
+One JSON line per figure:
+- recorder_overhead_pct: slow-down of the composed lockstep real-time factor (sine, 20 s)
+  with the recorder on all experiment topics, 100 * (1 - median RTF on / median RTF off);
+  runs with and without alternate in this process, so both see the same machine state;
+- recorder_overhead_pct_always_published_topics: the same recording only the topics the
+  loop publishes anyway (measurement, reference, valve_command, /clock), to separate the
+  recorder's own cost from that of the messages the nodes only build for a subscriber
+  (controller_state, tracking_error, plant_state);
+- recorder_overhead_pct_recorder_process: the recorder in its own process (as
+  ``ros2 bag record`` runs), the loop composed in this one: the loop then pays only the
+  extra publications, the deliveries run on another core;
+- lockstep_rtf_recording / lockstep_rtf_not_recording: the medians behind the first line;
+- analyze_msgs_per_s: messages per second through analyze.RunData + summarize
+  (read, decode, pair, RMSE) on a recorded 20 s run.
+"""
+
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from pneumatic_servo_bringup import analyze
+from pneumatic_servo_bringup.config import experiment_parameters
+from pneumatic_servo_bringup.recorder import run_composed_recorded
+from pneumatic_servo_control.testing import unique_domain_id
+
+ALWAYS_PUBLISHED = ['measurement', 'reference', 'valve_command', '/clock']
+
+
+def emit(name, value, unit, target=None, runs=None):
+    line = {'name': name, 'value': round(value, 1), 'unit': unit, 'target': target}
+    if runs is not None:
+        line['runs'] = [round(v, 1) for v in runs]
+    print(json.dumps(line), flush=True)
+
+
+def rtf(tmp, tag, i, record, topics=None):
+    params = experiment_parameters('sine')
+    result, _ = run_composed_recorded(params, f'{tmp}/{tag}{i}', domain_id=unique_domain_id(),
+                                      record=record, topics=topics)
+    return result['sim_time_s'] / result['wall_s']
+
+
+def rtf_recorder_process(tmp, i):
+    domain_id = unique_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    proc = subprocess.Popen([sys.executable, '-m', 'pneumatic_servo_bringup.recorder', '-o',
+                             f'{tmp}/proc{i}'], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        params = experiment_parameters('sine')
+        lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
+        lockstep['expected_subscribers'] = 4  # wait for the recorder process
+        result, _ = run_composed_recorded(params, None, domain_id=domain_id, record=False)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+    return result['sim_time_s'] / result['wall_s']
+
+
+def main():
+    runs = int(sys.argv[1]) if len(sys.argv) > 1 else 7
+    with tempfile.TemporaryDirectory() as tmp:
+        rtf(tmp, 'warm', 0, True)  # imports, compiled kernels, DDS start-up
+        off, on, subset, process = [], [], [], []
+        for i in range(runs):
+            off.append(rtf(tmp, 'off', i, False))
+            on.append(rtf(tmp, 'on', i, True))
+            subset.append(rtf(tmp, 'sub', i, True, ALWAYS_PUBLISHED))
+            process.append(rtf_recorder_process(tmp, i))
+        m_off, m_on, m_sub, m_proc = (statistics.median(v) for v in (off, on, subset, process))
+        emit('recorder_overhead_pct', 100 * (1 - m_on / m_off), '%', 10)
+        emit('recorder_overhead_pct_always_published_topics', 100 * (1 - m_sub / m_off), '%')
+        emit('recorder_overhead_pct_recorder_process', 100 * (1 - m_proc / m_off), '%', 10,
+             process)
+        emit('lockstep_rtf_recording', m_on, 'x real time', None, on)
+        emit('lockstep_rtf_not_recording', m_off, 'x real time', None, off)
+        rates = []
+        for _ in range(3):
+            start = time.perf_counter()
+            run = analyze.RunData(f'{tmp}/on0')
+            analyze.summarize(run)
+            rates.append(sum(run.counts.values()) / (time.perf_counter() - start))
+        emit('analyze_msgs_per_s', statistics.median(rates), 'messages/s', None, rates)
+
+
+if __name__ == '__main__':
+    main()

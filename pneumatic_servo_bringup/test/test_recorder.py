@@ -1,0 +1,291 @@
+"""The bag recorder: layout Jazzy expects, readers, stamps, and crash safety."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+pytest.importorskip('pneumatic_servo_msgs.msg')
+pytest.importorskip('rosbags')
+pytest.importorskip('mcap')
+
+from pneumatic_servo_bringup.bag_reader import open_bag  # noqa: E402
+from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
+from pneumatic_servo_bringup.recorder import run_composed_recorded  # noqa: E402
+from pneumatic_servo_control.testing import unique_domain_id  # noqa: E402
+
+LOOP_TOPICS = ('/measurement', '/reference', '/valve_command', '/controller_state',
+               '/tracking_error', '/plant_state', '/clock')
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """A 6 s sine run recorded composed, with one gain change at step 300 (t = 3 s)."""
+    bag = tmp_path_factory.mktemp('rec') / 'run'
+
+    def change_gain(nodes):
+        from rclpy.parameter import Parameter
+        result = nodes['absmc_controller'].set_parameters([Parameter('gains.c1', value=30.0)])
+        assert result[0].successful, result[0].reason
+
+    params = experiment_parameters('sine', duration=6.0)
+    result, recorder = run_composed_recorded(params, bag, domain_id=unique_domain_id(),
+                                             hooks=[(300, change_gain)])
+    return bag, result, recorder
+
+
+def test_bag_directory_and_metadata_v9(recorded):
+    import yaml
+    bag, result, _ = recorded
+    assert sorted(p.name for p in bag.iterdir()) == ['metadata.yaml', 'run.mcap']
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 9
+    assert info['storage_identifier'] == 'mcap'
+    assert info['relative_file_paths'] == ['run.mcap']
+    topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+    assert set(LOOP_TOPICS) | {'/parameter_events'} == set(topics)
+    for name in LOOP_TOPICS:
+        meta = topics[name]['topic_metadata']
+        assert meta['serialization_format'] == 'cdr'
+        assert isinstance(meta['offered_qos_profiles'], list) and meta['offered_qos_profiles']
+        assert meta['offered_qos_profiles'][0]['reliability'] == 'reliable'
+        assert meta['type_description_hash'].startswith('RIHS01_')
+        assert topics[name]['message_count'] == result['steps']
+
+
+def test_mcap_reader_sees_ros2_profile_schemas_and_qos(recorded):
+    from mcap.reader import make_reader
+    bag, result, _ = recorded
+    with open(bag / 'run.mcap', 'rb') as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        schemas = {s.name: s for s in summary.schemas.values()}
+        state = schemas['pneumatic_servo_msgs/msg/ControllerState']
+        assert state.encoding == 'ros2msg'
+        text = state.data.decode()
+        assert 'float64[3] tau_hat' in text
+        assert '=' * 80 + '\nMSG: std_msgs/Header' in text
+        assert 'MSG: builtin_interfaces/Time' in text
+        for channel in summary.channels.values():
+            assert channel.message_encoding == 'cdr'
+            assert 'offered_qos_profiles' in channel.metadata
+        counts = summary.statistics.channel_message_counts
+        by_topic = {summary.channels[c].topic: n for c, n in counts.items()}
+        assert by_topic['/measurement'] == result['steps']
+        n = sum(1 for _ in reader.iter_messages(topics=['/valve_command']))
+        assert n == result['steps']
+
+
+def test_rosbags_reads_and_decodes_and_stamps_are_header_stamps(recorded):
+    from rosbags.highlevel import AnyReader
+    bag, result, _ = recorded
+    with AnyReader([bag]) as reader:
+        assert reader.message_count == sum(c.msgcount for c in reader.connections)
+        conns = [c for c in reader.connections if c.topic in ('/measurement', '/clock')]
+        seen = {'/measurement': 0, '/clock': 0}
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            stamp = msg.header.stamp if conn.topic == '/measurement' else msg.clock
+            # log time = the sample's sim-time stamp (header), /clock = its own value
+            assert t_ns == stamp.sec * 1_000_000_000 + stamp.nanosec
+            if conn.topic == '/measurement':
+                assert t_ns == msg.sequence * 10_000_000
+            seen[conn.topic] += 1
+        assert seen == {'/measurement': result['steps'], '/clock': result['steps']}
+
+
+def test_raw_bytes_are_rclpy_cdr(recorded):
+    from pneumatic_servo_msgs.msg import Measurement
+    from rclpy.serialization import deserialize_message
+    bag, _, _ = recorded
+    m = next(open_bag(bag).messages(topics=['/measurement']))
+    assert m.data[:4] == b'\x00\x01\x00\x00'
+    assert deserialize_message(m.data, Measurement).position == m.msg.position
+
+
+def test_parameter_event_of_the_gain_change_is_recorded(recorded):
+    bag, _, recorder = recorded
+    events = [m.msg for m in open_bag(bag).messages(topics=['/parameter_events'])]
+    changed = [p for e in events if e.node.endswith('absmc_controller')
+               for p in e.changed_parameters]
+    assert [(p.name, p.value.double_value) for p in changed] == [('gains.c1', 30.0)]
+    assert recorder.flushes >= 1 or recorder.closed
+
+
+def _loop_params(duration=0.0):
+    """Parameters of a loop that runs until stopped, waiting for a recorder process too."""
+    params = experiment_parameters('sine', duration=3600.0)
+    plant = params['plant_simulator']['ros__parameters']
+    plant['duration'] = duration
+    plant.setdefault('lockstep', {})['expected_subscribers'] = 4
+    plant['lockstep']['start_timeout'] = 20.0
+    return params
+
+
+class _Recorder:
+    """The recorder main() in a subprocess; its log lines collected by a thread."""
+
+    def __init__(self, bag, domain_id, flush_period=0.5):
+        import threading
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', 'pneumatic_servo_bringup.recorder', '-o', str(bag),
+             '--flush-period', str(flush_period)], env=env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def matched(self):
+        return any('topics matched' in line for line in self.lines)
+
+    def output(self):
+        self._reader.join(timeout=5)
+        return ''.join(self.lines)
+
+
+def _run_loop_until(params, domain_id, stop, probe, recorder):
+    """Run the composed loop (no recorder here) until stop(plant, elapsed) is true."""
+    import rclpy
+    from rclpy.context import Context
+
+    from pneumatic_servo_bringup.experiment import _make_nodes
+    from pneumatic_servo_control.ros_util import make_executor, share_sim_time
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               args=['--ros-args', '--disable-rosout-logs'])
+    nodes = {}
+    try:
+        nodes = _make_nodes(params, context)
+        share_sim_time(nodes.values())
+        executor = make_executor(context)
+        plant = nodes['plant_simulator']
+        # The plant starts when the graph lists 4 measurement subscribers, which can be
+        # before the recorder process's readers are matched (the first samples are then
+        # lost to it): hold the plant back until DDS has matched them.
+        publishers = [plant._meas_pub, plant._truth_pub, plant._clock_pub,
+                      nodes['absmc_controller']._state_pub, nodes['rmse_evaluator']._pub]
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and (
+                plant._meas_pub.get_subscription_count() < 4 or not recorder.matched()
+                or not all(p.get_subscription_count() for p in publishers)):
+            time.sleep(0.01)
+        for node in nodes.values():
+            executor.add_node(node)
+        start = time.monotonic()
+        while not stop(plant, time.monotonic() - start):
+            executor.spin_once(timeout_sec=0.01)
+            probe(plant)
+        return plant
+    finally:
+        for node in nodes.values():
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_sigkill_keeps_data_up_to_the_last_flush(tmp_path):
+    from pneumatic_servo_bringup import analyze
+    domain_id = unique_domain_id()
+    bag = tmp_path / 'killed'
+    recorder = _Recorder(bag, domain_id)
+    proc = recorder.proc
+    history = []  # (wall time, plant step)
+    killed = {}
+
+    def stop(plant, elapsed):
+        # Run until the loop has gone 2.5 s of wall time past its start, then kill.
+        if plant.wall_start is None or time.monotonic() - plant.wall_start < 2.5:
+            return elapsed > 40.0
+        if not killed:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=10)
+            killed['wall'] = time.monotonic()
+            killed['k'] = plant.k
+        return True
+
+    def probe(plant):
+        history.append((time.monotonic(), plant.k))
+
+    try:
+        _run_loop_until(_loop_params(), domain_id, stop, probe, recorder)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert killed, 'the loop did not start (recorder process not discovered?)'
+    assert proc.returncode == -signal.SIGKILL
+    assert not (bag / 'metadata.yaml').exists()
+    # the promise: at most 1 s of data before the kill is lost
+    k_one_second_before = max(k for t, k in history if t <= killed['wall'] - 1.0)
+    reader = open_bag(bag)
+    assert not reader.closed and 'NOT CLOSED' in reader.status()
+    sequences = [m.msg.sequence for m in reader.messages(topics=['/measurement'])]
+    assert sequences, reader.problems
+    assert max(sequences) >= k_one_second_before
+    assert sequences == sorted(sequences)
+    # the analysis tool reads it and says the bag was not closed
+    summary = analyze.summarize(analyze.RunData(bag), window=(5.0, 20.0))
+    assert summary['closed'] is False
+    assert 'NOT CLOSED' in summary['status']
+    assert summary['messages'] > 0 and summary['rmse_mm'] is not None
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_close_the_bag(tmp_path, sig):
+    domain_id = unique_domain_id()
+    bag = tmp_path / 'stopped'
+    recorder = _Recorder(bag, domain_id)
+    proc = recorder.proc
+    try:
+        plant = _run_loop_until(_loop_params(duration=2.0), domain_id,
+                                lambda plant, elapsed: plant.done or elapsed > 40.0,
+                                lambda plant: None, recorder)
+        assert plant.done
+        time.sleep(0.3)  # the recorder process takes the last messages
+        proc.send_signal(sig)
+        proc.wait(timeout=20)
+        out = recorder.output()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, out
+    assert 'bag closed: ' in out
+    assert (bag / 'metadata.yaml').exists()
+    reader = open_bag(bag)
+    assert reader.closed
+    counts = {}
+    for m in reader.messages(decode=False):
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+    sequences = [m.msg.sequence for m in reader.messages(topics=['/measurement'])]
+    assert sorted(set(range(200)) - set(sequences)) == []
+    assert not reader.problems
+
+
+def test_topic_of_unknown_type_is_discovered_and_recorded(tmp_path):
+    from std_msgs.msg import String
+
+    from pneumatic_servo_bringup.recorder import BagRecorder
+    from pneumatic_servo_control.testing import RosHarness
+    bag = tmp_path / 'chatter'
+    with RosHarness() as ros:
+        talker = ros.node('talker')
+        pub = talker.create_publisher(String, 'chatter', 10)
+        recorder = ros.add(BagRecorder(bag, topics=['chatter'], context=ros.context))
+        assert ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout=10.0)
+        for i in range(5):
+            pub.publish(String(data=f'hello {i}'))
+        assert ros.spin_until(lambda: recorder.counts.get('/chatter') == 5, timeout=10.0)
+        recorder.close()
+    got = [(m.type, m.msg.data) for m in open_bag(bag).messages()]
+    assert got == [('std_msgs/msg/String', f'hello {i}') for i in range(5)]
+    assert open_bag(bag).closed
