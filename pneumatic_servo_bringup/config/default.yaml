@@ -41,6 +41,9 @@ absmc_controller:
       b_max: 0.0035
       freeze_on_saturation: true
       leakage: 0.05
+      tau1_radius: 1000000000000000.0
+      tau2_radius: 1000000000000000.0
+      tau3_radius: 1000000000000000.0
     model:
       a1: 0.0
       a2: -1217.0
@@ -57,6 +60,11 @@ absmc_controller:
       u_max: 2.0
     control:
       period: 0.01
+    gain_preset: ''
+    bumpless:
+      steps: 20
+    watchdog:
+      measurement_periods: 200
 rmse_evaluator:
   ros__parameters:
     use_sim_time: true

@@ -8,13 +8,17 @@ and `duration` are applied on top. The simulator runs in lockstep sim time and o
 The carriage starts at mid-stroke, where the sine and the multi-sine start; for the s-curve
 set `plant_simulator.initial_position` in the parameter file (the experiment runner,
 `ros2 run pneumatic_servo_bringup run_experiment`, does that by itself).
+
+DDS discovery stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the
+variable is already set in the environment `ros2 launch` runs in; see docs/security.md for
+opening it to a lab network.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 
@@ -48,9 +52,14 @@ def generate_launch_description():
         'plant_simulator': {'seed': LaunchConfiguration('seed'),
                             'duration': LaunchConfiguration('duration')},
     }
+    environment = []
+    if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ:
+        environment.append(SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                  'LOCALHOST'))
     nodes = [
         Node(package=package, executable=executable, name=name, output='screen',
              parameters=[LaunchConfiguration('params_file'), run_values.get(name, {})])
         for package, executable, name in NODES
     ]
-    return LaunchDescription(args + nodes)
+    # The environment first: the node processes inherit it when they are started.
+    return LaunchDescription(environment + args + nodes)

@@ -26,6 +26,7 @@ def _fake_modules(monkeypatch):
     launch.LaunchDescription = _Recorder
     actions = types.ModuleType('launch.actions')
     actions.DeclareLaunchArgument = _Recorder
+    actions.SetEnvironmentVariable = _Recorder
     subs = types.ModuleType('launch.substitutions')
     subs.LaunchConfiguration = _Recorder
     subs.PathJoinSubstitution = _Recorder
@@ -46,13 +47,16 @@ def _console_scripts(package):
     return set(re.findall(r"'(\w+) = ", text))
 
 
-def test_launch_file_starts_the_four_installed_executables(monkeypatch):
+def _describe(monkeypatch):
     _fake_modules(monkeypatch)
     spec = importlib.util.spec_from_file_location('closed_loop_launch', LAUNCH)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    description = module.generate_launch_description()
-    entities = description.args[0]
+    return module.generate_launch_description().args[0]
+
+
+def test_launch_file_starts_the_four_installed_executables(monkeypatch):
+    entities = _describe(monkeypatch)
     nodes = [e.kwargs for e in entities if 'executable' in e.kwargs]
     assert {(n['package'], n['executable']) for n in nodes} == {
         ('pneumatic_servo_control', 'reference_generator'),
@@ -64,6 +68,15 @@ def test_launch_file_starts_the_four_installed_executables(monkeypatch):
         assert node['name'] == node['executable']  # the params file is keyed by node name
     arguments = {e.args[0] for e in entities if e.args}
     assert {'preset', 'params_file', 'signal', 'seed', 'duration'} <= arguments
+
+
+def test_discovery_stays_on_the_host_unless_the_user_chose(monkeypatch):
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    entities = _describe(monkeypatch)
+    assert entities[0].args == ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    entities = _describe(monkeypatch)
+    assert not any(e.args and e.args[0] == 'ROS_AUTOMATIC_DISCOVERY_RANGE' for e in entities)
 
 
 @pytest.mark.parametrize('preset', ['default', 'paper'])

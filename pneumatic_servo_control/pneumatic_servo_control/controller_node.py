@@ -6,20 +6,36 @@ and publishes the valve command stamped with that instant, plus the law's intern
 All gains are ROS parameters validated as a whole set (Theorem 1 included) before they are
 applied; a refused change keeps the previous gains in force and the loop running.
 
+Live tuning: an accepted set is swapped into the law as one immutable snapshot
+(`core.absmc.LawConfig`), which each step reads once; the adaptive estimates are kept, and
+the command moves to the new law over ``bumpless.steps`` steps. ``gain_preset`` applies a
+named preset's ``gains.*`` and ``adaptation.*`` as one atomic change (expanded in the
+pre-set callback, so it is validated like any other change).
+
+Fail-safe: a non-finite or out-of-stroke measurement, a failed step, or no measurement for
+``watchdog.measurement_periods`` control periods of wall time (steady clock) latches a fault;
+the valve is then held at its centre (5 V) until ``~/reset_fault`` is called.
+
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
     publishes  ``valve_command`` (ValveCommand), ``controller_state`` (ControllerState)
+Services: ``~/reset_estimates``, ``~/reset_fault`` (std_srvs/Trigger).
 """
 
 import math
+import threading
+import time
 
 from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference, ValveCommand
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLER_PARAMETERS,
-                                                     gains_from_values, options_from_values,
-                                                     PRESETS, structural,
+                                                     gains_from_values, live_preset_values,
+                                                     options_from_values, PRESETS, structural,
                                                      validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
 from pneumatic_servo_control.fast_cdr import get_codec
@@ -28,7 +44,36 @@ from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
 
 PRESET_PARAMETER = structural(
     'preset', 'string', 'default', '', 'Gain preset giving the defaults of every other '
-    'parameter; values from a params file still override it', choices=tuple(sorted(PRESETS)))
+    'parameter; values from a params file still override it (switch at runtime: '
+    'gain_preset)', choices=tuple(sorted(PRESETS)))
+
+
+def _validate(values):
+    """Whole-set check, plus building the law's objects (pure) so that applying cannot fail."""
+    problems = validate_controller_parameters(values)
+    if not problems:
+        try:
+            gains_from_values(values)
+            options_from_values(values)
+        except ValueError as exc:
+            problems.append(str(exc))
+    return problems
+
+
+def _expand_gain_preset(parameters):
+    """Pre-set: `gain_preset = name` brings the preset's live values into the same change.
+
+    Values given explicitly in the same request win over the preset's.
+    """
+    names = {p.name for p in parameters}
+    out = list(parameters)
+    for p in parameters:
+        if (p.name == 'gain_preset' and p.type_ == Parameter.Type.STRING
+                and p.value in PRESETS):
+            out += [Parameter(name, value=value)
+                    for name, value in live_preset_values(p.value).items()
+                    if name not in names]
+    return out
 
 
 class AbsmcControllerNode(Node):
@@ -45,23 +90,35 @@ class AbsmcControllerNode(Node):
                              + ', '.join(sorted(PRESETS)))
         self.controller = None
         self.gains_revision = 0
+        # Held while a set is swapped in and while a step runs, so that with a
+        # multi-threaded executor a step and the state it reports use one snapshot.
+        self._lock = threading.Lock()
         self._params = DeclaredParameters(
-            self, CONTROLLER_PARAMETERS, defaults=PRESETS[preset],
-            validate=validate_controller_parameters, on_applied=self._apply)
-        self.period = self._params.values['control.period']
+            self, CONTROLLER_PARAMETERS, defaults=PRESETS[preset], validate=_validate,
+            on_applied=self._apply, expand=_expand_gain_preset)
+        values = self._params.values
+        if values['gain_preset']:
+            # A preset named in the params file applies as it would at runtime.
+            result = self.set_parameters_atomically(
+                [Parameter('gain_preset', value=values['gain_preset'])])
+            if not result.successful:
+                raise ValueError(f'gain_preset: {result.reason}')
+        self.period = values['control.period']
         self._measurements = {}
         self._references = {}
         self._last_stamp_ns = None
         self._last_command = None
         self._started = False
+        self._restart = False
         self.fault_reason = ''
+        self.faults = 0
         self.steps = 0
         self._meas_codec = get_codec(Measurement)
         self._ref_codec = get_codec(Reference)
         self._cmd_codec = get_codec(ValveCommand)
         self._state = ControllerState()
         self._state.controller = 'absmc'
-        self._state.estimator = self._params.values['estimator.type']
+        self._state.estimator = values['estimator.type']
         self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', loop_qos())
         self._state_pub = self.create_publisher(ControllerState, 'controller_state', loop_qos())
         # Raw (serialized) messages on the loop topics: see fast_cdr for why.
@@ -69,27 +126,92 @@ class AbsmcControllerNode(Node):
                                  raw=True)
         self.create_subscription(Reference, 'reference', self._on_reference, loop_qos(),
                                  raw=True)
+        self.create_service(Trigger, '~/reset_estimates', self._on_reset_estimates)
+        self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
+        # Wall-clock watchdog: armed by the first step (the plant may wait for the graph
+        # before step 0, and a first sample may wait for its reference), on the steady clock
+        # so that it runs whatever /clock does. Any measurement then feeds it.
+        self.watchdog_periods = values['watchdog.measurement_periods']
+        self._last_measurement_wall = None
+        if self.watchdog_periods > 0:
+            self.create_timer(self.period, self._watchdog,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'ABSMC preset {preset!r}, estimator {self._state.estimator!r}, gains '
             f'{self.controller.law.gains.fingerprint()}')
 
     # -- parameters -----------------------------------------------------------------------
     def _apply(self, values):
-        """Swap in an accepted parameter set; adaptive estimates are kept."""
+        """Swap in an accepted parameter set as one snapshot; adaptive estimates are kept."""
         if self.controller is None:
             self.controller = build_controller(values)
-        else:
-            self.controller.law.set_gains(gains_from_values(values))
-            self.controller.law.set_options(options_from_values(values))
-            self.get_logger().info(
-                f'gains applied: {self.controller.law.gains.fingerprint()} '
-                f'(revision {self.gains_revision + 1})')
-        self.gains_revision += 1
+            self.gains_revision += 1
+            return
+        gains, options = gains_from_values(values), options_from_values(values)
+        with self._lock:
+            self.controller.law.configure(gains, options, values['bumpless.steps'])
+            self.gains_revision += 1
+        self.get_logger().info(f'gains applied: {gains.fingerprint()} '
+                               f'(revision {self.gains_revision})')
+
+    # -- services -------------------------------------------------------------------------
+    def _on_reset_estimates(self, request, response):
+        with self._lock:
+            law = self.controller.law
+            law.reset_estimates()
+            response.success = True
+            response.message = (f'estimates reset to b_hat = {law.b_hat:.6g}, tau_hat = '
+                                f'({", ".join(f"{v:.6g}" for v in law.tau_hat)})')
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_reset_fault(self, request, response):
+        with self._lock:
+            if not self.fault_reason:
+                response.success = True
+                response.message = 'no fault latched'
+                return response
+            cleared = self.fault_reason
+            self.fault_reason = ''
+            # The estimator missed the samples of the fault: restart as at start-up, at
+            # the next valid measurement. The watchdog restarts counting now.
+            self._restart = True
+            if self._last_measurement_wall is not None:
+                self._last_measurement_wall = time.monotonic()
+        response.success = True
+        response.message = f'fault cleared: {cleared}'
+        self.get_logger().warning(response.message)
+        return response
+
+    def _latch(self, reason):
+        self.fault_reason = reason
+        self.faults += 1
+        self.get_logger().error(f'fault latched, valve to centre: {reason}')
+
+    def _watchdog(self):
+        last = self._last_measurement_wall
+        if last is None or self.fault_reason:
+            return
+        silent = time.monotonic() - last
+        if silent <= self.watchdog_periods * self.period:
+            return
+        with self._lock:
+            self._latch(f'no measurement for {silent:.3f} s (> {self.watchdog_periods} '
+                        f'periods of {self.period:g} s)')
+            # Stamped as the last answer: a lockstep plant takes it as that (already
+            # applied) sample's and waits; a realtime plant applies the latest command.
+            stamp_ns = self._last_stamp_ns or 0
+            cmd = self._cmd_codec.encode(stamp_ns, voltage=VALVE_CENTRE, u=0.0,
+                                         saturated=False, fault=True)
+            self._last_command = cmd
+        self._cmd_pub.publish(cmd)
 
     # -- loop -----------------------------------------------------------------------------
     def _on_measurement(self, raw):
         msg = self._meas_codec.decode(raw)
         stamp_ns = msg.stamp_ns
+        if self._last_measurement_wall is not None:
+            self._last_measurement_wall = time.monotonic()
         if self._answer_duplicate(stamp_ns):
             return
         self._measurements[stamp_ns] = msg.position
@@ -122,34 +244,43 @@ class AbsmcControllerNode(Node):
         for pending in (self._measurements, self._references):
             for old in [k for k in pending if k < stamp_ns]:
                 del pending[old]
+        with self._lock:
+            cmd, state_args = self._step_locked(stamp_ns, y, ref)
+        self._cmd_pub.publish(cmd)
+        # The internal signals cost a message per step: only built when someone listens.
+        if self._state_pub.get_subscription_count():
+            self._publish_state(*state_args)
+
+    def _step_locked(self, stamp_ns, y, ref):
         controller = self.controller
         if not self._started:
             controller.reset(ref.position)
             self._started = True
         if not self.fault_reason and not (math.isfinite(y) and STROKE_MIN - 0.01 <= y
                                           <= STROKE_MAX + 0.01):
-            self.fault_reason = f'measurement {y!r} m is not finite or outside the stroke'
-            self.get_logger().error(f'fault latched, valve to centre: {self.fault_reason}')
+            self._latch(f'measurement {y!r} m is not finite or outside the stroke')
         out = None
         if not self.fault_reason:
+            if self._restart:
+                controller.reset(y)
+                self._restart = False
             try:
                 out = controller.step(y, ref, self.period)
             except ValueError as exc:  # the law refuses a non-finite command
-                self.fault_reason = f'control step failed: {exc}'
-                self.get_logger().error(f'fault latched, valve to centre: {self.fault_reason}')
+                self._latch(f'control step failed: {exc}')
         u = 0.0 if out is None else float(out.u)
         saturated = out is not None and bool(out.saturated)
         cmd = self._cmd_codec.encode(stamp_ns, voltage=VALVE_CENTRE + u, u=u,
                                      saturated=saturated, fault=bool(self.fault_reason))
-        self._cmd_pub.publish(cmd)
         self._last_stamp_ns = stamp_ns
         self._last_command = cmd
+        if self._last_measurement_wall is None:
+            self._last_measurement_wall = time.monotonic()
         self.steps += 1
-        # The internal signals cost a message per step: only built when someone listens.
-        if self._state_pub.get_subscription_count():
-            self._publish_state(stamp_ns, ref, y, out, u, saturated)
+        return cmd, (stamp_ns, ref, y, out, u, saturated, self.gains_revision,
+                     self.fault_reason)
 
-    def _publish_state(self, stamp_ns, ref, y, out, u, saturated):
+    def _publish_state(self, stamp_ns, ref, y, out, u, saturated, revision, fault_reason):
         state = self._state
         if out is not None:
             x_hat = out.x_hat
@@ -167,9 +298,9 @@ class AbsmcControllerNode(Node):
         state.measured_position = float(y)
         state.u_applied = u
         state.saturated = saturated
-        state.gains_revision = self.gains_revision
-        state.fault = bool(self.fault_reason)
-        state.fault_reason = self.fault_reason
+        state.gains_revision = revision
+        state.fault = bool(fault_reason)
+        state.fault_reason = fault_reason
         self._state_pub.publish(state)
 
 

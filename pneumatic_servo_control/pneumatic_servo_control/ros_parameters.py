@@ -5,7 +5,9 @@ tuple of specs into declared ROS parameters with descriptors (description with t
 range, read_only), and installs the three Jazzy parameter callbacks:
 
 1. pre-set: an integer given for a double parameter becomes a double (`ros2 param set node
-   k1 5` sends an INTEGER, which rclpy would otherwise refuse with a type error);
+   k1 5` sends an INTEGER, which rclpy would otherwise refuse with a type error); the node's
+   optional `expand` hook may then add members to the change (a named preset expanding into
+   its values), so that they are validated and applied as one atomic set;
 2. on-set: the proposed change is overlaid on the current values and the *whole* set is
    validated (ranges, finiteness, cross-parameter conditions such as Theorem 1). It has no
    side effects: a rejected change changes nothing;
@@ -68,12 +70,14 @@ class DeclaredParameters:
 
     `defaults` overrides the specs' defaults (a preset); values from a params file or `-p`
     still win, as usual in ROS. `validate(values) -> list of problems` checks a complete
-    proposed set; `on_applied(values)` receives each accepted set (also the initial one).
+    proposed set; `on_applied(values)` receives each accepted set (also the initial one);
+    `expand(parameters) -> parameters` may add entries to a change before it is checked.
     """
 
     def __init__(self, node: Node, specs: Sequence, *, defaults: Dict = None,
                  validate: Callable[[Dict], List[str]] = None,
-                 on_applied: Callable[[Dict], None] = None):
+                 on_applied: Callable[[Dict], None] = None,
+                 expand: Callable[[List[Parameter]], List[Parameter]] = None):
         if getattr(node, '_declared_parameters', None) is not None:
             # rclpy concatenates the outputs of all pre-set callbacks: two would duplicate
             # every parameter of a change.
@@ -84,6 +88,7 @@ class DeclaredParameters:
         self._specs = {spec.name: spec for spec in specs}
         self._validate = validate or (lambda values: [])
         self._on_applied = on_applied
+        self._expand = expand
         defaults = defaults or {}
         node.add_pre_set_parameters_callback(self._pre_set)
         values = {}
@@ -115,6 +120,8 @@ class DeclaredParameters:
             if spec is not None and spec.type == 'double' and p.type_ == Parameter.Type.INTEGER:
                 p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
             out.append(p)
+        if self._expand is not None:
+            out = self._expand(out)
         return out
 
     def proposed(self, parameters: Iterable[Parameter]) -> Dict:

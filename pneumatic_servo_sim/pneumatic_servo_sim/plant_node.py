@@ -8,7 +8,10 @@ again and the miss is counted (``missed_answers``). The run is deterministic: th
 gives the same run, bit for bit, at whatever speed the graph allows.
 
 Realtime: a steady-clock timer samples every ``period``; the most recent command is applied
-(the valve goes to its centre when no command arrived within ``realtime.command_timeout``).
+(the valve goes to its centre when no command arrived within ``realtime.command_timeout``:
+the plant side's own fail-safe when the controller stops; each such stop is counted in
+``command_timeouts`` and logged once). Lockstep needs no such timeout: without an answer
+sim time stops and nothing is integrated, the sample is only sent again.
 
 Topics (relative names; ``/clock`` is absolute):
     publishes  ``measurement`` (Measurement), ``plant_state`` (PlantState), ``/clock``
@@ -73,6 +76,8 @@ class PlantSimulator(Node):
         self.done = False
         self.k = 0
         self.missed_answers = 0
+        self.command_timeouts = 0
+        self._stale = False
         self.wall_start = None
         self.wall_end = None
         self._values = values
@@ -182,6 +187,12 @@ class PlantSimulator(Node):
                      > self._values['realtime.command_timeout'])
             if stale:
                 self._u = 0.0  # no fresh command: valve to its safe centre
+                if not self._stale and self._last_command_wall is not None:
+                    self.command_timeouts += 1
+                    self.get_logger().warning(
+                        f"no valve command for {self._values['realtime.command_timeout']:g} "
+                        's: valve to its centre until commands come again')
+            self._stale = stale
             self.plant.step(self._u, self.period)
             self.k += 1
         if self.total_steps is not None and self.k >= self.total_steps:
@@ -213,7 +224,8 @@ class PlantSimulator(Node):
         if self.wall_start is not None and self.wall_end is not None:
             wall = self.wall_end - self.wall_start
         return {'steps': self.k, 'sim_time_s': self.k * self.period, 'wall_s': wall,
-                'missed_answers': self.missed_answers}
+                'missed_answers': self.missed_answers,
+                'command_timeouts': self.command_timeouts}
 
 
 def main(args=None):

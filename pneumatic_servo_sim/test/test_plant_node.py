@@ -1,5 +1,7 @@
 """One node: the plant simulator in lockstep, driven by a test node playing the controller."""
 
+import time
+
 import pytest
 
 pytest.importorskip('rclpy')
@@ -86,3 +88,44 @@ def test_missing_answer_resends_the_same_sample_and_counts_it(rig):
     _answer(pub, got['meas'][0])
     ros.spin_for(0.05)
     assert plant.k == 1
+
+
+def test_realtime_plant_centres_the_valve_when_the_controller_stops():
+    with RosHarness() as ros:
+        driver = ros.node('driver')
+        truth = []
+        driver.create_subscription(PlantState, 'plant_state', truth.append, loop_qos())
+        pub = driver.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        plant = ros.add(PlantSimulator(context=ros.context, parameter_overrides=[
+            Parameter('mode', value='realtime'), Parameter('model', value='linear'),
+            Parameter('duration', value=0.0), Parameter('realtime.command_timeout',
+                                                        value=0.05)]))
+        assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
+                              and len(truth) >= 1)
+        # The controller commands 5.4 V every period for a while ...
+        deadline = time.monotonic() + 0.3
+        while time.monotonic() < deadline:
+            pub.publish(ValveCommand(voltage=5.4, u=0.4))
+            ros.spin_for(0.01)
+        assert truth[-1].valve_voltage == 5.4
+        stopped, timeouts = time.monotonic(), plant.command_timeouts
+        # ... then stops: within the timeout plus a period or two the valve is at centre.
+        assert ros.spin_until(lambda: truth[-1].valve_voltage == 5.0, timeout=1.0)
+        assert time.monotonic() - stopped < 0.05 + 0.2
+        assert plant.command_timeouts == timeouts + 1
+        centred = len(truth)
+        ros.spin_for(0.1)
+        assert all(m.valve_voltage == 5.0 for m in truth[centred:])
+        assert len(truth) > centred  # the plant runs on, with the valve centred
+
+
+def test_lockstep_plant_holds_still_while_no_command_comes(rig):
+    # Lockstep waits by design: without an answer sim time does not advance, so the
+    # valve applies no command at all and the carriage does not move.
+    ros, plant, pub, got = rig
+    assert ros.spin_until(lambda: len(got['meas']) >= 1)
+    before = plant.plant.true_sample()
+    ros.spin_for(0.3)  # three step timeouts of 0.1 s
+    after = plant.plant.true_sample()
+    assert plant.k == 0 and plant.missed_answers >= 2
+    assert (after.position, after.velocity) == (before.position, before.velocity)

@@ -199,6 +199,26 @@ class LawOutput:
     adapted: bool
 
 
+@dataclasses.dataclass(frozen=True)
+class LawConfig:
+    """One immutable snapshot of what the law runs with; swapped as a whole.
+
+    Attributes:
+        gains: an :class:`AbsmcGains` satisfying Theorem 1.
+        options: an :class:`AdaptationOptions`.
+        blend_steps: bumpless transfer length N, steps (0 = a change applies at once).
+            After a change the applied command starts from what the previous snapshot
+            would have commanded at that step and joins the new law's command linearly over
+            N steps, so a change adds at most (u_max - u_min) / N V to any one step's change
+            of the command.
+
+    """
+
+    gains: AbsmcGains
+    options: AdaptationOptions
+    blend_steps: int = 0
+
+
 class AbsmcLaw:
     """Adaptive backstepping sliding-mode controller (paper §3, eqs. 3-17).
 
@@ -264,15 +284,21 @@ class AbsmcLaw:
         if not u_min < 0.0 < u_max:
             raise ValueError(f'saturation limits must satisfy u_min < 0 < u_max V, got '
                              f'u_min = {u_min!r}, u_max = {u_max!r}')
-        self.options = options if options is not None else AdaptationOptions()
-        self._check_initial_estimate(self.options, 1.0 / g)
-        self.gains = gains
+        options = options if options is not None else AdaptationOptions()
+        self._check_initial_estimate(options, 1.0 / g)
         self.u_min = float(u_min)
         self.u_max = float(u_max)
         self.nominal = {'a1': float(a1), 'a2': float(a2), 'a3': float(a3), 'g': float(g)}
         b0 = 1.0 / float(g)
         self._b_hat0 = b0
         self._tau_hat0 = (b0 * float(a1), b0 * float(a2), b0 * float(a3))
+        # Every step reads this one reference once, so a step never mixes two parameter
+        # sets, whichever thread swaps it (see configure()).
+        self._config = LawConfig(gains, options)
+        self._stepped_config = None  # the snapshot the last step ran with
+        self._blend_offset = 0.0     # applied minus new-law command, V, decaying to 0
+        self._blend_left = 0
+        self._blend_n = 0
         self.reset_estimates()
 
     @staticmethod
@@ -280,6 +306,21 @@ class AbsmcLaw:
         if options.projection and not options.b_min <= b_hat0 <= options.b_max:
             raise ValueError(f'initial b_hat = 1/g = {b_hat0:.6g} V s^3/m is outside the '
                              f'projection bounds [{options.b_min:.6g}, {options.b_max:.6g}]')
+
+    @property
+    def config(self):
+        """The :class:`LawConfig` the next step runs with."""
+        return self._config
+
+    @property
+    def gains(self):
+        """Gains of the current snapshot."""
+        return self._config.gains
+
+    @property
+    def options(self):
+        """Adaptation options of the current snapshot."""
+        return self._config.options
 
     @property
     def tau_hat(self):
@@ -291,10 +332,35 @@ class AbsmcLaw:
         """Current estimate of b, V s^3/m."""
         return self._b_hat
 
+    @property
+    def blending(self):
+        """Steps left of a bumpless transfer in progress (0 = none)."""
+        return self._blend_left
+
     def reset_estimates(self):
         """Return tau_hat and b_hat to their initial values."""
         self._tau_hat = list(self._tau_hat0)
         self._b_hat = self._b_hat0
+
+    def configure(self, gains, options, blend_steps=0):
+        """Check and swap in a complete new snapshot; on any problem keep the old one.
+
+        The estimates are kept; the next step projects them into the new bounds and, with
+        ``blend_steps`` > 0, starts a bumpless transfer from the previous snapshot.
+
+        Raises:
+            GainError: on a Theorem 1 violation.
+            ValueError: if the initial b_hat lies outside the new projection bounds or
+                blend_steps is negative.
+
+        """
+        violations = theorem1_violations(gains)
+        if violations:
+            raise GainError('gains rejected: ' + '; '.join(violations))
+        self._check_initial_estimate(options, self._b_hat0)
+        if int(blend_steps) != blend_steps or blend_steps < 0:
+            raise ValueError(f'blend_steps = {blend_steps!r} must be an integer >= 0')
+        self._config = LawConfig(gains, options, int(blend_steps))
 
     def set_gains(self, gains):
         """Apply a new gain set; on a Theorem 1 violation keep the old one and raise.
@@ -303,21 +369,23 @@ class AbsmcLaw:
             GainError: with every violated condition joined by '; '.
 
         """
-        violations = theorem1_violations(gains)
-        if violations:
-            raise GainError('gains rejected: ' + '; '.join(violations))
-        self.gains = gains
+        config = self._config
+        self.configure(gains, config.options, config.blend_steps)
 
     def set_options(self, options):
         """Apply new adaptation options (the estimates are kept, then projected)."""
-        self._check_initial_estimate(options, self._b_hat0)
-        self.options = options
+        config = self._config
+        self.configure(config.gains, options, config.blend_steps)
+        self._project(options)
+
+    def _project(self, options):
         if options.projection:
             self._b_hat = min(max(self._b_hat, options.b_min), options.b_max)
-        self._tau_hat = self._bound_tau(self._tau_hat)
+        self._tau_hat = self._bound_tau(self._tau_hat, options)
 
-    def _bound_tau(self, tau):
-        lower, upper = self.options.tau_min, self.options.tau_max
+    @staticmethod
+    def _bound_tau(tau, options):
+        lower, upper = options.tau_min, options.tau_max
         out = list(tau)
         for i in range(3):
             if lower is not None:
@@ -325,6 +393,38 @@ class AbsmcLaw:
             if upper is not None:
                 out[i] = min(out[i], upper[i])
         return out
+
+    @staticmethod
+    def _evaluate(gains, x1, x2, x3, ym, dym, ddym, dddym, tau, b_hat):
+        """Evaluate eqs. 3-16 for one gain set (no side effects).
+
+        Returns (z1, z2, z3, s, alpha1, alpha1_dot, alpha2, alpha2_dot, w, u_unsat).
+        """
+        c1, c2, c3, c4 = gains.c1, gains.c2, gains.c3, gains.c4
+        k1, k2 = gains.k1, gains.k2
+        tau1, tau2, tau3 = tau
+        z1 = x1 - ym
+        alpha1 = dym - c1 * z1
+        z2 = x2 - alpha1
+        alpha1_dot = ddym - c1 * (x2 - dym)
+        alpha2 = alpha1_dot - c2 * z2 - z1
+        z3 = x3 - alpha2
+        alpha2_dot = dddym - c1 * (x3 - ddym) - c2 * (x3 - alpha1_dot) - (x2 - dym)
+        s = k1 * z1 + k2 * z2 + z3
+        sgn_s = (s > 0.0) - (s < 0.0)
+        # Regressor of b in eq. 16/17: u = -b_hat * w - tau_hat . x - c3 s - c4 sgn(s).
+        w = k1 * (x2 - dym) + k2 * (x3 - alpha1_dot) - alpha2_dot
+        u_unsat = -b_hat * w - tau1 * x1 - tau2 * x2 - tau3 * x3 - c3 * s - c4 * sgn_s
+        return z1, z2, z3, s, alpha1, alpha1_dot, alpha2, alpha2_dot, w, u_unsat
+
+    def _blend_remaining(self):
+        """Offset of the applied command from the new law's at this step of the blend, V."""
+        if self._blend_left <= 0:
+            return 0.0
+        return self._blend_offset * self._blend_left / self._blend_n
+
+    def _clip(self, u):
+        return min(max(u, self.u_min), self.u_max)
 
     def step(self, x, ref, dt):
         """Compute the command for state ``x`` and reference ``ref``, then adapt over ``dt``.
@@ -335,7 +435,9 @@ class AbsmcLaw:
             dt: time until the next step, s (the Euler step of eq. 17).
 
         Returns:
-            A :class:`LawOutput`.
+            A :class:`LawOutput`. During a bumpless transfer ``u`` is the blended command
+            and ``u_unsat``/``saturated`` are those of the new law (eq. 16), which also
+            decide the freezing of the adaptation.
 
         Raises:
             ValueError: if the state, the reference or dt is not finite (or dt <= 0), or if
@@ -350,32 +452,44 @@ class AbsmcLaw:
                              f'ref = ({ym!r}, {dym!r}, {ddym!r}, {dddym!r})')
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt = {dt!r} s must be finite and > 0')
-        gains = self.gains
-        c1, c2, c3, c4 = gains.c1, gains.c2, gains.c3, gains.c4
-        k1, k2 = gains.k1, gains.k2
+        config = self._config  # read once: this whole step runs on one snapshot
+        gains, opts = config.gains, config.options
+        previous = self._stepped_config
+        changed = previous is not None and config is not previous
+        u_from = None
+        if changed and config.blend_steps > 0:
+            # What the previous snapshot would have applied now, from the same estimates.
+            old = self._evaluate(previous.gains, x1, x2, x3, ym, dym, ddym, dddym,
+                                 self._tau_hat, self._b_hat)
+            if math.isfinite(old[-1]):
+                u_from = self._clip(self._clip(old[-1]) + self._blend_remaining())
+        if changed:
+            self._project(opts)
         tau1, tau2, tau3 = self._tau_hat
         b_hat = self._b_hat
-
-        z1 = x1 - ym
-        alpha1 = dym - c1 * z1
-        z2 = x2 - alpha1
-        alpha1_dot = ddym - c1 * (x2 - dym)
-        alpha2 = alpha1_dot - c2 * z2 - z1
-        z3 = x3 - alpha2
-        alpha2_dot = dddym - c1 * (x3 - ddym) - c2 * (x3 - alpha1_dot) - (x2 - dym)
-        s = k1 * z1 + k2 * z2 + z3
-        sgn_s = (s > 0.0) - (s < 0.0)
-        # Regressor of b in eq. 16/17: u = -b_hat * w - tau_hat . x - c3 s - c4 sgn(s).
-        w = k1 * (x2 - dym) + k2 * (x3 - alpha1_dot) - alpha2_dot
-        u_unsat = -b_hat * w - tau1 * x1 - tau2 * x2 - tau3 * x3 - c3 * s - c4 * sgn_s
+        (z1, z2, z3, s, alpha1, alpha1_dot, alpha2, alpha2_dot, w,
+         u_unsat) = self._evaluate(gains, x1, x2, x3, ym, dym, ddym, dddym,
+                                   (tau1, tau2, tau3), b_hat)
         if not math.isfinite(u_unsat):
             raise ValueError(f'law output u = {u_unsat!r} V is not finite: the estimates have '
                              f'diverged (b_hat = {b_hat!r}, tau_hat = ({tau1!r}, {tau2!r}, '
                              f'{tau3!r}))')
-        u = min(max(u_unsat, self.u_min), self.u_max)
-        saturated = u != u_unsat
+        u_law = self._clip(u_unsat)
+        saturated = u_law != u_unsat
+        if changed:
+            self._stepped_config = config
+            if u_from is not None:
+                self._blend_offset = u_from - u_law
+                self._blend_left = self._blend_n = config.blend_steps
+            else:
+                self._blend_offset, self._blend_left = 0.0, 0
+        elif previous is None:
+            self._stepped_config = config
+        u = u_law
+        if self._blend_left > 0:
+            u = self._clip(u_law + self._blend_remaining())
+            self._blend_left -= 1
 
-        opts = self.options
         adapted = opts.enabled and not (opts.freeze_on_saturation and saturated)
         if adapted:
             rates = [s * x1 / gains.beta1, s * x2 / gains.beta2, s * x3 / gains.beta3]
@@ -388,7 +502,7 @@ class AbsmcLaw:
             new_b = b_hat + dt * b_rate
             if opts.projection:
                 new_b = min(max(new_b, opts.b_min), opts.b_max)
-            self._tau_hat = self._bound_tau(new_tau)
+            self._tau_hat = self._bound_tau(new_tau, opts)
             self._b_hat = new_b
 
         return LawOutput(u=u, u_unsat=u_unsat, saturated=saturated, z1=z1, z2=z2, z3=z3, s=s,

@@ -129,6 +129,8 @@ def structural(name, type_, default, unit, description, lo=None, hi=None, choice
                      description=description, min=lo, max=hi, read_only=True, choices=choices)
 
 
+_BIG = 1.0e15
+
 _DEFAULT_PRESET = {
     'gains.c1': 60.0,
     'gains.c2': 60.0,
@@ -146,6 +148,9 @@ _DEFAULT_PRESET = {
     'adaptation.b_max': 3.5e-3,
     'adaptation.freeze_on_saturation': True,
     'adaptation.leakage': 0.05,
+    'adaptation.tau1_radius': _BIG,
+    'adaptation.tau2_radius': _BIG,
+    'adaptation.tau3_radius': _BIG,
     'model.a1': 0.0,
     'model.a2': -1217.0,
     'model.a3': -30.0,
@@ -158,6 +163,11 @@ _DEFAULT_PRESET = {
     'limits.u_min': -2.0,
     'limits.u_max': 2.0,
     'control.period': 0.01,
+    'gain_preset': '',
+    'bumpless.steps': 20,
+    # 2 s at 10 ms: above lockstep.step_timeout (1 s), so that in lockstep the plant's
+    # re-send of a lost sample comes first; a rig in realtime mode wants it shorter.
+    'watchdog.measurement_periods': 200,
 }
 
 _PAPER_PRESET = dict(_DEFAULT_PRESET)
@@ -197,8 +207,6 @@ _SMOOTH_PRESET.update({
 
 #: Named complete parameter sets (see the module docstring for what each one does).
 PRESETS = {'default': _DEFAULT_PRESET, 'smooth': _SMOOTH_PRESET, 'paper': _PAPER_PRESET}
-
-_BIG = 1.0e15
 
 
 def _spec(name, type_, unit, description, min_=None, max_=None, read_only=False,
@@ -241,6 +249,12 @@ CONTROLLER_PARAMETERS = (
           'hold the estimates while the command is saturated (not in the paper)'),
     _spec('adaptation.leakage', 'double', '1/s', 'sigma-modification towards the initial '
           'estimates, 1/s (0 = off; not in the paper)', 0.0, 100.0),
+    _spec('adaptation.tau1_radius', 'double', 'V/m', 'with projection, tau1_hat stays within '
+          'this of its initial value (1e15: unbounded; not in the paper), V/m', 0.0, _BIG),
+    _spec('adaptation.tau2_radius', 'double', 'V s/m', 'with projection, tau2_hat stays within '
+          'this of its initial value (1e15: unbounded), V s/m', 0.0, _BIG),
+    _spec('adaptation.tau3_radius', 'double', 'V s^2/m', 'with projection, tau3_hat stays '
+          'within this of its initial value (1e15: unbounded), V s^2/m', 0.0, _BIG),
     _spec('model.a1', 'double', '1/s^3', 'nominal a1 of eq. 2 (initial tau_hat, Kalman '
           'model), 1/s^3', -1.0e6, 1.0e6, read_only=True),
     _spec('model.a2', 'double', '1/s^2', 'nominal a2 of eq. 2, 1/s^2', -1.0e6, 1.0e6,
@@ -264,7 +278,20 @@ CONTROLLER_PARAMETERS = (
     _spec('limits.u_max', 'double', 'V', 'upper command limit relative to the 5 V valve '
           'centre, V', 0.0, 5.0, read_only=True),
     _spec('control.period', 'double', 's', 'control period, s', 1.0e-4, 1.0, read_only=True),
+    _spec('gain_preset', 'string', '', "apply this preset's gains.* and adaptation.* in one "
+          "step (also at start-up); '' = none. The others stay as they are",
+          choices=('',) + tuple(sorted(PRESETS))),
+    _spec('bumpless.steps', 'integer', '', 'bumpless transfer over N steps after a change: '
+          'the command moves from what the previous set would command to the new law, adding '
+          'at most (u_max - u_min)/N V per step (0 = changes apply at once)', 0, 1000),
+    _spec('watchdog.measurement_periods', 'integer', '', 'wall-clock periods without a '
+          'measurement after which the valve goes to its centre and a fault latches '
+          '(0 = off; cleared by ~/reset_fault)', 0, 100000, read_only=True),
 )
+
+#: The parameters a `gain_preset` switch sets: every live law parameter.
+LIVE_LAW_PARAMETERS = tuple(spec.name for spec in CONTROLLER_PARAMETERS
+                            if spec.name.startswith(('gains.', 'adaptation.')))
 
 PARAMETERS_BY_NAME = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
 
@@ -275,6 +302,12 @@ def preset_values(name='default'):
         raise ValueError(f'unknown preset {name!r}; valid presets: '
                          + ', '.join(repr(p) for p in sorted(PRESETS)))
     return dict(PRESETS[name])
+
+
+def live_preset_values(name):
+    """Return the named preset's values of :data:`LIVE_LAW_PARAMETERS` (what a switch sets)."""
+    values = preset_values(name)
+    return {key: values[key] for key in LIVE_LAW_PARAMETERS}
 
 
 def _check_one(spec, value):
@@ -376,13 +409,24 @@ def gains_from_values(values):
 
 
 def options_from_values(values):
-    """Return the :class:`AdaptationOptions` named by ``adaptation.*`` in ``values``."""
+    """Return the :class:`AdaptationOptions` named by ``adaptation.*`` in ``values``.
+
+    With projection, tau_hat is bounded to its initial value (b_hat0 a_i of the nominal
+    model) plus or minus ``adaptation.tau<i>_radius``.
+    """
+    projection = bool(values['adaptation.projection'])
+    tau_min = tau_max = None
+    if projection:
+        b0 = 1.0 / float(values['model.g'])
+        centre = [b0 * float(values[f'model.a{i}']) for i in (1, 2, 3)]
+        radius = [float(values[f'adaptation.tau{i}_radius']) for i in (1, 2, 3)]
+        tau_min = tuple(c - r for c, r in zip(centre, radius))
+        tau_max = tuple(c + r for c, r in zip(centre, radius))
     return AdaptationOptions(
-        enabled=bool(values['adaptation.enabled']),
-        projection=bool(values['adaptation.projection']),
+        enabled=bool(values['adaptation.enabled']), projection=projection,
         b_min=float(values['adaptation.b_min']), b_max=float(values['adaptation.b_max']),
         freeze_on_saturation=bool(values['adaptation.freeze_on_saturation']),
-        leakage=float(values['adaptation.leakage']))
+        leakage=float(values['adaptation.leakage']), tau_min=tau_min, tau_max=tau_max)
 
 
 def estimator_from_values(values):
@@ -401,10 +445,12 @@ def estimator_from_values(values):
 
 def law_from_values(values):
     """Build the :class:`AbsmcLaw` of a parameter set (not validated)."""
-    return AbsmcLaw(gains_from_values(values), options_from_values(values),
-                    a1=float(values['model.a1']), a2=float(values['model.a2']),
-                    a3=float(values['model.a3']), g=float(values['model.g']),
-                    u_min=float(values['limits.u_min']), u_max=float(values['limits.u_max']))
+    law = AbsmcLaw(gains_from_values(values), options_from_values(values),
+                   a1=float(values['model.a1']), a2=float(values['model.a2']),
+                   a3=float(values['model.a3']), g=float(values['model.g']),
+                   u_min=float(values['limits.u_min']), u_max=float(values['limits.u_max']))
+    law.configure(law.gains, law.options, int(values.get('bumpless.steps', 0)))
+    return law
 
 
 def build_controller(values):
