@@ -40,7 +40,7 @@ from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLE
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters, describe
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
+from pneumatic_servo_control.ros_util import loop_qos, run_node
 
 PRESET_PARAMETER = structural(
     'preset', 'string', 'default', '', 'Gain preset giving the defaults of every other '
@@ -116,9 +116,14 @@ class AbsmcControllerNode(Node):
         self._meas_codec = get_codec(Measurement)
         self._ref_codec = get_codec(Reference)
         self._cmd_codec = get_codec(ValveCommand)
-        self._state = ControllerState()
-        self._state.controller = 'absmc'
-        self._state.estimator = values['estimator.type']
+        self._state_codec = get_codec(ControllerState)
+        self.estimator_type = values['estimator.type']
+        # The law's internal signals of the last step it ran (kept through a fault).
+        nan = math.nan
+        self._internals = {
+            'position_estimate': nan, 'velocity_estimate': nan, 'acceleration_estimate': nan,
+            'z1': nan, 'z2': nan, 'z3': nan, 's': nan, 'tau_hat': (nan, nan, nan),
+            'b_hat': nan, 'u_unsaturated': nan, 'gains_hash': ''}
         self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', loop_qos())
         self._state_pub = self.create_publisher(ControllerState, 'controller_state', loop_qos())
         # Raw (serialized) messages on the loop topics: see fast_cdr for why.
@@ -137,7 +142,7 @@ class AbsmcControllerNode(Node):
             self.create_timer(self.period, self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f'ABSMC preset {preset!r}, estimator {self._state.estimator!r}, gains '
+            f'ABSMC preset {preset!r}, estimator {self.estimator_type!r}, gains '
             f'{self.controller.law.gains.fingerprint()}')
 
     # -- parameters -----------------------------------------------------------------------
@@ -281,27 +286,20 @@ class AbsmcControllerNode(Node):
                      self.fault_reason)
 
     def _publish_state(self, stamp_ns, ref, y, out, u, saturated, revision, fault_reason):
-        state = self._state
+        internals = self._internals
         if out is not None:
             x_hat = out.x_hat
-            state.position_estimate = float(x_hat[0])
-            state.velocity_estimate = float(x_hat[1])
-            state.acceleration_estimate = float(x_hat[2])
-            state.z1, state.z2, state.z3 = float(out.z1), float(out.z2), float(out.z3)
-            state.s = float(out.s)
-            state.tau_hat = [float(v) for v in out.tau_hat]
-            state.b_hat = float(out.b_hat)
-            state.u_unsaturated = float(out.u_unsat)
-            state.gains_hash = out.gains_fingerprint
-        ns_to_stamp(stamp_ns, state.header.stamp)
-        state.reference_position = float(ref.position)
-        state.measured_position = float(y)
-        state.u_applied = u
-        state.saturated = saturated
-        state.gains_revision = revision
-        state.fault = bool(fault_reason)
-        state.fault_reason = fault_reason
-        self._state_pub.publish(state)
+            internals.update(
+                position_estimate=float(x_hat[0]), velocity_estimate=float(x_hat[1]),
+                acceleration_estimate=float(x_hat[2]), z1=float(out.z1), z2=float(out.z2),
+                z3=float(out.z3), s=float(out.s),
+                tau_hat=tuple(float(v) for v in out.tau_hat), b_hat=float(out.b_hat),
+                u_unsaturated=float(out.u_unsat), gains_hash=out.gains_fingerprint)
+        self._state_pub.publish(self._state_codec.encode(
+            stamp_ns, controller='absmc', estimator=self.estimator_type,
+            reference_position=float(ref.position), measured_position=float(y),
+            u_applied=u, saturated=bool(saturated), gains_revision=revision,
+            fault=bool(fault_reason), fault_reason=fault_reason, **internals))
 
 
 def main(args=None):

@@ -32,7 +32,7 @@ from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import structural
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp, run_node
+from pneumatic_servo_control.ros_util import loop_qos, run_node
 from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
 
 
@@ -87,8 +87,7 @@ class PlantSimulator(Node):
         self._meas_codec = get_codec(Measurement)
         self._cmd_codec = get_codec(ValveCommand)
         self._clock_codec = get_codec(Time)
-        self._truth = PlantState()
-        self._truth.model = self.model
+        self._truth_codec = get_codec(PlantState)
         self._u = 0.0
         self._last_command_wall = None
         self._sent_wall = None
@@ -146,15 +145,11 @@ class PlantSimulator(Node):
                                                        sequence=self.k))
         if self._truth_pub.get_subscription_count():  # analysis only: skip when unheard
             truth = self.plant.true_sample()
-            msg = self._truth
-            ns_to_stamp(stamp_ns, msg.header.stamp)
-            msg.position = float(truth.position)
-            msg.velocity = float(truth.velocity)
-            msg.acceleration = float(truth.acceleration)
-            msg.pressure_a = float(truth.pressure_a)
-            msg.pressure_b = float(truth.pressure_b)
-            msg.valve_voltage = VALVE_CENTRE + self._u
-            self._truth_pub.publish(msg)
+            self._truth_pub.publish(self._truth_codec.encode(
+                stamp_ns, position=float(truth.position), velocity=float(truth.velocity),
+                acceleration=float(truth.acceleration), pressure_a=float(truth.pressure_a),
+                pressure_b=float(truth.pressure_b), valve_voltage=VALVE_CENTRE + self._u,
+                model=self.model))
 
     def _on_command(self, raw):
         msg = self._cmd_codec.decode(raw)
