@@ -26,6 +26,19 @@ _NS = 1e9
 CONTROLLER_NODE = 'absmc_controller'
 
 
+
+def bag_label(path):
+    """Short name of a bag for tables and plot files: its folder, or the run folder holding it.
+
+    The runner records each signal to ``runs/<run-id>/<signal>/bag``, so 'bag' alone would
+    name every bag the same.
+    """
+    path = pathlib.Path(path)
+    name = path.name.replace('.mcap', '')
+    if name == 'bag' and path.parent.name:
+        name = path.parent.name
+    return name
+
 def _base(topic):
     return topic.rsplit('/', 1)[-1]
 
@@ -177,7 +190,7 @@ def plot(run, out_dir):
     import matplotlib.pyplot as plt
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    name = pathlib.Path(run.path).name.replace('.mcap', '')
+    name = bag_label(run.path)
     paths = []
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
@@ -273,7 +286,7 @@ def comparison_table(summaries):
             f"{'online mm':>9} {'max|e| mm':>9} {'gain sets':>9}")
     rows = [head, '-' * len(head)]
     for s in summaries:
-        name = pathlib.Path(s['bag']).name[-28:]
+        name = bag_label(s['bag'])[-28:]
         status = 'closed' if s.get('closed') else ('ERROR' if 'error' in s else 'NOT CLOSED')
         rows.append(f"{name:<28} {status:<10} {_fmt(s.get('duration_s'), '.2f'):>7} "
                     f"{s.get('messages', 0):>7} {_fmt(s.get('rmse_mm')):>9} "
