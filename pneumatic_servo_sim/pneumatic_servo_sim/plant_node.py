@@ -93,8 +93,8 @@ class PlantSimulator(Node):
         self._sent_wall = None
         self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
         self._truth_pub = self.create_publisher(PlantState, 'plant_state', loop_qos())
-        self.create_subscription(ValveCommand, 'valve_command', self._on_command, loop_qos(),
-                                 raw=True)
+        self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command', self._on_command,
+                                                 loop_qos(), raw=True)
         if self.mode == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', loop_qos(depth=10))
             self._wait_started = time.monotonic()
@@ -112,9 +112,11 @@ class PlantSimulator(Node):
             return
         now = time.monotonic()
         if self._sent_wall is None:  # not started: wait for the graph to be connected
-            ready = (self.count_subscribers(self._meas_pub.topic_name)
+            # Matched endpoints, not the graph's list: a node can appear in the graph before
+            # DDS has connected it, and a sample sent then would be lost to it.
+            ready = (self._meas_pub.get_subscription_count()
                      >= self._values['lockstep.expected_subscribers']
-                     and self.count_publishers('valve_command') >= 1)
+                     and self._cmd_sub.get_publisher_count() >= 1)
             waited = now - self._wait_started
             if ready or waited > self._values['lockstep.start_timeout']:
                 if not ready:
