@@ -30,7 +30,12 @@ PYEOF
 if [ -f /opt/ros/jazzy/setup.bash ]; then
   echo "setup: using /opt/ros/jazzy"
   [ -d "$VENV" ] || /usr/bin/python3 -m venv --system-site-packages "$VENV"
-  "$VENV/bin/pip" install -q -r "$EXTRA"
+  # Keep apt's numpy: the message packages' C extensions were built against it, and a
+  # numpy of another major version in the venv would break their import.
+  constraints=$VENV/constraints.txt
+  "$VENV/bin/python" -c 'import numpy; print(f"numpy=={numpy.__version__}")' \
+    > "$constraints" 2>/dev/null || : > "$constraints"
+  "$VENV/bin/pip" install -q -c "$constraints" -r "$EXTRA"
   cat > "$VENV/ros_env.sh" <<ENVEOF
 source /opt/ros/jazzy/setup.bash
 source "$(pwd)/$VENV/bin/activate"
