@@ -109,15 +109,3 @@ def test_presets_cover_every_controller_parameter():
     names = {s.name for s in run_config.schemas()['absmc_controller']} - {'preset'}
     for preset in PRESETS.values():
         assert names <= set(preset) | names
-
-
-def test_processes_run_recorded_by_a_recorder_process(tmp_path):
-    from pneumatic_servo_bringup.bag_reader import open_bag
-    result = _run(tmp_path, 'rec', seed=0, mode='processes', duration=6.0, record=True)
-    assert result['exit_codes']['recorder'] == 0
-    bag = open_bag(result['bag'])
-    counts = {}
-    for message in bag.messages():
-        counts[message.topic] = counts.get(message.topic, 0) + 1
-    assert counts['/measurement'] == 600 and counts['/valve_command'] == 600
-    assert (tmp_path / 'rec' / 'bag' / 'metadata.yaml').exists()  # closed by SIGINT

@@ -150,31 +150,21 @@ def executable_path(package, executable):
 
 
 def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=600.0,
-                  log_dir=None, bag_dir=None):
-    """Run each node as its own process (the installed executables); return the figures.
-
-    With ``bag_dir`` a recorder process records the run (the parameter file must then have
-    the plant wait for one more measurement subscriber).
-    """
+                  log_dir=None):
+    """Run each node as its own process (the installed executables); return the figures."""
     env = dict(os.environ)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(int(domain_id))
     procs = {}
     logs = {}
     order = ('reference_generator', 'absmc_controller', 'rmse_evaluator', 'plant_simulator')
-    if bag_dir is not None:
-        order = ('recorder',) + order
     try:
         for name in order:
+            package, exe = NODE_EXECUTABLES[name]
             # Through this interpreter: the script's own shebang may name another Python
             # (an apt install builds with /usr/bin/python3) without this one's packages.
-            if name == 'recorder':
-                cmd = [sys.executable, executable_path('pneumatic_servo_bringup', 'record'),
-                       '-o', str(bag_dir), '--ros-args', '--disable-rosout-logs']
-            else:
-                package, exe = NODE_EXECUTABLES[name]
-                cmd = [sys.executable, executable_path(package, exe), '--ros-args',
-                       '--params-file', str(params_file), '--disable-rosout-logs']
+            cmd = [sys.executable, executable_path(package, exe), '--ros-args',
+                   '--params-file', str(params_file), '--disable-rosout-logs']
             out = subprocess.DEVNULL
             if log_dir is not None:
                 logs[name] = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
@@ -193,7 +183,7 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
         wall = time.monotonic() - start
         if plant.returncode != 0:
             raise RuntimeError(f'plant_simulator exited with code {plant.returncode}')
-        time.sleep(0.3)  # let the evaluator (and the recorder) take the last sample
+        time.sleep(0.2)  # let the evaluator take the last sample
     finally:
         for name, proc in procs.items():
             if proc.poll() is None:
@@ -219,8 +209,8 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
                run_dir, config_file=None, domain_id=None, overrides=None, record=False):
     """Run one signal; write params.yaml (and the evaluator's result) into run_dir.
 
-    With ``record`` the run is recorded to ``run_dir/bag``, a rosbag2 MCAP directory, beside
-    params.yaml (composed: a recorder node on the same executor; processes: a fifth process).
+    With ``record`` (composed mode) the run is recorded to ``run_dir/bag``, a rosbag2 MCAP
+    directory, beside params.yaml.
     """
     run_dir = pathlib.Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -230,9 +220,6 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
         signal_name, preset=preset, seed=seed, duration=duration, config_file=config_file,
         overrides=overrides, result_file=str(result_file.resolve()),
         stats_file=str(stats_file.resolve()))
-    if record and mode == 'processes':
-        lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
-        lockstep['expected_subscribers'] = int(lockstep.get('expected_subscribers', 3)) + 1
     params_file = run_dir / 'params.yaml'
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
@@ -240,11 +227,11 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
         bag_dir = run_dir / 'bag' if record else None
         result = run_composed(params, domain_id=domain_id, bag_dir=bag_dir)
     elif mode == 'processes':
-        bag_dir = run_dir / 'bag' if record else None
+        if record:
+            print('  (recording is done in composed mode only; this run is not recorded)',
+                  file=sys.stderr)
         result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
-                               log_dir=run_dir, bag_dir=bag_dir)
-        if bag_dir is not None:
-            result['bag'] = str(bag_dir)
+                               log_dir=run_dir)
     else:
         raise ValueError(f"mode {mode!r} is unknown; use 'composed' or 'processes'")
     result['params_file'] = str(params_file)
