@@ -12,28 +12,7 @@ from pneumatic_servo_bringup.bag_reader import open_bag  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
 from pneumatic_servo_bringup.recorder import run_composed_recorded  # noqa: E402
 from pneumatic_servo_bringup.replay import BagPlayer  # noqa: E402
-from pneumatic_servo_control.ros_util import make_executor  # noqa: E402
 from pneumatic_servo_control.testing import RosHarness, unique_domain_id  # noqa: E402
-
-
-class EventsHarness(RosHarness):
-    """RosHarness on the EventsExecutor: it serves each message as it comes, like the loop.
-
-    The stock executor takes one message per subscription per wait, so a player publishing
-    bursts as fast as it can would overrun the subscribers' queues.
-    """
-
-    def __init__(self):
-        super().__init__()
-        self.executor = make_executor(self.context)
-
-    def spin_until(self, predicate, timeout=10.0):
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.005)
-        return True
 
 
 @pytest.fixture(scope='module')
@@ -57,7 +36,8 @@ def test_evaluator_on_replayed_bag_gets_the_recorded_rmse(recorded, rate):
 
     from pneumatic_servo_control.evaluator_node import RmseEvaluator
     bag, result = recorded
-    with EventsHarness() as ros:
+    # EventsExecutor: the player bursts as fast as it can (see RosHarness).
+    with RosHarness(executor_kind='events') as ros:
         evaluator = ros.add(RmseEvaluator(context=ros.context, parameter_overrides=[
             Parameter('use_sim_time', value=True)]))
         player = ros.add(BagPlayer(bag, rate=rate, context=ros.context,

@@ -13,6 +13,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from pneumatic_servo_control.ros_util import make_executor
+
 
 def unique_domain_id():
     """A ROS_DOMAIN_ID in [1, 100] unlikely to be used by a concurrent test run."""
@@ -22,12 +24,16 @@ def unique_domain_id():
 class RosHarness:
     """A private context, its executor, and the nodes added to it; closes them all."""
 
-    def __init__(self, domain_id=None):
+    def __init__(self, domain_id=None, executor_kind='single'):
         self.domain_id = unique_domain_id() if domain_id is None else domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id,
                    args=['--ros-args', '--disable-rosout-logs'])
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # 'events': rclpy's EventsExecutor, which serves each message as it comes (a burst
+        # would overrun the queues of the stock executor, which takes one per wait).
+        self.executor = (SingleThreadedExecutor(context=self.context)
+                         if executor_kind == 'single'
+                         else make_executor(self.context, kind=executor_kind))
         self.nodes = []
 
     def add(self, node):
