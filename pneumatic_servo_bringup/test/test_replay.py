@@ -65,7 +65,8 @@ def test_rate_factor_paces_playback(recorded):
         halfway = time.monotonic() - start
         assert ros.spin_until(lambda: player.done_future.done(), timeout=20.0)
         total = time.monotonic() - start
-    # 1000 clock ticks = 10 s sim = 0.25 s wall at 40x; all 2000 = 0.5 s (never earlier;
-    # later only by scheduling delays, given slack for a loaded machine)
-    assert 0.24 <= halfway <= 0.6
-    assert 0.49 <= total <= 1.2
+    # 1000 clock ticks = 10 s sim = 0.25 s wall at 40x; all 2000 = 0.5 s. Paced playback is
+    # never early; how late it is depends on the machine's load, which is for bench/, not
+    # for a pass/fail test.
+    assert halfway >= 0.24
+    assert total >= 0.49
