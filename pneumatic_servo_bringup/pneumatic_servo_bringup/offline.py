@@ -5,8 +5,9 @@ k = 0 .. K-1, with t_k computed from integer nanoseconds as the nodes do from me
 t_k = (k * dt_ns) / 1e9 (never accumulated)::
 
     y_k = plant.measure()
+    p_k = plant.measure_pressures()     # only for a law that uses them (ref. [14])
     r_k = reference.evaluate(t_k)
-    out = controller.step(y_k, r_k, dt)
+    out = controller.step(y_k, r_k, dt, p_k)
     e_k = y_k - r_k.position
     plant.step((5 + out.u) - 5, dt)     # through the valve command's volts, as in the graph
 
@@ -115,12 +116,18 @@ def run_closed_loop(controller, plant, reference, duration, dt=0.01, t_window=(5
     b_hat = np.empty(steps)
     tau_hat = np.empty((steps, 3))
     dt_ns = int(round(dt * 1e9))
+    uses_pressures = getattr(controller, 'uses_pressures', False)
+    if uses_pressures and not hasattr(plant, 'measure_pressures'):
+        raise ValueError(f'controller {controller.name!r} needs chamber pressures, which the '
+                         f'{getattr(plant, "name", type(plant).__name__)!r} plant does not '
+                         'measure')
     for k in range(steps):
         t_k = (k * dt_ns) / 1e9
         sample = plant.true_sample()
         y_k = plant.measure()
+        p_k = plant.measure_pressures() if uses_pressures else None
         r_k = reference.evaluate(t_k)
-        out = controller.step(y_k, r_k, dt)
+        out = controller.step(y_k, r_k, dt, p_k)
         t[k] = t_k
         ref[k] = r_k.position
         measured[k] = y_k

@@ -270,6 +270,9 @@ class AbsmcLaw:
 
     """
 
+    name = 'absmc'
+    uses_pressures = False
+
     def __init__(self, gains, options=None, *, a1=0.0, a2=-1217.0, a3=-30.0, g=1458.0,
                  u_min=DEFAULT_U_MIN, u_max=DEFAULT_U_MAX):
         violations = theorem1_violations(gains)

@@ -43,7 +43,7 @@ class ControlOutput:
 
 
 class OutputFeedbackController:
-    """ABSMC law (:class:`AbsmcLaw`) fed by a swappable :class:`StateEstimator`.
+    """A control law (:class:`AbsmcLaw` or a baseline) fed by a :class:`StateEstimator`.
 
     Per step: ``x_hat = estimator.update(y, u_prev, dt)``, where ``u_prev`` is the command
     applied over the interval that just ended (0 after a reset); then
@@ -75,10 +75,26 @@ class OutputFeedbackController:
             self._fingerprint_of = self.law.gains
         return self._fingerprint
 
-    def step(self, y_measured, ref, dt):
-        """Run one control period for the measurement ``y_measured`` (m) and ``ref``."""
+    @property
+    def uses_pressures(self):
+        """True when the law needs the measured chamber pressures at every step."""
+        return getattr(self.law, 'uses_pressures', False)
+
+    @property
+    def name(self):
+        """Controller type: 'absmc' or the baseline's name."""
+        return getattr(self.law, 'name', 'absmc')
+
+    def step(self, y_measured, ref, dt, pressures=None):
+        """Run one control period for the measurement ``y_measured`` (m) and ``ref``.
+
+        ``pressures`` (p_A, p_B in Pa) is passed to a law that uses them (ref. [14]).
+        """
         x_hat = self.estimator.update(y_measured, self._u_previous, dt)
-        out = self.law.step(x_hat, ref, dt)
+        if self.uses_pressures:
+            out = self.law.step(x_hat, ref, dt, pressures)
+        else:
+            out = self.law.step(x_hat, ref, dt)
         self._u_previous = out.u
         return ControlOutput(u=out.u, u_unsat=out.u_unsat, saturated=out.saturated,
                              z1=out.z1, z2=out.z2, z3=out.z3, s=out.s, x_hat=x_hat,

@@ -91,8 +91,13 @@ import math
 import numbers
 
 from .absmc import AbsmcGains, AbsmcLaw, AdaptationOptions, theorem1_violations
+from .baseline_parameters import (BASELINE_SPEC_ROWS, baseline_gains_from_values,
+                                  baseline_law_from_values, baseline_violations,
+                                  CONTROLLER_TYPES, LIVE_BASELINE_PARAMETERS, PAPER_VALUES)
+from .baselines import BASELINE_LAWS
 from .controller import OutputFeedbackController
 from .estimators import ESTIMATOR_TYPES, make_estimator
+from .tuned_presets import TUNED
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,9 +173,21 @@ _DEFAULT_PRESET = {
     # 2 s at 10 ms: above lockstep.step_timeout (1 s), so that in lockstep the plant's
     # re-send of a lost sample comes first; a rig in realtime mode wants it shorter.
     'watchdog.measurement_periods': 200,
+    'controller.type': 'absmc',
 }
 
+# Baselines: the printed values, with [16]'s model replaced by the nominal model every
+# other method uses (the printed n's and m0 stay in the 'paper' preset), then the gains of
+# the common tuning procedure where it has run (tuned_presets.py).
+_DEFAULT_PRESET.update(PAPER_VALUES)
+_DEFAULT_PRESET.update({'bone16.n2': 30.0, 'bone16.n1': 1217.0, 'bone16.n0': 0.0,
+                        'bone16.m0': 1458.0})
+for _kind, _tuned in TUNED.items():
+    if _kind != 'absmc':
+        _DEFAULT_PRESET.update(_tuned)
+
 _PAPER_PRESET = dict(_DEFAULT_PRESET)
+_PAPER_PRESET.update(PAPER_VALUES)
 _PAPER_PRESET.update({
     'gains.c1': 60.0,
     'gains.c2': 60.0,
@@ -205,8 +222,13 @@ _SMOOTH_PRESET.update({
     'adaptation.leakage': 0.01,
 })
 
+# Every method with the gains of the common tuning procedure (ABSMC's too; tune.py).
+_TUNED_PRESET = dict(_DEFAULT_PRESET)
+_TUNED_PRESET.update(TUNED.get('absmc', {}))
+
 #: Named complete parameter sets (see the module docstring for what each one does).
-PRESETS = {'default': _DEFAULT_PRESET, 'smooth': _SMOOTH_PRESET, 'paper': _PAPER_PRESET}
+PRESETS = {'default': _DEFAULT_PRESET, 'smooth': _SMOOTH_PRESET, 'paper': _PAPER_PRESET,
+           'tuned': _TUNED_PRESET}
 
 
 def _spec(name, type_, unit, description, min_=None, max_=None, read_only=False,
@@ -287,17 +309,23 @@ CONTROLLER_PARAMETERS = (
     _spec('watchdog.measurement_periods', 'integer', '', 'wall-clock periods without a '
           'measurement after which the valve goes to its centre and a fault latches '
           '(0 = off; cleared by ~/reset_fault)', 0, 100000, read_only=True),
-)
+    _spec('controller.type', 'string', '', "control law: 'absmc' (the paper's) or one of its "
+          'five comparison controllers (refs. [11], [12], [14], [16], [21])', read_only=True,
+          choices=CONTROLLER_TYPES),
+) + tuple(_spec(name, type_, unit, description, lo, hi, read_only=ro,
+                choices=('pressure', 'estimator') if type_ == 'string' else None)
+          for name, type_, unit, description, lo, hi, ro in BASELINE_SPEC_ROWS)
 
 #: The parameters a `gain_preset` switch sets: every live law parameter.
 LIVE_LAW_PARAMETERS = tuple(spec.name for spec in CONTROLLER_PARAMETERS
-                            if spec.name.startswith(('gains.', 'adaptation.')))
+                            if spec.name.startswith(('gains.', 'adaptation.'))) \
+    + LIVE_BASELINE_PARAMETERS
 
 PARAMETERS_BY_NAME = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
 
 
 def preset_values(name='default'):
-    """Return a copy of the named preset ('default', 'smooth' or 'paper')."""
+    """Return a copy of the named preset ('default', 'smooth', 'paper' or 'tuned')."""
     if name not in PRESETS:
         raise ValueError(f'unknown preset {name!r}; valid presets: '
                          + ', '.join(repr(p) for p in sorted(PRESETS)))
@@ -363,6 +391,8 @@ def validate_controller_parameters(values):
     gain_names = [s.name for s in CONTROLLER_PARAMETERS if s.name.startswith('gains.')]
     if usable(*gain_names):
         problems.extend('gains: ' + v for v in theorem1_violations(gains_from_values(values)))
+    if not bad:
+        problems.extend(baseline_violations(values))
     if usable('limits.u_min', 'limits.u_max'):
         u_min, u_max = values['limits.u_min'], values['limits.u_max']
         if not u_min < 0.0 < u_max:
@@ -443,8 +473,24 @@ def estimator_from_values(values):
     return make_estimator(kind, **options)
 
 
+def live_gains_from_values(values):
+    """Gains of the law ``controller.type`` selects: AbsmcGains or BaselineGains."""
+    kind = values.get('controller.type', 'absmc')
+    if kind in BASELINE_LAWS:
+        return baseline_gains_from_values(kind, values)
+    return gains_from_values(values)
+
+
 def law_from_values(values):
-    """Build the :class:`AbsmcLaw` of a parameter set (not validated)."""
+    """Build the law of a parameter set (not validated): ABSMC or a baseline."""
+    kind = values.get('controller.type', 'absmc')
+    if kind in BASELINE_LAWS:
+        nominal = {k: float(values[f'model.{k}']) for k in ('a1', 'a2', 'a3', 'g')}
+        law = baseline_law_from_values(
+            kind, values, options_from_values(values), nominal,
+            (float(values['limits.u_min']), float(values['limits.u_max'])))
+        law.configure(law.gains, law.options, int(values.get('bumpless.steps', 0)))
+        return law
     law = AbsmcLaw(gains_from_values(values), options_from_values(values),
                    a1=float(values['model.a1']), a2=float(values['model.a2']),
                    a3=float(values['model.a3']), g=float(values['model.g']),

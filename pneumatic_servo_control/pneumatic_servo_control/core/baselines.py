@@ -1,0 +1,590 @@
+"""The paper's five comparison controllers, behind the same interface as :class:`AbsmcLaw`.
+
+The CJME paper compares ABSMC with refs. [11], [12], [14], [16] and [21] and prints only
+their parameter lists. None of the five original papers was available, so **every law
+here is a reconstruction** (reference notes ``plant_and_baselines.md`` §3); each class's
+docstring gives its law and says which parts are reconstructed. Shared rules:
+
+- Only position is measured; velocity and acceleration come from the same state estimator
+  as ABSMC (``OutputFeedbackController``). Ref. [14] alone also reads the two chamber
+  pressures, from which it computes the acceleration.
+- Every law outputs ``u`` in volts from the 5 V valve centre, clipped to [u_min, u_max]; the
+  same limits apply to every method.
+- SI units throughout (m, s, V); the printed numbers are taken as SI numbers in the
+  ``paper`` preset (the paper does not say which units it used).
+- Adaptive laws are integrated by explicit Euler over the period after ``u`` is computed,
+  with the same :class:`AdaptationOptions` as ABSMC (projection of the input-gain
+  estimate to the b bounds, freezing while saturated, leakage towards the initial
+  values); none of the parameter lists specifies these. [21] has its own leakage sigma.
+- A law's estimates are reported as ``tau_hat`` (three numbers) and ``b_hat`` of
+  :class:`LawOutput`; their meaning per law is listed in :data:`ESTIMATE_MEANINGS`.
+- Gain changes swap one immutable snapshot, with the same bumpless transfer as ABSMC.
+"""
+
+import dataclasses
+import hashlib
+import math
+
+import numpy as np
+
+from .absmc import AdaptationOptions, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError, LawOutput
+
+_NAN = math.nan
+
+
+@dataclasses.dataclass(frozen=True)
+class BaselineGains:
+    """Gains of one baseline law, as a frozen name -> float mapping (SI units).
+
+    Attributes:
+        law: the law's name ('ren11', ...).
+        values: tuple of (name, value) pairs in the law's declared order.
+
+    """
+
+    law: str
+    values: tuple
+
+    def __getattr__(self, name):
+        for key, value in object.__getattribute__(self, 'values'):
+            if key == name:
+                return value
+        raise AttributeError(name)
+
+    def as_dict(self):
+        """Return the gains as a plain {name: value} dict."""
+        return dict(self.values)
+
+    def fingerprint(self):
+        """Return a short stable hash (12 hex chars) of the law name and gain values."""
+        text = repr((self.law, tuple((k, v) for k, v in self.values)))
+        return hashlib.sha256(text.encode('ascii')).hexdigest()[:12]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Snapshot:
+    gains: BaselineGains
+    options: AdaptationOptions
+    blend_steps: int = 0
+
+
+class BaselineLaw:
+    """Common machinery: snapshots, saturation, bumpless transfer, Euler adaptation.
+
+    Subclasses define ``name``, ``GAINS`` (gain names in order), ``_initial()`` and
+    ``_evaluate()`` (pure: the command and internals for one gain set and one set of
+    estimates) and ``_rates()`` (the adaptive laws; ``None`` for a fixed law).
+    """
+
+    name = ''
+    GAINS = ()
+    uses_pressures = False
+
+    def __init__(self, gains, options=None, *, a1=0.0, a2=-1217.0, a3=-30.0, g=1458.0,
+                 u_min=DEFAULT_U_MIN, u_max=DEFAULT_U_MAX, **structure):
+        for key, value in {'a1': a1, 'a2': a2, 'a3': a3, 'g': g,
+                           'u_min': u_min, 'u_max': u_max}.items():
+            if not math.isfinite(value):
+                raise ValueError(f'{key} = {value!r} must be finite')
+        if not g > 0.0:
+            raise ValueError(f'g = {g!r} m s^-3 V^-1 must be > 0 (the sign of the input gain '
+                             'is known)')
+        if not u_min < 0.0 < u_max:
+            raise ValueError(f'saturation limits must satisfy u_min < 0 < u_max V, got '
+                             f'u_min = {u_min!r}, u_max = {u_max!r}')
+        self.u_min, self.u_max = float(u_min), float(u_max)
+        self.nominal = {'a1': float(a1), 'a2': float(a2), 'a3': float(a3), 'g': float(g)}
+        self.structure = dict(structure)
+        options = options if options is not None else AdaptationOptions()
+        gains = self._checked(gains)
+        self._config = _Snapshot(gains, options)
+        self._stepped_config = None
+        self._blend_offset = 0.0
+        self._blend_left = 0
+        self._blend_n = 0
+        self._theta0, self._rho0 = self._initial()
+        self.reset_estimates()
+
+    @classmethod
+    def make_gains(cls, **values):
+        """Return a :class:`BaselineGains` for this law from keyword values (all needed)."""
+        missing = [k for k in cls.GAINS if k not in values]
+        unknown = [k for k in values if k not in cls.GAINS]
+        if missing or unknown:
+            raise ValueError(f'{cls.name} gains: missing {missing}, unknown {unknown}')
+        return BaselineGains(cls.name, tuple((k, float(values[k])) for k in cls.GAINS))
+
+    def _checked(self, gains):
+        if not isinstance(gains, BaselineGains) or gains.law != self.name:
+            raise GainError(f'{self.name}: gains must be BaselineGains for {self.name!r}, '
+                            f'got {gains!r}')
+        problems = [f'{k} = {v!r} must be finite' for k, v in gains.values
+                    if not math.isfinite(v)]
+        if problems:
+            raise GainError(f'{self.name} gains rejected: ' + '; '.join(problems))
+        return gains
+
+    # -- the same surface as AbsmcLaw ------------------------------------------------------
+    @property
+    def config(self):
+        """The snapshot the next step runs with."""
+        return self._config
+
+    @property
+    def gains(self):
+        """Gains of the current snapshot (a :class:`BaselineGains`)."""
+        return self._config.gains
+
+    @property
+    def options(self):
+        """Adaptation options of the current snapshot."""
+        return self._config.options
+
+    @property
+    def tau_hat(self):
+        """The law's three reported estimates (see :data:`ESTIMATE_MEANINGS`)."""
+        return np.array(self._theta)
+
+    @property
+    def b_hat(self):
+        """The law's input-gain estimate, reported as b = 1/g, V s^3/m."""
+        return self._b_report(self._rho)
+
+    @property
+    def blending(self):
+        """Steps left of a bumpless transfer in progress (0 = none)."""
+        return self._blend_left
+
+    def reset_estimates(self):
+        """Return the estimates to their initial values."""
+        self._theta = list(self._theta0)
+        self._rho = self._rho0
+
+    def configure(self, gains, options, blend_steps=0):
+        """Swap in a complete new snapshot (estimates kept); on a problem keep the old one."""
+        gains = self._checked(gains)
+        if int(blend_steps) != blend_steps or blend_steps < 0:
+            raise ValueError(f'blend_steps = {blend_steps!r} must be an integer >= 0')
+        self._config = _Snapshot(gains, options, int(blend_steps))
+
+    def set_gains(self, gains):
+        """Apply a new gain set with the current options."""
+        config = self._config
+        self.configure(gains, config.options, config.blend_steps)
+
+    # -- per-law hooks ---------------------------------------------------------------------
+    #: Whether AdaptationOptions.leakage applies (False for a law with its own leakage).
+    option_leakage = True
+
+    def _initial(self):
+        """Return (theta0 as 3 floats, rho0); NaN for a law without estimates."""
+        return (_NAN, _NAN, _NAN), _NAN
+
+    def _b_report(self, rho):
+        return _NAN
+
+    def _evaluate(self, gains, x, ref, theta, rho, pressures):
+        """Return (u_unsat, z1, z2, z3, s, aux) for one gain set; no side effects."""
+        raise NotImplementedError
+
+    def _rates(self, gains, x, ref, theta, rho, ev, u):
+        """Return (theta rates, rho rate) or None when the law does not adapt."""
+        return None
+
+    def _project_rho(self, rho, options):
+        return rho
+
+    # -- one step --------------------------------------------------------------------------
+    def _clip(self, u):
+        return min(max(u, self.u_min), self.u_max)
+
+    def _blend_remaining(self):
+        if self._blend_left <= 0:
+            return 0.0
+        return self._blend_offset * self._blend_left / self._blend_n
+
+    def step(self, x, ref, dt, pressures=None):
+        """Compute the command for the estimated state ``x`` and ``ref``, then adapt.
+
+        Args:
+            x: (x1, x2, x3) estimated state, m, m/s, m/s^2.
+            ref: a ReferenceSample.
+            dt: time until the next step, s.
+            pressures: measured (p_A, p_B) in Pa absolute, for laws that use them.
+
+        Returns:
+            A :class:`LawOutput` (``alpha*`` fields are NaN for laws without them).
+
+        Raises:
+            ValueError: non-finite inputs or output (nothing is updated then), or missing
+                pressures for a law that needs them.
+
+        """
+        x = (float(x[0]), float(x[1]), float(x[2]))
+        r = (float(ref.position), float(ref.velocity), float(ref.acceleration),
+             float(ref.jerk))
+        if not all(math.isfinite(v) for v in x + r):
+            raise ValueError(f'non-finite input to the {self.name} law: x = {x!r}, '
+                             f'ref = {r!r}')
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt = {dt!r} s must be finite and > 0')
+        if self.uses_pressures:
+            if pressures is None or not all(math.isfinite(p) and p > 0.0 for p in pressures):
+                raise ValueError(f'the {self.name} law needs the two measured chamber '
+                                 f'pressures (Pa absolute, > 0), got {pressures!r}')
+            pressures = (float(pressures[0]), float(pressures[1]))
+        config = self._config
+        gains, opts = config.gains, config.options
+        previous = self._stepped_config
+        changed = previous is not None and config is not previous
+        u_from = None
+        if changed and config.blend_steps > 0:
+            old = self._evaluate(previous.gains, x, r, self._theta, self._rho, pressures)
+            if math.isfinite(old[0]):
+                u_from = self._clip(self._clip(old[0]) + self._blend_remaining())
+        if changed:
+            self._rho = self._project_rho(self._rho, opts)
+        theta, rho = tuple(self._theta), self._rho
+        ev = self._evaluate(gains, x, r, theta, rho, pressures)
+        u_unsat = ev[0]
+        if not math.isfinite(u_unsat):
+            raise ValueError(f'{self.name} law output u = {u_unsat!r} V is not finite: the '
+                             f'estimates have diverged (theta = {theta!r}, rho = {rho!r})')
+        u_law = self._clip(u_unsat)
+        saturated = u_law != u_unsat
+        if changed:
+            self._stepped_config = config
+            if u_from is not None:
+                self._blend_offset = u_from - u_law
+                self._blend_left = self._blend_n = config.blend_steps
+            else:
+                self._blend_offset, self._blend_left = 0.0, 0
+        elif previous is None:
+            self._stepped_config = config
+        u = u_law
+        if self._blend_left > 0:
+            u = self._clip(u_law + self._blend_remaining())
+            self._blend_left -= 1
+
+        adapted = False
+        if opts.enabled and not (opts.freeze_on_saturation and saturated):
+            rates = self._rates(gains, x, r, theta, rho, ev, u_law)
+            if rates is not None:
+                adapted = True
+                theta_rates, rho_rate = rates
+                if opts.leakage > 0.0 and self.option_leakage:
+                    theta_rates = [d - opts.leakage * (t - t0)
+                                   for d, t, t0 in zip(theta_rates, theta, self._theta0)]
+                    if math.isfinite(self._rho0):
+                        rho_rate -= opts.leakage * (rho - self._rho0)
+                self._theta = [t + dt * d for t, d in zip(theta, theta_rates)]
+                if math.isfinite(rho):
+                    self._rho = self._project_rho(rho + dt * rho_rate, opts)
+        return LawOutput(u=u, u_unsat=u_unsat, saturated=saturated, z1=ev[1], z2=ev[2],
+                         z3=ev[3], s=ev[4], alpha1=_NAN, alpha1_dot=_NAN, alpha2=_NAN,
+                         alpha2_dot=_NAN, tau_hat=np.array(theta), b_hat=self._b_report(rho),
+                         adapted=adapted)
+
+
+def _backstepping(c1, c2, c3, x, r):
+    """Errors and virtual controls of the three-step backstepping of refs. [11], [12].
+
+    Returns (z1, z2, z3, alpha2_dot) for the chain x1' = x2, x2' = x3 (notes §3.2).
+    """
+    x1, x2, x3 = x
+    ym, dym, ddym, dddym = r
+    z1 = x1 - ym
+    alpha1 = dym - c1 * z1
+    z2 = x2 - alpha1
+    alpha1_dot = ddym - c1 * (x2 - dym)
+    alpha2 = -z1 - c2 * z2 + alpha1_dot
+    z3 = x3 - alpha2
+    alpha1_ddot = dddym - c1 * (x3 - ddym)
+    alpha2_dot = -(x2 - dym) - c2 * (x3 - alpha1_dot) + alpha1_ddot
+    return z1, z2, z3, alpha2_dot
+
+
+class Ren11Law(BaselineLaw):
+    """Ref. [11]: adaptive state-feedback backstepping that estimates b directly.
+
+    Law (Krstic-Kanellakopoulos-Kokotovic adaptive backstepping for x3' = theta^T phi + u/b,
+    theta = (a1, a2, a3), phi = x; reference notes §3.2, all **reconstructed**)::
+
+        z1 = x1 - ym,  alpha1 = ym' - c1 z1,  z2 = x2 - alpha1
+        alpha2 = -z1 - c2 z2 + alpha1',  z3 = x3 - alpha2
+        abar = -z2 - c3 z3 - theta_hat . x + alpha2'
+        u = rho_hat abar                 (rho_hat estimates b = 1/g)
+        theta_hat' = gamma x z3,  rho_hat' = -lambda abar z3
+
+    V = (z1^2 + z2^2 + z3^2)/2 + theta~^T theta~/(2 gamma) + g rho~^2/(2 lambda) gives
+    V' = -c1 z1^2 - c2 z2^2 - c3 z3^2. Printed: c1 = c2 = 50, lambda = 1, Gamma = diag(1,1,1);
+    c3 is not printed and is read as 50 (Gamma = gamma I with gamma = 1). Initial estimates:
+    theta_hat = (a1, a2, a3) and rho_hat = 1/g of the nominal model; projection keeps
+    rho_hat in [b_min, b_max].
+
+    Estimates reported: tau_hat = theta_hat (a1, a2, a3 estimates: 1/s^3, 1/s^2, 1/s),
+    b_hat = rho_hat. z1..z3 as above; s = z3.
+    """
+
+    name = 'ren11'
+    GAINS = ('c1', 'c2', 'c3', 'gamma', 'lambda')
+
+    def _initial(self):
+        n = self.nominal
+        return (n['a1'], n['a2'], n['a3']), 1.0 / n['g']
+
+    def _b_report(self, rho):
+        return rho
+
+    def _project_rho(self, rho, options):
+        if options.projection:
+            return min(max(rho, options.b_min), options.b_max)
+        return rho
+
+    def _evaluate(self, gains, x, r, theta, rho, pressures):
+        z1, z2, z3, alpha2_dot = _backstepping(gains.c1, gains.c2, gains.c3, x, r)
+        abar = (-z2 - gains.c3 * z3 - theta[0] * x[0] - theta[1] * x[1] - theta[2] * x[2]
+                + alpha2_dot)
+        return rho * abar, z1, z2, z3, z3, abar
+
+    def _rates(self, gains, x, r, theta, rho, ev, u):
+        z3, abar = ev[3], ev[5]
+        gamma = gains.gamma
+        return [gamma * x[0] * z3, gamma * x[1] * z3, gamma * x[2] * z3], \
+            -getattr(gains, 'lambda') * abar * z3
+
+
+class Ren12Law(BaselineLaw):
+    """Ref. [12]: adaptive backstepping with a certainty-equivalence estimate of g = 1/b.
+
+    Same z1..z3 and alpha2' as :class:`Ren11Law`; the model is written 0-based,
+    x3' = theta0 x1 + theta1 x2 + theta2 x3 + g u, each parameter with its own gain
+    (reference notes §3.3, **reconstructed**: the notes infer the "second" variant from the
+    parameter list)::
+
+        abar = -z2 - c3 z3 - theta_hat . x + alpha2'
+        u = abar / g_hat
+        theta_hat_i' = beta_i x_i z3,  g_hat' = Proj_[1/b_max, 1/b_min](lambda z3 u)
+
+    V = sum z^2/2 + sum theta~_i^2/(2 beta_i) + g~^2/(2 lambda), V' = -sum c_i z_i^2.
+    Printed: c1 = c2 = 50, lambda = beta0 = beta1 = beta2 = 1; c3 = 50 (not printed).
+
+    Estimates reported: tau_hat = theta_hat, b_hat = 1/g_hat. s = z3.
+    """
+
+    name = 'ren12'
+    GAINS = ('c1', 'c2', 'c3', 'beta0', 'beta1', 'beta2', 'lambda')
+
+    def _initial(self):
+        n = self.nominal
+        return (n['a1'], n['a2'], n['a3']), n['g']
+
+    def _b_report(self, rho):
+        return 1.0 / rho
+
+    def _project_rho(self, rho, options):
+        if options.projection:
+            return min(max(rho, 1.0 / options.b_max), 1.0 / options.b_min)
+        # Without projection g_hat must still keep its known sign to be divided by.
+        return max(rho, 1e-9)
+
+    def _evaluate(self, gains, x, r, theta, rho, pressures):
+        z1, z2, z3, alpha2_dot = _backstepping(gains.c1, gains.c2, gains.c3, x, r)
+        abar = (-z2 - gains.c3 * z3 - theta[0] * x[0] - theta[1] * x[1] - theta[2] * x[2]
+                + alpha2_dot)
+        return abar / rho, z1, z2, z3, z3
+
+    def _rates(self, gains, x, r, theta, rho, ev, u):
+        z3 = ev[3]
+        return [gains.beta0 * x[0] * z3, gains.beta1 * x[1] * z3, gains.beta2 * x[2] * z3], \
+            getattr(gains, 'lambda') * z3 * u
+
+
+class Nguyen14Law(BaselineLaw):
+    """Ref. [14]: sliding mode on position and chamber pressures, a three-level relay.
+
+    The original (on/off solenoid valves) picks the valve state that makes s s' < 0. On the
+    paper's proportional valve, with one voltage parameter given, the consistent emulation
+    is a relay with a dead band (reference notes §3.4, **reconstructed**)::
+
+        e = y - ym
+        y'' = (A (p_A - p_B) - c_v y') / M          (acceleration from the pressures)
+        s = (y'' - ym'') + 2 xi omega (y' - ym') + omega^2 e
+        u = -ks2 sgn_delta(s),  sgn_delta(s) = 0 for |s| <= delta, else sgn(s)
+
+    y' is the estimator's velocity. With ``acceleration_source = 'estimator'`` y'' is the
+    estimator's instead (no pressure sensors). Printed: omega = 50 rad/s, xi = 1,
+    ks2 = 1.56 V; delta is not printed (notes: omega^2 x 0.2-0.5 mm = 0.5-1.25 m/s^2,
+    default 1 m/s^2). M, A and the viscous coefficient c_v are the nominal rig's (2 kg,
+    pi 0.025^2/4 m^2, 60 N s/m).
+
+    Estimates reported: none (NaN); z1 = e, z2 = y' - ym', z3 = y'' - ym''.
+    """
+
+    name = 'nguyen14'
+    GAINS = ('omega', 'xi', 'ks2', 'delta')
+
+    def __init__(self, gains, options=None, *, acceleration_source='pressure', mass=2.0,
+                 piston_area=math.pi * 0.025 ** 2 / 4.0, viscous=60.0, **kwargs):
+        if acceleration_source not in ('pressure', 'estimator'):
+            raise ValueError(f"acceleration_source = {acceleration_source!r} must be "
+                             "'pressure' or 'estimator'")
+        for key, value in {'mass': mass, 'piston_area': piston_area}.items():
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{key} = {value!r} must be finite and > 0')
+        if not (math.isfinite(viscous) and viscous >= 0.0):
+            raise ValueError(f'viscous = {viscous!r} N s/m must be finite and >= 0')
+        self.uses_pressures = acceleration_source == 'pressure'
+        super().__init__(gains, options, acceleration_source=acceleration_source,
+                         mass=float(mass), piston_area=float(piston_area),
+                         viscous=float(viscous), **kwargs)
+
+    def _evaluate(self, gains, x, r, theta, rho, pressures):
+        if pressures is not None and self.uses_pressures:
+            st = self.structure
+            acc = (st['piston_area'] * (pressures[0] - pressures[1])
+                   - st['viscous'] * x[1]) / st['mass']
+        else:
+            acc = x[2]
+        e, de, dde = x[0] - r[0], x[1] - r[1], acc - r[2]
+        w = gains.omega
+        s = dde + 2.0 * gains.xi * w * de + w * w * e
+        if abs(s) <= gains.delta:
+            u = 0.0
+        else:
+            u = -gains.ks2 if s > 0.0 else gains.ks2
+        return u, e, de, dde, s
+
+
+class Bone16Law(BaselineLaw):
+    """Ref. [16] (Bone & Ning 2007): sliding mode with boundary layer on a third-order model.
+
+    On Y/U = m0 / (s^3 + n2 s^2 + n1 s + n0) (reference notes §3.5, Slotine-type SMC,
+    **reconstructed**)::
+
+        e = y - ym,  s = e'' + 2 lambda e' + lambda^2 e       (= (d/dt + lambda)^2 e)
+        u = [n2 y'' + n1 y' + n0 y + ym''' - 2 lambda e'' - lambda^2 e' - ks1 sat(s/phi)] / m0
+
+    with y', y'' from the estimator. Printed: n2 = 29.5, n1 = 218.43, n0 = 0, m0 = 5531.3,
+    lambda = 50, ks1 = 2440, phi = 0.05. The scaling of s and phi is ambiguous: with
+    ``normalised_surface`` False (default) s is in m/s^2 and phi in m/s^2 (the literal
+    Slotine reading: phi = 0.05 is nearly a relay); True divides s by lambda^2 so that phi
+    is in metres. The model n's are read-only parameters; the tuned preset uses the nominal
+    model (n2 = -a3, n1 = -a2, n0 = -a1, m0 = g), the paper preset the printed numbers.
+
+    Estimates reported: none (NaN); z1 = e, z2 = e', z3 = e''.
+    """
+
+    name = 'bone16'
+    GAINS = ('lambda', 'ks1', 'phi')
+
+    def __init__(self, gains, options=None, *, n2=29.5, n1=218.43, n0=0.0, m0=5531.3,
+                 normalised_surface=False, **kwargs):
+        for key, value in {'n2': n2, 'n1': n1, 'n0': n0}.items():
+            if not math.isfinite(value):
+                raise ValueError(f'{key} = {value!r} must be finite')
+        if not (math.isfinite(m0) and m0 > 0.0):
+            raise ValueError(f'm0 = {m0!r} m/(V s^3) must be finite and > 0')
+        super().__init__(gains, options, n2=float(n2), n1=float(n1), n0=float(n0),
+                         m0=float(m0), normalised_surface=bool(normalised_surface), **kwargs)
+
+    def _checked(self, gains):
+        gains = super()._checked(gains)
+        if not gains.phi > 0.0:
+            raise GainError(f'bone16 gains rejected: phi = {gains.phi!r} must be > 0')
+        return gains
+
+    def _b_report(self, rho):
+        return 1.0 / self.structure['m0']
+
+    def _evaluate(self, gains, x, r, theta, rho, pressures):
+        st = self.structure
+        lam = getattr(gains, 'lambda')
+        e, de, dde = x[0] - r[0], x[1] - r[1], x[2] - r[2]
+        s = dde + 2.0 * lam * de + lam * lam * e
+        s_layer = s / (lam * lam) if st['normalised_surface'] and lam > 0.0 else s
+        sat = min(max(s_layer / gains.phi, -1.0), 1.0)
+        u = (st['n2'] * x[2] + st['n1'] * x[1] + st['n0'] * x[0] + r[3] - 2.0 * lam * dde
+             - lam * lam * de - gains.ks1 * sat) / st['m0']
+        return u, e, de, dde, s
+
+
+class Boubakir21Law(BaselineLaw):
+    """Ref. [21] (Boubakir et al.): a model-free self-tuning PID with a Lyapunov update.
+
+    The pneumatic paper was not found; two related papers by the same authors describe a
+    PID whose gains are updated on-line by a Lyapunov-based law with sigma-modification,
+    plus a linear closed-loop term (reference notes §3.6, candidate A). **Reconstructed**,
+    the least certain of the five::
+
+        e = ym - y,  xi = integral of e
+        s = e'' + beta3 K0 e' + beta2 K0^2 e + beta1 K0^3 xi      (poles at -K0 for 1, 3, 3)
+        psi = (e, xi, e')
+        u = (theta_hat . psi + K s) / g0
+        theta_hat' = eta0 (s psi - sigma theta_hat),  theta_hat(0) = 0
+
+    Choices where the notes leave room: K0 scales the binomial coefficients beta = (1, 3, 3)
+    into the polynomial (p + K0)^3 (read literally, (p + 1)^3 would put the error poles at
+    -1 rad/s); the regressor is the PID triple (e, xi, e'), e'' entering through K s; the
+    output is normalised by the nominal input gain g0 = model g (taken literally in volts,
+    the K e'' term alone puts a pole near -g K = -5800 rad/s, far beyond a 10 ms period).
+    Printed: beta3 = 3, beta2 = 3, beta1 = 1, eta0 = 5, sigma = 0.1, K = 4, K0 = 20. The
+    integrator is held while the command is saturated (anti-windup) when freezing is on.
+
+    Estimates reported: tau_hat = theta_hat (P, I, D gains: 1/s^3, 1/s^4, 1/s^2 after
+    normalisation), b_hat = 1/g0. z1 = ym - y, z2 = xi, z3 = e'. AdaptationOptions.leakage
+    does not apply (sigma is this law's leakage); freezing does.
+    """
+
+    name = 'boubakir21'
+    GAINS = ('beta1', 'beta2', 'beta3', 'k0', 'k', 'eta0', 'sigma')
+    option_leakage = False  # sigma is the law's own leakage (towards 0)
+
+    def _initial(self):
+        return (0.0, 0.0, 0.0), _NAN
+
+    def reset_estimates(self):
+        """Return theta_hat to 0 and the error integral to 0."""
+        super().reset_estimates()
+        self._xi = 0.0
+
+    def _b_report(self, rho):
+        return 1.0 / self.nominal['g']
+
+    def _evaluate(self, gains, x, r, theta, rho, pressures):
+        e, de, dde = r[0] - x[0], r[1] - x[1], r[2] - x[2]
+        xi = self._xi
+        k0 = gains.k0
+        s = (dde + gains.beta3 * k0 * de + gains.beta2 * k0 * k0 * e
+             + gains.beta1 * k0 ** 3 * xi)
+        u = (theta[0] * e + theta[1] * xi + theta[2] * de + gains.k * s) / self.nominal['g']
+        return u, e, xi, de, s, u
+
+    def _rates(self, gains, x, r, theta, rho, ev, u):
+        e, xi, de, s = ev[1], ev[2], ev[3], ev[4]
+        eta, sigma = gains.eta0, gains.sigma
+        return [eta * (s * e - sigma * theta[0]), eta * (s * xi - sigma * theta[1]),
+                eta * (s * de - sigma * theta[2])], 0.0
+
+    def step(self, x, ref, dt, pressures=None):
+        """As :meth:`BaselineLaw.step`; the error integral advances after the command."""
+        out = super().step(x, ref, dt, pressures)
+        opts = self._config.options
+        if not (opts.freeze_on_saturation and out.saturated):
+            self._xi += dt * (float(ref.position) - float(x[0]))
+        return out
+
+
+#: Baseline law classes by controller type name.
+BASELINE_LAWS = {cls.name: cls for cls in (Ren11Law, Ren12Law, Nguyen14Law, Bone16Law,
+                                           Boubakir21Law)}
+
+#: What ``tau_hat`` and ``b_hat`` of each law's output hold.
+ESTIMATE_MEANINGS = {
+    'absmc': ('tau_hat = estimates of b a_i (eq. 16)', 'b_hat = estimate of b'),
+    'ren11': ('tau_hat = estimates of (a1, a2, a3)', 'b_hat = rho_hat, estimate of b'),
+    'ren12': ('tau_hat = estimates of (a1, a2, a3)', 'b_hat = 1/g_hat'),
+    'nguyen14': ('tau_hat = NaN (no estimates)', 'b_hat = NaN'),
+    'bone16': ('tau_hat = NaN (no estimates)', 'b_hat = 1/m0 (fixed)'),
+    'boubakir21': ('tau_hat = adapted PID gains (P, I, D)', 'b_hat = 1/g0 (fixed)'),
+}
