@@ -1,8 +1,14 @@
-"""ABSMC controller node: a thin ROS wrapper that owns one core controller object.
+"""Controller node: a thin ROS wrapper that owns one core controller object.
 
+The law is ABSMC (the paper's eqs. 16-17) or, with the read-only ``controller.type``, one
+of the paper's five comparison controllers (``core.baselines``: ren11, ren12, nguyen14,
+bone16, boubakir21), each with its gains under its own name (``bone16.phi``, ...).
 For each sampling instant it waits for the measurement and the reference with the same stamp,
-calls the core (`OutputFeedbackController.step`: estimator, then the law of eqs. 16-17),
+calls the core (`OutputFeedbackController.step`: estimator, then the law),
 and publishes the valve command stamped with that instant, plus the law's internal signals.
+A law that needs the chamber pressures (nguyen14 with ``acceleration_source: pressure``)
+reads them from the measurement (the plant's ``sensor.pressures``); without them its first
+step latches a fault.
 All gains are ROS parameters validated as a whole set (Theorem 1 included) before they are
 applied; a refused change keeps the previous gains in force and the loop running.
 
@@ -34,7 +40,8 @@ from std_srvs.srv import Trigger
 
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLER_PARAMETERS,
-                                                     gains_from_values, live_preset_values,
+                                                     gains_from_values, live_gains_from_values,
+                                                     live_preset_values,
                                                      options_from_values, PRESETS, structural,
                                                      validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
@@ -54,6 +61,7 @@ def _validate(values):
     if not problems:
         try:
             gains_from_values(values)
+            live_gains_from_values(values)
             options_from_values(values)
         except ValueError as exc:
             problems.append(str(exc))
@@ -118,6 +126,7 @@ class AbsmcControllerNode(Node):
         self._cmd_codec = get_codec(ValveCommand)
         self._state_codec = get_codec(ControllerState)
         self.estimator_type = values['estimator.type']
+        self.controller_type = values['controller.type']
         # The law's internal signals of the last step it ran (kept through a fault).
         nan = math.nan
         self._internals = {
@@ -142,8 +151,8 @@ class AbsmcControllerNode(Node):
             self.create_timer(self.period, self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f'ABSMC preset {preset!r}, estimator {self.estimator_type!r}, gains '
-            f'{self.controller.law.gains.fingerprint()}')
+            f'controller {self.controller_type!r}, preset {preset!r}, estimator '
+            f'{self.estimator_type!r}, gains {self.controller.law.gains.fingerprint()}')
 
     # -- parameters -----------------------------------------------------------------------
     def _apply(self, values):
@@ -152,7 +161,7 @@ class AbsmcControllerNode(Node):
             self.controller = build_controller(values)
             self.gains_revision += 1
             return
-        gains, options = gains_from_values(values), options_from_values(values)
+        gains, options = live_gains_from_values(values), options_from_values(values)
         with self._lock:
             self.controller.law.configure(gains, options, values['bumpless.steps'])
             self.gains_revision += 1
@@ -219,7 +228,7 @@ class AbsmcControllerNode(Node):
             self._last_measurement_wall = time.monotonic()
         if self._answer_duplicate(stamp_ns):
             return
-        self._measurements[stamp_ns] = msg.position
+        self._measurements[stamp_ns] = (msg.position, msg.pressure_a, msg.pressure_b)
         self._try_step(stamp_ns)
 
     def _on_reference(self, raw):
@@ -243,20 +252,20 @@ class AbsmcControllerNode(Node):
     def _try_step(self, stamp_ns):
         if stamp_ns not in self._measurements or stamp_ns not in self._references:
             return
-        y = self._measurements.pop(stamp_ns)
+        y, p_a, p_b = self._measurements.pop(stamp_ns)
         ref = self._references.pop(stamp_ns)
         # Anything older than this instant can no longer be answered.
         for pending in (self._measurements, self._references):
             for old in [k for k in pending if k < stamp_ns]:
                 del pending[old]
         with self._lock:
-            cmd, state_args = self._step_locked(stamp_ns, y, ref)
+            cmd, state_args = self._step_locked(stamp_ns, y, ref, (p_a, p_b))
         self._cmd_pub.publish(cmd)
         # The internal signals cost a message per step: only built when someone listens.
         if self._state_pub.get_subscription_count():
             self._publish_state(*state_args)
 
-    def _step_locked(self, stamp_ns, y, ref):
+    def _step_locked(self, stamp_ns, y, ref, pressures):
         controller = self.controller
         if not self._started:
             controller.reset(ref.position)
@@ -270,7 +279,7 @@ class AbsmcControllerNode(Node):
                 controller.reset(y)
                 self._restart = False
             try:
-                out = controller.step(y, ref, self.period)
+                out = controller.step(y, ref, self.period, pressures)
             except ValueError as exc:  # the law refuses a non-finite command
                 self._latch(f'control step failed: {exc}')
         u = 0.0 if out is None else float(out.u)
@@ -296,7 +305,7 @@ class AbsmcControllerNode(Node):
                 tau_hat=tuple(float(v) for v in out.tau_hat), b_hat=float(out.b_hat),
                 u_unsaturated=float(out.u_unsat), gains_hash=out.gains_fingerprint)
         self._state_pub.publish(self._state_codec.encode(
-            stamp_ns, controller='absmc', estimator=self.estimator_type,
+            stamp_ns, controller=self.controller_type, estimator=self.estimator_type,
             reference_position=float(ref.position), measured_position=float(y),
             u_applied=u, saturated=bool(saturated), gains_revision=revision,
             fault=bool(fault_reason), fault_reason=fault_reason, **internals))

@@ -35,6 +35,9 @@ PLANT_PARAMETERS = (
           'deviation', 0.0, 0.01),
     structural('sensor.adc_bits', 'integer', 12, 'bit', 'ADC resolution over the 450 mm span',
           1, 32),
+    structural('sensor.pressures', 'bool', False, '', 'Nonlinear model: also measure the two '
+          'chamber pressures (rig_parameters.yaml noise and ADC) and publish them in each '
+          'measurement, for controllers that use them (ref. [14])'),
 )
 
 PLANT_DEFAULTS = {spec.name: spec.default for spec in PLANT_PARAMETERS}
@@ -47,6 +50,9 @@ def make_plant(values=None):
     if v['model'] not in PLANT_MODELS:
         raise ValueError(f"plant model {v['model']!r} is unknown; valid models: "
                          + ', '.join(PLANT_MODELS))
+    if v['sensor.pressures'] and v['model'] != 'nonlinear':
+        raise ValueError(f"sensor.pressures = True needs the nonlinear model (model "
+                         f"{v['model']!r} has no chambers)")
     seed = int(v['seed'])
     if v['model'] == 'linear':
         sensor = PositionSensor(noise_std=v['sensor.noise_std'],

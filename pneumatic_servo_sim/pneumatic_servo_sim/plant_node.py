@@ -89,6 +89,8 @@ class PlantSimulator(Node):
         self._clock_codec = get_codec(Time)
         self._truth_codec = get_codec(PlantState)
         self._u = 0.0
+        self._pressures = plant_values['sensor.pressures']
+        self._p = (0.0, 0.0)  # 0 Pa in the message: not measured
         self._last_command_wall = None
         self._sent_wall = None
         self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
@@ -123,7 +125,7 @@ class PlantSimulator(Node):
                     self.get_logger().warning(
                         f'starting after {waited:.1f} s without the full graph connected')
                 self.wall_start = now
-                self._y = self.plant.measure()
+                self._sample()
                 self._publish_sample()
             return
         if now - self._sent_wall > self._values['lockstep.step_timeout']:
@@ -142,9 +144,16 @@ class PlantSimulator(Node):
         self._publish_measurement(stamp_ns)
         self._sent_wall = time.monotonic()
 
+    def _sample(self):
+        """Read the sensors: position, then (with sensor.pressures) the chamber pressures."""
+        self._y = self.plant.measure()
+        if self._pressures:
+            self._p = self.plant.measure_pressures()
+
     def _publish_measurement(self, stamp_ns):
-        self._meas_pub.publish(self._meas_codec.encode(stamp_ns, position=self._y,
-                                                       sequence=self.k))
+        self._meas_pub.publish(self._meas_codec.encode(
+            stamp_ns, position=self._y, sequence=self.k, pressure_a=float(self._p[0]),
+            pressure_b=float(self._p[1])))
         if self._truth_pub.get_subscription_count():  # analysis only: skip when unheard
             truth = self.plant.true_sample()
             self._truth_pub.publish(self._truth_codec.encode(
@@ -169,7 +178,7 @@ class PlantSimulator(Node):
         if self.total_steps is not None and self.k >= self.total_steps:
             self._finish()
             return
-        self._y = self.plant.measure()
+        self._sample()
         self._publish_sample()
 
     # -- realtime ---------------------------------------------------------------------------
@@ -195,7 +204,7 @@ class PlantSimulator(Node):
         if self.total_steps is not None and self.k >= self.total_steps:
             self._finish()
             return
-        self._y = self.plant.measure()
+        self._sample()
         self._publish_measurement(self.get_clock().now().nanoseconds)
 
     def _finish(self):
