@@ -12,12 +12,12 @@ SETUP_STAMP := .venv/.setup-done
 BUILD_STAMP := install/.build-stamp
 PYTEST_ARGS ?=
 
-.PHONY: all setup build demo test bench clean help
+.PHONY: all setup build demo test bench compare tune clean help
 
 all: build
 
 help:
-	@echo "make demo | make test | make bench | make build | make setup | make clean"
+	@echo "make demo | make test | make bench | make compare | make tune | make build | make setup | make clean"
 
 setup: $(SETUP_STAMP)
 
@@ -37,6 +37,14 @@ demo: build
 
 test: build
 	$(ENV) python -m pytest $(PYTEST_ARGS)
+
+# The paper's Tables 1-3 on the simulator (90 runs, about 10 s): results/compare/.
+compare: build
+	$(ENV) python -m pneumatic_servo_bringup.compare $(COMPARE_ARGS)
+
+# The common tuning procedure for all six methods (a few minutes); writes the tuned presets.
+tune: build
+	$(ENV) python -m pneumatic_servo_bringup.tune --write
 
 bench: build
 	@for b in bench/bench_*.py; do $(ENV) python $$b || exit 1; done

@@ -65,6 +65,48 @@ absmc_controller:
       steps: 20
     watchdog:
       measurement_periods: 200
+    controller:
+      type: absmc
+    ren11:
+      c1: 50.0
+      c2: 50.0
+      c3: 50.0
+      gamma: 1.0
+      lambda: 1.0
+    ren12:
+      c1: 50.0
+      c2: 50.0
+      c3: 50.0
+      beta0: 1.0
+      beta1: 1.0
+      beta2: 1.0
+      lambda: 1.0
+    nguyen14:
+      omega: 50.0
+      xi: 1.0
+      ks2: 1.56
+      delta: 1.0
+      acceleration_source: pressure
+      mass: 2.0
+      piston_area: 0.0004908738521234052
+      viscous: 60.0
+    bone16:
+      lambda: 50.0
+      ks1: 2440.0
+      phi: 0.05
+      normalised_surface: false
+      n2: 29.5
+      n1: 218.43
+      n0: 0.0
+      m0: 5531.3
+    boubakir21:
+      beta1: 1.0
+      beta2: 3.0
+      beta3: 3.0
+      k0: 20.0
+      k: 4.0
+      eta0: 5.0
+      sigma: 0.1
 rmse_evaluator:
   ros__parameters:
     use_sim_time: true
@@ -88,6 +130,7 @@ plant_simulator:
     sensor:
       noise_std: 5.0e-05
       adc_bits: 12
+      pressures: false
     mode: lockstep
     period: 0.01
     duration: 20.0

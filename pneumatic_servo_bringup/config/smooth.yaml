@@ -65,6 +65,48 @@ absmc_controller:
       steps: 20
     watchdog:
       measurement_periods: 200
+    controller:
+      type: absmc
+    ren11:
+      c1: 77.48464156200457
+      c2: 77.48464156200457
+      c3: 77.48464156200457
+      gamma: 11.950340348879452
+      lambda: 4.202036293531893e-10
+    ren12:
+      c1: 72.52146733971105
+      c2: 72.52146733971105
+      c3: 72.52146733971105
+      beta0: 0.00111024245944553
+      beta1: 0.00111024245944553
+      beta2: 0.00111024245944553
+      lambda: 0.8368748590908771
+    nguyen14:
+      omega: 87.80969287035003
+      xi: 1.0
+      ks2: 1.59455427191715
+      delta: 0.30644209708073117
+      acceleration_source: pressure
+      mass: 2.0
+      piston_area: 0.0004908738521234052
+      viscous: 60.0
+    bone16:
+      lambda: 75.08442935400411
+      ks1: 773.6491880290283
+      phi: 0.5090686294611644
+      normalised_surface: false
+      n2: 30.0
+      n1: 1217.0
+      n0: 0.0
+      m0: 1458.0
+    boubakir21:
+      beta1: 1.0
+      beta2: 3.0
+      beta3: 3.0
+      k0: 41.91501015266206
+      k: 194.23074792988885
+      eta0: 217.6316258571591
+      sigma: 0.1
 rmse_evaluator:
   ros__parameters:
     use_sim_time: true
@@ -88,6 +130,7 @@ plant_simulator:
     sensor:
       noise_std: 5.0e-05
       adc_bits: 12
+      pressures: false
     mode: lockstep
     period: 0.01
     duration: 20.0

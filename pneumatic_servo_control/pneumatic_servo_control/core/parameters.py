@@ -1,5 +1,10 @@
 """The controller's parameters, described once: names, types, defaults, units, ranges.
 
+``controller.type`` selects ABSMC or one of the five baselines; the baselines' parameters
+are described in :mod:`.baseline_parameters`. In every preset but ``paper`` the baselines
+carry the gains of the common tuning procedure (:mod:`.tuned_presets`,
+``pneumatic_servo_bringup.tune``); ``tuned`` gives ABSMC its tuned gains too.
+
 ROS parameter descriptors, validation of proposed changes, the YAML defaults and the README
 table are all derived from :data:`CONTROLLER_PARAMETERS`; nothing here imports ROS.
 

@@ -1,0 +1,257 @@
+"""Many closed-loop runs at once, without ROS, on the same core objects the nodes use.
+
+Each run is a :class:`Job`: a complete controller parameter set (built with
+``build_controller``, as the controller node does), a reference signal, and a nonlinear
+rig described exactly as the plant node's parameters describe it (``seed``,
+``rig.randomise``, ``initial_position``; ``make_plant``'s rules). The rigs of a chunk of
+jobs are rows of one :class:`BatchPlant`, stepped by one compiled call per sample; the
+controllers are stepped one by one in Python. The step order per run is that of
+:func:`offline.run_closed_loop` (and of the lockstep graph), and each batch row is
+bit-identical to a ``NonlinearPlant``, so a run here gives the same numbers, bit for bit,
+as ``run_closed_loop`` or the ROS graph with the same parameters (test_compare.py checks
+both).
+
+A run whose law fails (non-finite output from diverged estimates) is treated as the
+controller node treats it: a fault latches and the valve is held at its centre for the
+rest of the run; the run is flagged ``fault`` and its RMSE still computed.
+
+Chunks run in worker processes (``workers``, default: the CPU count), each on one numba
+thread, so both cores of a small machine are used.
+"""
+
+import concurrent.futures
+import dataclasses
+import math
+import multiprocessing
+import os
+import time
+
+import numpy as np
+
+DT = 0.01
+DURATION = 20.0
+T_WINDOW = (5.0, 20.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One closed-loop run.
+
+    Attributes:
+        values: complete controller parameter set (``controller.type`` selects the law).
+        signal: reference signal name ('sine', 's_curve', 'multi_sine' or 'tuning').
+        seed: plant seed (sensor noise; with ``randomise`` also the rig's parameters).
+        randomise: draw the rig's parameters within their ranges from the seed.
+        initial_position: carriage position at t = 0, m (None: the reference's start).
+        duration: run length, s.
+        key: any hashable label the caller uses to find the result.
+
+    """
+
+    values: dict
+    signal: str
+    seed: int
+    randomise: bool = True
+    initial_position: float = None
+    duration: float = DURATION
+    key: object = None
+
+
+@dataclasses.dataclass
+class RunResult:
+    """Outcome of one :class:`Job` (arrays: one row per control step)."""
+
+    key: object
+    rmse_mm: float
+    max_error_mm: float
+    saturated_fraction: float
+    fault: str
+    t: np.ndarray = None
+    reference: np.ndarray = None
+    measured: np.ndarray = None
+    u: np.ndarray = None
+    s: np.ndarray = None
+
+
+def tuning_reference():
+    """The tuning signal: a 100 mm, 0.4 Hz sine about mid-stroke (none of the test signals).
+
+    Faster than signals 1 and 3 (peak acceleration 0.63 m/s^2 against 0.41-0.42), with a
+    different amplitude and frequency from all three.
+    """
+    from pneumatic_servo_control.core.references import SineReference
+    return SineReference(amplitude=0.10, omega=2.0 * math.pi * 0.4)
+
+
+def make_signal(name):
+    """A test signal by name, or the tuning signal for 'tuning'."""
+    from pneumatic_servo_control.core.references import make_reference
+    return tuning_reference() if name == 'tuning' else make_reference(name)
+
+
+def plant_values(job):
+    """The plant node's parameters that build this job's rig (make_plant's schema)."""
+    reference = make_signal(job.signal)
+    start = reference.evaluate(0.0).position
+    return {'model': 'nonlinear', 'seed': int(job.seed), 'rig.randomise': bool(job.randomise),
+            'initial_position': start if job.initial_position is None
+            else float(job.initial_position)}
+
+
+def _rig(values):
+    from pneumatic_servo_sim.core.rig_parameters import default_parameters, sample_parameters
+    from pneumatic_servo_sim.plant_factory import PLANT_DEFAULTS
+    v = dict(PLANT_DEFAULTS)
+    v.update(values)
+    rig = default_parameters(position_noise_std=v['sensor.noise_std'],
+                             position_adc_bits=v['sensor.adc_bits'])
+    if v['rig.randomise']:
+        rig = sample_parameters(np.random.default_rng([int(v['seed']), 1]), base=rig)
+    return rig
+
+
+def run_chunk(jobs, keep_traces=True):
+    """Run ``jobs`` in this process on one :class:`BatchPlant`; return RunResults in order."""
+    from pneumatic_servo_control.core.controller import VALVE_CENTRE
+    from pneumatic_servo_control.core.metrics import rmse
+    from pneumatic_servo_control.core.parameters import build_controller
+    from pneumatic_servo_sim.core.batch import BatchPlant
+
+    jobs = list(jobs)
+    if not jobs:
+        return []
+    n = len(jobs)
+    plants = [plant_values(j) for j in jobs]
+    batch = BatchPlant([_rig(p) for p in plants], [p['seed'] for p in plants],
+                       positions=[p['initial_position'] for p in plants])
+    controllers = [build_controller(j.values) for j in jobs]
+    references = {}
+    starts = []
+    for job, controller in zip(jobs, controllers):
+        if job.signal not in references:
+            references[job.signal] = make_signal(job.signal)
+        reference = references[job.signal]
+        reference.check_feasible(job.duration)
+        start = reference.evaluate(0.0).position
+        controller.reset(start)
+        starts.append(start)
+    steps = [int(round(j.duration / DT)) for j in jobs]
+    k_max = max(steps)
+    dt_ns = int(round(DT * 1e9))
+    samples = {name: [ref.evaluate((k * dt_ns) / 1e9) for k in range(k_max)]
+               for name, ref in references.items()}
+    row_samples = [samples[j.signal] for j in jobs]
+    uses_pressures = [c.uses_pressures for c in controllers]
+    pressure_sensors = batch.pressure_sensors
+    position_sensors = batch.position_sensors
+    from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
+
+    t = np.arange(k_max) * dt_ns / 1e9
+    reference_y = np.full((n, k_max), np.nan)
+    measured = np.full((n, k_max), np.nan)
+    u_log = np.zeros((n, k_max))
+    s_log = np.full((n, k_max), np.nan)
+    saturated = np.zeros((n, k_max), dtype=bool)
+    faults = [''] * n
+    commands = np.zeros(n)
+    states = batch._states  # read in place: positions and pressures of every row
+    for k in range(k_max):
+        for i in range(n):
+            if k >= steps[i]:
+                commands[i] = 0.0
+                continue
+            y = position_sensors[i].measure(states[i, S_Y])
+            p = None
+            if uses_pressures[i]:
+                pa, pb = pressure_sensors[i]
+                p = (pa.measure(states[i, S_PA]), pb.measure(states[i, S_PB]))
+            r = row_samples[i][k]
+            measured[i, k] = y
+            reference_y[i, k] = r.position
+            if faults[i]:
+                commands[i] = 0.0
+                continue
+            try:
+                out = controllers[i].step(y, r, DT, p)
+            except ValueError as exc:
+                faults[i] = f't = {t[k]:.2f} s: {exc}'
+                commands[i] = 0.0
+                continue
+            u = (VALVE_CENTRE + out.u) - VALVE_CENTRE
+            commands[i] = u
+            u_log[i, k] = u
+            s_log[i, k] = out.s
+            saturated[i, k] = out.saturated
+        batch.step(commands, DT)
+    results = []
+    for i, job in enumerate(jobs):
+        m = steps[i]
+        error = measured[i, :m] - reference_y[i, :m]
+        window = (t[:m] >= T_WINDOW[0]) & (t[:m] < T_WINDOW[1])
+        value = rmse(error, t[:m], *T_WINDOW) if window.any() else math.nan
+        result = RunResult(
+            key=job.key, rmse_mm=1e3 * value,
+            max_error_mm=1e3 * float(np.max(np.abs(error[window]))) if window.any()
+            else math.nan,
+            saturated_fraction=float(np.mean(saturated[i, :m][window])) if window.any()
+            else math.nan,
+            fault=faults[i])
+        if keep_traces:
+            result.t, result.reference = t[:m].copy(), reference_y[i, :m].copy()
+            result.measured, result.u = measured[i, :m].copy(), u_log[i, :m].copy()
+            result.s = s_log[i, :m].copy()
+        results.append(result)
+    return results
+
+
+def _worker_init():
+    import numba
+    numba.set_num_threads(1)
+
+
+def _run_chunk_timed(jobs, keep_traces):
+    start = time.perf_counter()
+    return run_chunk(jobs, keep_traces), time.perf_counter() - start
+
+
+def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None):
+    """Run every job; return the RunResults in the order of ``jobs``.
+
+    Args:
+        jobs: sequence of :class:`Job`.
+        workers: worker processes (default: CPU count; 1 = in this process).
+        chunks: how many chunks to split the jobs into (default: 3 per worker).
+        keep_traces: keep the time series of each run (for plots).
+        progress: callable(done_runs, total_runs, seconds) called as chunks finish.
+
+    """
+    jobs = list(jobs)
+    workers = workers or os.cpu_count() or 1
+    chunks = max(1, min(len(jobs), chunks or 3 * workers))
+    parts = [jobs[i::chunks] for i in range(chunks)]
+    index = [list(range(i, len(jobs), chunks)) for i in range(chunks)]
+    results = [None] * len(jobs)
+    start = time.perf_counter()
+    done = 0
+    if workers == 1:
+        for part, idx in zip(parts, index):
+            for j, r in zip(idx, run_chunk(part, keep_traces)):
+                results[j] = r
+            done += len(part)
+            if progress:
+                progress(done, len(jobs), time.perf_counter() - start)
+        return results
+    context = multiprocessing.get_context('fork' if 'fork' in
+                                          multiprocessing.get_all_start_methods() else 'spawn')
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                                initializer=_worker_init) as pool:
+        futures = {pool.submit(_run_chunk_timed, part, keep_traces): idx
+                   for part, idx in zip(parts, index)}
+        for future in concurrent.futures.as_completed(futures):
+            chunk_results, _ = future.result()
+            for j, r in zip(futures[future], chunk_results):
+                results[j] = r
+            done += len(chunk_results)
+            if progress:
+                progress(done, len(jobs), time.perf_counter() - start)
+    return results

@@ -1,0 +1,269 @@
+"""The paper's comparison (Tables 1-3): six methods x three signals x five trials.
+
+    python -m pneumatic_servo_bringup.compare [--preset tuned]      (or: make compare)
+
+Every method runs on the nonlinear rig simulator, without DDS, on the same core objects
+the nodes use (:mod:`batch`), 20 s per run, RMSE (eq. 31) of measured - reference over
+[5, 20) s, in mm. Trials differ in seed, as the paper's repeated experiments differ in
+noise and initial conditions: trial i uses plant seed ``TRIAL_SEED + i`` (sensor noise),
+a rig drawn within its parameter ranges from that seed (``rig.randomise``: mass, friction,
+valve, volumes, supply, ...) and an initial position up to 5 mm from the reference's start.
+Every method meets the same five rigs (a paired comparison).
+
+``--preset`` picks the gains: ``tuned`` (default: every method from the one tuning
+procedure of :mod:`tune`), ``paper`` (the printed values, as SI numbers) or ``default``
+(ABSMC hand-tuned; baselines tuned). Writes ``tables.md``, ``tables.csv``, ``runs.json``
+and PNG plots to ``results/compare/`` (``--out``) and prints the tables.
+
+One cell can also run through the ROS graph (:func:`graph_parameters`); the test suite
+checks that both give the same RMSE.
+"""
+
+import argparse
+import csv
+import json
+import math
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from pneumatic_servo_bringup.batch import Job, make_signal, plant_values, run_jobs
+
+METHODS = ('ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21', 'absmc')
+LABELS = {'ren11': 'Ref.[11]', 'ren12': 'Ref.[12]', 'nguyen14': 'Ref.[14]',
+          'bone16': 'Ref.[16]', 'boubakir21': 'Ref.[21]', 'absmc': 'Proposed'}
+SIGNALS = ('sine', 's_curve', 'multi_sine')
+SIGNAL_TITLES = {'sine': 'reference signal 1 (sine)', 's_curve': 'reference signal 2 '
+                 '(s-curve, rise and return)', 'multi_sine': 'reference signal 3 (multi-sine)'}
+TRIALS = 5
+TRIAL_SEED = 2016
+INITIAL_OFFSET_M = 0.005
+
+
+def trial_conditions(trial):
+    """(seed, initial position offset in m) of trial ``trial`` (1-based)."""
+    seed = TRIAL_SEED + int(trial)
+    offset = float(np.random.default_rng([seed, 2]).uniform(-INITIAL_OFFSET_M,
+                                                           INITIAL_OFFSET_M))
+    return seed, offset
+
+
+def method_values(method, preset='tuned'):
+    """Complete controller parameter set of ``method`` under ``preset``."""
+    from pneumatic_servo_control.core.parameters import preset_values
+    values = preset_values(preset)
+    values['controller.type'] = method
+    if method == 'nguyen14':
+        values['nguyen14.acceleration_source'] = 'pressure'
+    return values
+
+
+def cell_job(method, signal, trial, preset='tuned', duration=20.0):
+    """The :class:`Job` of one cell of the study."""
+    seed, offset = trial_conditions(trial)
+    start = make_signal(signal).evaluate(0.0).position
+    return Job(values=method_values(method, preset), signal=signal, seed=seed,
+               randomise=True, initial_position=start + offset, duration=duration,
+               key=(method, signal, int(trial)))
+
+
+def graph_parameters(method, signal, trial, preset='tuned', duration=20.0):
+    """Node-keyed parameters that run the same cell through the ROS graph (lockstep)."""
+    from pneumatic_servo_bringup import config as run_config
+    job = cell_job(method, signal, trial, preset, duration)
+    plant = plant_values(job)
+    controller = {'controller': {'type': method}}
+    if method == 'nguyen14':
+        controller['nguyen14'] = {'acceleration_source': 'pressure'}
+    overrides = {
+        'absmc_controller': {'ros__parameters': controller},
+        'plant_simulator': {'ros__parameters': {
+            'model': 'nonlinear', 'rig': {'randomise': True},
+            'initial_position': plant['initial_position'],
+            'sensor': {'pressures': method == 'nguyen14'}}},
+    }
+    return run_config.experiment_parameters(signal, preset=preset, seed=plant['seed'],
+                                            duration=duration, overrides=overrides)
+
+
+def run_study(methods=METHODS, signals=SIGNALS, trials=TRIALS, preset='tuned', workers=None,
+              keep_traces=True, progress=None):
+    """Run the study; return {(method, signal, trial): RunResult}."""
+    jobs = [cell_job(m, s, t, preset) for s in signals for m in methods
+            for t in range(1, trials + 1)]
+    results = run_jobs(jobs, workers=workers, keep_traces=keep_traces, progress=progress)
+    return {job.key: result for job, result in zip(jobs, results)}
+
+
+def _fmt(value):
+    return 'nan' if not math.isfinite(value) else f'{value:.4f}'
+
+
+def tables(results, methods=METHODS, signals=SIGNALS, trials=TRIALS):
+    """Rows of the three tables: {signal: [(method, [rmse per trial], avg, flags)]}."""
+    out = {}
+    for signal in signals:
+        rows = []
+        for method in methods:
+            runs = [results[(method, signal, t)] for t in range(1, trials + 1)]
+            values = [r.rmse_mm for r in runs]
+            flags = []
+            if any(r.fault for r in runs):
+                flags.append('fault')
+            if any(r.saturated_fraction > 0.05 for r in runs):
+                flags.append('saturated')
+            rows.append((method, values, float(np.mean(values)), flags))
+        out[signal] = rows
+    return out
+
+
+def ranking(rows):
+    """Methods sorted by average RMSE (NaN last)."""
+    return sorted(rows, key=lambda row: (not math.isfinite(row[2]), row[2]))
+
+
+def markdown(table_rows, preset, trials=TRIALS):
+    """Tables 1-3 as markdown, in the paper's layout."""
+    lines = []
+    for number, (signal, rows) in enumerate(table_rows.items(), start=1):
+        lines.append(f'Table {number}. RMSE (mm) of six methods tracking '
+                     f'{SIGNAL_TITLES.get(signal, signal)}; preset `{preset}`')
+        lines.append('')
+        header = ['Method'] + [f'Test {t}' for t in range(1, trials + 1)] + ['Avg.']
+        lines.append('| ' + ' | '.join(header) + ' |')
+        lines.append('|' + '---|' * len(header))
+        for method, values, avg, flags in rows:
+            label = LABELS.get(method, method) + (f" ({', '.join(flags)})" if flags else '')
+            lines.append('| ' + ' | '.join([label] + [_fmt(v) for v in values]
+                                           + [_fmt(avg)]) + ' |')
+        order = ranking(rows)
+        names = [row[0] for row in order]
+        lines.append('')
+        verdict = ''
+        if 'absmc' in names:
+            place = names.index('absmc') + 1
+            verdict = ' ABSMC ranks ' + ('first.' if place == 1 else f'number {place}.')
+        lines.append('Ranking by Avg.: ' + ' < '.join(
+            f'{LABELS.get(m, m)} {_fmt(a)}' for m, _, a, _ in order) + '.' + verdict)
+        lines.append('')
+    return '\n'.join(lines)
+
+
+def write_csv(table_rows, path, preset, trials=TRIALS):
+    """Tables 1-3 as CSV (one row per table row, the paper's columns)."""
+    with open(path, 'w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(['table', 'signal', 'preset', 'method', 'label']
+                        + [f'test_{t}_mm' for t in range(1, trials + 1)] + ['avg_mm', 'flags'])
+        for number, (signal, rows) in enumerate(table_rows.items(), start=1):
+            for method, values, avg, flags in rows:
+                writer.writerow([number, signal, preset, method, LABELS.get(method, method)]
+                                + [repr(float(v)) for v in values] + [repr(avg),
+                                                                      ';'.join(flags)])
+
+
+def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
+    """PNG per signal (tracking, error and valve command of trial 1 per method) and a summary."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    paths = []
+    for signal in signals:
+        fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+        first = results[(methods[0], signal, 1)]
+        axes[0].plot(first.t, 1e3 * first.reference, 'k', lw=2.0, label='reference')
+        for method in methods:
+            r = results[(method, signal, 1)]
+            label = f'{LABELS.get(method, method)} ({_fmt(r.rmse_mm)} mm)'
+            axes[0].plot(r.t, 1e3 * r.measured, lw=0.9, label=label)
+            axes[1].plot(r.t, 1e3 * (r.measured - r.reference), lw=0.8,
+                         label=LABELS.get(method, method))
+            axes[2].plot(r.t, 5.0 + r.u, lw=0.6, label=LABELS.get(method, method))
+        axes[0].set_ylabel('position (mm)')
+        axes[0].legend(fontsize=8, ncol=2)
+        axes[1].set_ylabel('error (mm)')
+        errors = [1e3 * (results[(m, signal, 1)].measured - results[(m, signal, 1)].reference)
+                  for m in methods]
+        window = first.t >= 5.0
+        bound = max(float(np.nanmax(np.abs(e[window]))) for e in errors)
+        if math.isfinite(bound) and bound > 0:
+            axes[1].set_ylim(-1.1 * min(bound, 20.0), 1.1 * min(bound, 20.0))
+        axes[1].axvspan(0.0, 5.0, color='0.9')
+        axes[2].set_ylabel('valve command (V)')
+        axes[2].set_xlabel('t (s)')
+        fig.suptitle(f'{SIGNAL_TITLES.get(signal, signal)}: trial 1 (grey: outside the RMSE '
+                     'window)')
+        fig.tight_layout()
+        path = pathlib.Path(out_dir) / f'{signal}.png'
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    width = 0.8 / len(methods)
+    for j, method in enumerate(methods):
+        avgs = [np.mean([results[(method, s, t)].rmse_mm for t in range(1, trials + 1)])
+                for s in signals]
+        ax.bar(np.arange(len(signals)) + j * width, avgs, width, label=LABELS.get(method, method))
+    ax.set_xticks(np.arange(len(signals)) + 0.4 - width / 2)
+    ax.set_xticklabels(signals)
+    ax.set_ylabel('average RMSE (mm)')
+    ax.set_yscale('log')
+    ax.legend(fontsize=8, ncol=3)
+    fig.tight_layout()
+    path = pathlib.Path(out_dir) / 'summary.png'
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def main(argv=None):
+    """Command line entry point (``make compare``)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--preset', default='tuned', choices=('tuned', 'paper', 'default'))
+    parser.add_argument('--trials', type=int, default=TRIALS)
+    parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(METHODS))
+    parser.add_argument('--signals', nargs='+', choices=SIGNALS, default=list(SIGNALS))
+    parser.add_argument('--workers', type=int, default=None,
+                        help='worker processes (default: one per CPU)')
+    parser.add_argument('--out', default='results/compare')
+    parser.add_argument('--no-plots', dest='plots', action='store_false')
+    args = parser.parse_args(argv)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    total = len(args.methods) * len(args.signals) * args.trials
+    print(f'comparison: {len(args.methods)} methods x {len(args.signals)} signals x '
+          f'{args.trials} trials = {total} runs of 20 s on the nonlinear rig, preset '
+          f'{args.preset!r}')
+
+    def progress(done, total_runs, seconds):
+        print(f'\r  {done}/{total_runs} runs, {seconds:5.1f} s', end='', flush=True)
+
+    start = time.perf_counter()
+    results = run_study(args.methods, args.signals, args.trials, args.preset, args.workers,
+                        keep_traces=args.plots, progress=progress)
+    wall = time.perf_counter() - start
+    print(f'\n  {total} runs in {wall:.1f} s wall')
+    rows = tables(results, args.methods, args.signals, args.trials)
+    text = markdown(rows, args.preset, args.trials)
+    (out / 'tables.md').write_text(text + '\n')
+    write_csv(rows, out / 'tables.csv', args.preset, args.trials)
+    with open(out / 'runs.json', 'w') as f:
+        json.dump({'preset': args.preset, 'wall_s': wall, 'trial_seed': TRIAL_SEED,
+                   'runs': [{'method': k[0], 'signal': k[1], 'trial': k[2],
+                             'rmse_mm': r.rmse_mm, 'max_error_mm': r.max_error_mm,
+                             'saturated_fraction': r.saturated_fraction, 'fault': r.fault}
+                            for k, r in results.items()]}, f, indent=1)
+    print()
+    print(text)
+    if args.plots:
+        for path in plot(results, out, args.methods, args.signals, args.trials):
+            print(f'plot: {path}')
+    print(f"tables: {out / 'tables.md'}, {out / 'tables.csv'}")
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""The comparison study: batch runner = offline loop = ROS graph; tables; tuned presets."""
+
+import csv
+import math
+
+import pytest
+
+from pneumatic_servo_bringup import compare, tune
+from pneumatic_servo_bringup.batch import make_signal, plant_values, run_chunk, RunResult
+from pneumatic_servo_bringup.experiment import run_composed
+from pneumatic_servo_bringup.offline import run_closed_loop
+from pneumatic_servo_control.core.parameters import (build_controller, preset_values,
+                                                     validate_controller_parameters)
+from pneumatic_servo_control.core.tuned_presets import TUNED
+from pneumatic_servo_control.testing import unique_domain_id
+from pneumatic_servo_sim.plant_factory import make_plant
+
+
+@pytest.fixture(scope='module')
+def sine_cells():
+    """Trial 2 of every method on the sine, through the batch runner (one chunk)."""
+    jobs = [compare.cell_job(m, 'sine', 2) for m in compare.METHODS]
+    return dict(zip(compare.METHODS, zip(jobs, run_chunk(jobs))))
+
+
+@pytest.mark.parametrize('method', compare.METHODS)
+def test_batch_runner_equals_the_offline_loop_bit_for_bit(sine_cells, method):
+    job, result = sine_cells[method]
+    offline = run_closed_loop(build_controller(job.values), make_plant(plant_values(job)),
+                              make_signal(job.signal), job.duration,
+                              initial_position=job.initial_position)
+    assert result.rmse_mm == offline.rmse_mm
+    # The batch logs the command the plant got: through the valve's volts, (5 + u) - 5.
+    assert (result.u == (5.0 + offline.u) - 5.0).all()
+    assert math.isfinite(result.rmse_mm) and not result.fault
+
+
+def test_trials_differ_in_rig_noise_and_initial_position(sine_cells):
+    seeds = [compare.trial_conditions(t) for t in range(1, 6)]
+    assert len({s for s, _ in seeds}) == 5
+    assert len({o for _, o in seeds}) == 5
+    assert all(abs(o) <= compare.INITIAL_OFFSET_M for _, o in seeds)
+    jobs = [compare.cell_job('absmc', 'sine', t) for t in (1, 2)]
+    rigs = [make_plant(plant_values(j)).parameters for j in jobs]
+    assert rigs[0].moving_mass != rigs[1].moving_mass
+
+
+@pytest.mark.parametrize('method', ['nguyen14', 'boubakir21'])
+def test_one_cell_through_the_ros_graph_agrees_with_the_study(sine_cells, method):
+    """The graph wraps the same core objects; [14] gets its pressures in the measurement."""
+    job, batch = sine_cells[method]
+    params = compare.graph_parameters(method, 'sine', 2)
+    result = run_composed(params, domain_id=unique_domain_id())
+    assert result['missed_answers'] == 0
+    assert result['rmse_mm'] == pytest.approx(batch.rmse_mm, rel=1e-12, abs=1e-12)
+
+
+def test_a_pressure_controller_without_pressures_faults_to_the_valve_centre():
+    params = compare.graph_parameters('nguyen14', 'sine', 1, duration=6.0)
+    params['plant_simulator']['ros__parameters']['sensor']['pressures'] = False
+    seen = {}
+
+    def grab(nodes):
+        seen['reason'] = nodes['absmc_controller'].fault_reason
+        seen['valve_u'] = nodes['plant_simulator']._u  # V from the 5 V centre
+
+    result = run_composed(params, domain_id=unique_domain_id(), hooks=[(50, grab)])
+    assert 'needs the two measured chamber pressures' in seen['reason']
+    assert seen['valve_u'] == 0.0
+    assert result['steps'] == 600 and result['missed_answers'] == 0
+
+
+def _fake(values):
+    return {(m, s, t): RunResult(key=(m, s, t), rmse_mm=values[m] + 0.01 * t,
+                                 max_error_mm=1.0, saturated_fraction=0.0, fault='')
+            for m in compare.METHODS for s in compare.SIGNALS for t in range(1, 6)}
+
+
+def test_tables_have_the_papers_layout_and_rank_by_average(tmp_path):
+    averages = {'ren11': 2.0, 'ren12': 1.5, 'nguyen14': 3.0, 'bone16': 2.5,
+                'boubakir21': 0.5, 'absmc': 1.0}
+    rows = compare.tables(_fake(averages))
+    text = compare.markdown(rows, 'tuned')
+    assert text.count('| Method | Test 1 | Test 2 | Test 3 | Test 4 | Test 5 | Avg. |') == 3
+    for label in ('Ref.[11]', 'Ref.[12]', 'Ref.[14]', 'Ref.[16]', 'Ref.[21]', 'Proposed'):
+        assert text.count(f'| {label} |') == 3
+    assert 'Ref.[21] 0.5300 < Proposed 1.0300' in text
+    assert text.count('ABSMC ranks number 2.') == 3
+    compare.write_csv(rows, tmp_path / 't.csv', 'tuned')
+    with open(tmp_path / 't.csv') as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 18
+    row = next(r for r in table if r['method'] == 'absmc' and r['signal'] == 's_curve')
+    assert float(row['test_3_mm']) == pytest.approx(1.03)
+    assert float(row['avg_mm']) == pytest.approx(1.03)
+
+
+def test_compare_command_writes_tables_plots_and_agrees_with_its_cells(tmp_path, capsys):
+    out = tmp_path / 'cmp'
+    assert compare.main(['--trials', '2', '--methods', 'absmc', 'bone16', '--signals',
+                         'sine', '--out', str(out), '--workers', '2']) == 0
+    printed = capsys.readouterr().out
+    assert 'Table 1.' in printed and '4/4 runs' in printed
+    for name in ('tables.md', 'tables.csv', 'runs.json', 'sine.png', 'summary.png'):
+        assert (out / name).stat().st_size > 0
+    with open(out / 'tables.csv') as f:
+        table = {r['method']: r for r in csv.DictReader(f)}
+    job = compare.cell_job('bone16', 'sine', 2)
+    assert float(table['bone16']['test_2_mm']) == run_chunk([job])[0].rmse_mm
+
+
+@pytest.mark.parametrize('method', sorted(tune.SEARCH_SPACES))
+def test_tuned_presets_come_from_the_search_space_and_are_valid(method):
+    assert method in TUNED, 'run make tune --write'
+    space = tune.SEARCH_SPACES[method]
+    values = TUNED[method]
+    for names, low, high in space:
+        for name in names:
+            assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
+        assert len({values[n] for n in names}) == 1  # tied parameters move together
+    assert set(values) == {n for names, _, _ in space for n in names}
+    full = preset_values('tuned')
+    full['controller.type'] = method
+    assert validate_controller_parameters(full) == []
+    assert all(full[k] == v for k, v in values.items())
+
+
+def test_search_space_coding_round_trips():
+    space = tune.SEARCH_SPACES['bone16']
+    point = [0.25, 0.5, 0.75]
+    values = tune._decode(space, point)
+    assert values['bone16.lambda'] == pytest.approx(math.exp(
+        math.log(5.0) + 0.25 * (math.log(100.0) - math.log(5.0))))
+    assert tune._encode(space, values) == pytest.approx(point)
