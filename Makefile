@@ -42,9 +42,11 @@ test: build
 compare: build
 	$(ENV) python -m pneumatic_servo_bringup.compare $(COMPARE_ARGS)
 
-# The common tuning procedure for all six methods (a few minutes); writes the tuned presets.
+# The common tuning procedure for all six methods, both variants (about 6 minutes); writes
+# the presets tuned and tuned_smooth into core/tuned_presets.py.
 tune: build
-	$(ENV) python -m pneumatic_servo_bringup.tune --write
+	$(ENV) python -m pneumatic_servo_bringup.tune --write --variant rmse
+	$(ENV) python -m pneumatic_servo_bringup.tune --write --variant smooth
 
 bench: build
 	@for b in bench/bench_*.py; do $(ENV) python $$b || exit 1; done

@@ -59,13 +59,19 @@ class Job:
 
 @dataclasses.dataclass
 class RunResult:
-    """Outcome of one :class:`Job` (arrays: one row per control step)."""
+    """Outcome of one :class:`Job` (arrays: one row per control step).
+
+    Figures over the RMSE window: ``rmse_mm``, ``max_error_mm``, ``saturated_fraction``
+    (share of steps with the law's output clipped) and ``du_rms`` (rms change of the
+    command from one step to the next, V: how busy the valve is).
+    """
 
     key: object
     rmse_mm: float
     max_error_mm: float
     saturated_fraction: float
     fault: str
+    du_rms: float = math.nan
     t: np.ndarray = None
     reference: np.ndarray = None
     measured: np.ndarray = None
@@ -195,7 +201,9 @@ def run_chunk(jobs, keep_traces=True):
             else math.nan,
             saturated_fraction=float(np.mean(saturated[i, :m][window])) if window.any()
             else math.nan,
-            fault=faults[i])
+            fault=faults[i],
+            du_rms=float(np.sqrt(np.mean(np.diff(u_log[i, :m][window]) ** 2)))
+            if window.sum() > 1 else math.nan)
         if keep_traces:
             result.t, result.reference = t[:m].copy(), reference_y[i, :m].copy()
             result.measured, result.u = measured[i, :m].copy(), u_log[i, :m].copy()

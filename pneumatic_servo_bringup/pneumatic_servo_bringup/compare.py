@@ -171,7 +171,7 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
     import matplotlib.pyplot as plt
     paths = []
     for signal in signals:
-        fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(11, 9))
         first = results[(methods[0], signal, 1)]
         axes[0].plot(first.t, 1e3 * first.reference, 'k', lw=2.0, label='reference')
         for method in methods:
@@ -180,7 +180,9 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
             axes[0].plot(r.t, 1e3 * r.measured, lw=0.9, label=label)
             axes[1].plot(r.t, 1e3 * (r.measured - r.reference), lw=0.8,
                          label=LABELS.get(method, method))
-            axes[2].plot(r.t, 5.0 + r.u, lw=0.6, label=LABELS.get(method, method))
+            zoom = (r.t >= 10.0) & (r.t < 12.0)
+            axes[2].plot(r.t[zoom], 5.0 + r.u[zoom], lw=0.8, drawstyle='steps-post',
+                         label=LABELS.get(method, method))
         axes[0].set_ylabel('position (mm)')
         axes[0].legend(fontsize=8, ncol=2)
         axes[1].set_ylabel('error (mm)')
@@ -191,7 +193,7 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
         if math.isfinite(bound) and bound > 0:
             axes[1].set_ylim(-1.1 * min(bound, 20.0), 1.1 * min(bound, 20.0))
         axes[1].axvspan(0.0, 5.0, color='0.9')
-        axes[2].set_ylabel('valve command (V)')
+        axes[2].set_ylabel('valve command (V)\n10-12 s')
         axes[2].set_xlabel('t (s)')
         fig.suptitle(f'{SIGNAL_TITLES.get(signal, signal)}: trial 1 (grey: outside the RMSE '
                      'window)')
@@ -222,7 +224,8 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
 def main(argv=None):
     """Command line entry point (``make compare``)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--preset', default='tuned', choices=('tuned', 'paper', 'default'))
+    parser.add_argument('--preset', default='tuned',
+                        choices=('tuned', 'tuned_smooth', 'paper', 'default'))
     parser.add_argument('--trials', type=int, default=TRIALS)
     parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(METHODS))
     parser.add_argument('--signals', nargs='+', choices=SIGNALS, default=list(SIGNALS))
@@ -254,7 +257,8 @@ def main(argv=None):
         json.dump({'preset': args.preset, 'wall_s': wall, 'trial_seed': TRIAL_SEED,
                    'runs': [{'method': k[0], 'signal': k[1], 'trial': k[2],
                              'rmse_mm': r.rmse_mm, 'max_error_mm': r.max_error_mm,
-                             'saturated_fraction': r.saturated_fraction, 'fault': r.fault}
+                             'saturated_fraction': r.saturated_fraction,
+                             'du_rms_v': r.du_rms, 'fault': r.fault}
                             for k, r in results.items()]}, f, indent=1)
     print()
     print(text)

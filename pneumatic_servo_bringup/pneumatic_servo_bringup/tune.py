@@ -10,8 +10,15 @@ Procedure (the same for ABSMC and the five baselines):
   Position-only feedback through the default estimator (model Kalman filter) and the
   default adaptation options, for every method.
 - **Cost:** the mean RMSE over the two runs, in mm; a parameter set the controller's
-  validation refuses, or a run whose law fails (diverged estimates), costs
-  :data:`PENALTY_MM`; a run saturated more than half of the window costs at least that.
+  validation refuses, a run whose law fails (diverged estimates), or a run whose command
+  is saturated more than :data:`MAX_SATURATED` (5 %) of the window costs
+  :data:`PENALTY_MM` + its RMSE. Without the saturation limit the search (first tried
+  with a limit of 50 %) picks sets that ride the +-2 V limits 43-74 % of the time (ABSMC:
+  c1 = c2 = 100, c4 = 0.13 V), trading a bang-bang command a real valve would not
+  survive for a few tenths of a millimetre.
+- **Variants:** ``rmse`` (preset ``tuned``) as above; ``smooth`` (preset
+  ``tuned_smooth``) also penalises a run whose command changes by more than 0.5 V rms from
+  one step to the next (:data:`MAX_DU_RMS`), the busyness of ABSMC's hand-tuned default.
 - **Search space:** 3-4 of each method's gains (:data:`SEARCH_SPACES`), each within a
   bounded range, on a log scale; the others stay at the printed values.
 - **Budget:** :data:`BUDGET` = 128 evaluations per method (256 runs): the method's given
@@ -44,6 +51,14 @@ import numpy as np
 from pneumatic_servo_bringup.batch import Job, run_jobs
 
 PENALTY_MM = 1000.0
+MAX_SATURATED = 0.05
+#: Variants: the limit on the rms step change of the command (V) a run may have.
+#: 'rmse' has none; 'smooth' holds every method to the busyness of ABSMC's hand-tuned
+#: default (0.3-0.64 V in the study), which the 'rmse' sets exceed 2-6 times.
+MAX_DU_RMS = {'rmse': math.inf, 'smooth': 0.5}
+#: Preset and tuned_presets.py variable each variant writes.
+VARIANT_TARGETS = {'rmse': ('tuned', 'TUNED', 'TUNING'),
+                   'smooth': ('tuned_smooth', 'TUNED_SMOOTH', 'TUNING_SMOOTH')}
 #: [16]'s model for the search: the nominal model every method uses (as in the presets).
 NOMINAL_BONE16_MODEL = {'bone16.n2': 30.0, 'bone16.n1': 1217.0, 'bone16.n0': 0.0,
                         'bone16.m0': 1458.0}
@@ -101,7 +116,7 @@ def _base_values(kind):
     return values
 
 
-def _evaluate(candidates, workers, progress_label):
+def _evaluate(candidates, workers, progress_label, max_du_rms=math.inf):
     """candidates: [(kind, values)] -> costs (mm) and per-run RMSEs."""
     from pneumatic_servo_control.core.parameters import validate_controller_parameters
     jobs, owners = [], []
@@ -133,8 +148,8 @@ def _evaluate(candidates, workers, progress_label):
             value = r.rmse_mm
             if r.fault or not math.isfinite(value):
                 value = PENALTY_MM
-            elif r.saturated_fraction > 0.5:
-                value = max(value, PENALTY_MM)
+            elif r.saturated_fraction > MAX_SATURATED or not r.du_rms <= max_du_rms:
+                value = PENALTY_MM + value
             rmses.append(value)
         costs[i] = float(np.mean(rmses))
         details[i] = {'rmse_mm': [r.rmse_mm for r in runs],
@@ -142,7 +157,7 @@ def _evaluate(candidates, workers, progress_label):
     return costs, details
 
 
-def tune(methods=None, workers=None):
+def tune(methods=None, workers=None, variant='rmse'):
     """Run the procedure for ``methods``; return the report (dict)."""
     from scipy.stats import qmc
     methods = list(methods or SEARCH_SPACES)
@@ -150,7 +165,9 @@ def tune(methods=None, workers=None):
         'signal': 'tuning sine, 100 mm, 0.4 Hz, 20 s, RMSE over [5, 20) s',
         'rigs': [f'seed {s}' + (' randomised' if r else ' nominal') for s, r in TUNING_SEEDS],
         'budget': BUDGET, 'rounds': 'start + 63 Sobol + 32 (10 %) + 32 (3 %)',
-        'penalty_mm': PENALTY_MM}, 'methods': {}}
+        'penalty_mm': PENALTY_MM, 'max_saturated_fraction': MAX_SATURATED,
+        'variant': variant, 'max_du_rms_v': MAX_DU_RMS[variant]},
+        'methods': {}}
     state = {}
     for kind in methods:
         base = _base_values(kind)
@@ -178,7 +195,8 @@ def tune(methods=None, workers=None):
                     values.update(_decode(space, point))
                 candidates.append((kind, values, point))
         costs, details = _evaluate([(k, v) for k, v, _ in candidates], workers,
-                                   f'round {round_index} ({len(candidates)} sets)')
+                                   f'round {round_index} ({len(candidates)} sets)',
+                                   MAX_DU_RMS[variant])
         for (kind, values, point), cost, detail in zip(candidates, costs, details):
             state[kind]['tried'].append((cost, values, point, detail))
             best = state[kind]['best']
@@ -200,24 +218,33 @@ def tune(methods=None, workers=None):
 
 
 def write_presets(report, path):
-    """Write tuned_presets.py from a report, keeping the methods it did not tune."""
+    """Write tuned_presets.py from a report, keeping what it did not tune."""
     previous = {}
     if pathlib.Path(path).exists():
         exec(compile(pathlib.Path(path).read_text(), str(path), 'exec'), previous)
-    tuned = dict(previous.get('TUNED', {}))
-    costs = dict(previous.get('TUNING', {}).get('cost_mm', {}))
+    variant = report['procedure']['variant']
+    _, tuned_name, summary_name = VARIANT_TARGETS[variant]
+    blocks = {}
+    for v, (_, t_name, s_name) in VARIANT_TARGETS.items():
+        blocks[v] = (previous.get(s_name, {}), previous.get(t_name, {}))
+    tuned = dict(blocks[variant][1])
+    costs = dict(blocks[variant][0].get('cost_mm', {}))
     for kind, e in report['methods'].items():
         tuned[kind] = e['values']
         costs[kind] = {'given': round(e['given_cost_mm'], 4),
                        'tuned': round(e['best_cost_mm'], 4)}
-    summary = {'procedure': report['procedure'], 'date': report['date'], 'cost_mm': costs}
+    blocks[variant] = ({'procedure': report['procedure'], 'date': report['date'],
+                        'cost_mm': costs}, tuned)
     text = ('"""Gains found by the common tuning procedure (generated; do not edit by hand).\n\n'
-            'Regenerate with ``make tune`` (``python -m pneumatic_servo_bringup.tune --write``); '
-            'the\nprocedure, its budget and its cost are described in that module.\n"""\n\n'
-            '#: Procedure summary: tuning signal, rigs, budget, and the cost per method (mm).\n'
-            f'TUNING = {pprint.pformat(summary, width=88, sort_dicts=False)}\n\n'
-            '#: Tuned live gains per controller type, as parameter values.\n'
-            f'TUNED = {pprint.pformat(tuned, width=88, sort_dicts=False)}\n')
+            'Regenerate with ``make tune`` (``python -m pneumatic_servo_bringup.tune --write '
+            '[--variant smooth]``);\nthe procedure, its budget and its cost are described in '
+            'that module.\n"""\n')
+    for v, (_, t_name, s_name) in VARIANT_TARGETS.items():
+        summary, values = blocks[v]
+        text += (f'\n#: Variant {v!r}: procedure, date and the cost per method (mm).\n'
+                 f'{s_name} = {pprint.pformat(summary, width=88, sort_dicts=False)}\n\n'
+                 f'#: Variant {v!r}: tuned live gains per controller type.\n'
+                 f'{t_name} = {pprint.pformat(values, width=88, sort_dicts=False)}\n')
     pathlib.Path(path).write_text(text)
 
 
@@ -226,6 +253,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--methods', nargs='+', choices=sorted(SEARCH_SPACES), default=None)
     parser.add_argument('--workers', type=int, default=None)
+    parser.add_argument('--variant', choices=sorted(MAX_DU_RMS), default='rmse',
+                        help="'rmse' (preset tuned) or 'smooth' (preset tuned_smooth: rms "
+                        'step change of the command <= 0.5 V)')
     parser.add_argument('--write', action='store_true',
                         help='save the tuned sets into core/tuned_presets.py')
     parser.add_argument('--presets-file', default='pneumatic_servo_control/'
@@ -234,8 +264,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     print(f'tuning {", ".join(args.methods or SEARCH_SPACES)}: budget {BUDGET} evaluations '
           f'x {len(TUNING_SEEDS)} runs per method')
-    report = tune(args.methods, args.workers)
-    out = pathlib.Path(args.out)
+    report = tune(args.methods, args.workers, args.variant)
+    out = pathlib.Path(args.out) / args.variant
     out.mkdir(parents=True, exist_ok=True)
     with open(out / 'report.json', 'w') as f:
         json.dump(report, f, indent=2, default=str)

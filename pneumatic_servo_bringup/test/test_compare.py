@@ -11,7 +11,7 @@ from pneumatic_servo_bringup.experiment import run_composed
 from pneumatic_servo_bringup.offline import run_closed_loop
 from pneumatic_servo_control.core.parameters import (build_controller, preset_values,
                                                      validate_controller_parameters)
-from pneumatic_servo_control.core.tuned_presets import TUNED
+from pneumatic_servo_control.core.tuned_presets import TUNED, TUNED_SMOOTH
 from pneumatic_servo_control.testing import unique_domain_id
 from pneumatic_servo_sim.plant_factory import make_plant
 
@@ -109,17 +109,18 @@ def test_compare_command_writes_tables_plots_and_agrees_with_its_cells(tmp_path,
     assert float(table['bone16']['test_2_mm']) == run_chunk([job])[0].rmse_mm
 
 
+@pytest.mark.parametrize('preset, tuned', [('tuned', TUNED), ('tuned_smooth', TUNED_SMOOTH)])
 @pytest.mark.parametrize('method', sorted(tune.SEARCH_SPACES))
-def test_tuned_presets_come_from_the_search_space_and_are_valid(method):
-    assert method in TUNED, 'run make tune --write'
+def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset, tuned):
+    assert method in tuned, 'run make tune'
     space = tune.SEARCH_SPACES[method]
-    values = TUNED[method]
+    values = tuned[method]
     for names, low, high in space:
         for name in names:
             assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
         assert len({values[n] for n in names}) == 1  # tied parameters move together
     assert set(values) == {n for names, _, _ in space for n in names}
-    full = preset_values('tuned')
+    full = preset_values(preset)
     full['controller.type'] = method
     assert validate_controller_parameters(full) == []
     assert all(full[k] == v for k, v in values.items())

@@ -75,6 +75,10 @@ values; nominal model = the physical linearisation a1 = 0, a2 = -1217, a3 = -30,
   overlap inverse (u + d0 sgn(u)) or a friction feed-forward would reduce it further but is
   not part of eq. 16 and is not in the law.
 
+``'tuned'`` / ``'tuned_smooth'`` -- every method (ABSMC too) with the gains of the common
+tuning procedure, without / with the limit on the command's busyness (tune.py); the
+comparison study (compare.py) uses them.
+
 ``'paper'`` -- the printed gains c1 = c2 = 60, c3 = 0.01, k1 = k2 = 1, beta1..3 = lambda = 1,
 taken as SI numbers; c4, never given in the paper, set to 0.005 V (about two steps of a 12-bit
 0-10 V DAC, the smallest switching term that is not lost in the output quantisation); eq. 17
@@ -102,7 +106,7 @@ from .baseline_parameters import (BASELINE_SPEC_ROWS, baseline_gains_from_values
 from .baselines import BASELINE_LAWS
 from .controller import OutputFeedbackController
 from .estimators import ESTIMATOR_TYPES, make_estimator
-from .tuned_presets import TUNED
+from .tuned_presets import TUNED, TUNED_SMOOTH
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,9 +235,14 @@ _SMOOTH_PRESET.update({
 _TUNED_PRESET = dict(_DEFAULT_PRESET)
 _TUNED_PRESET.update(TUNED.get('absmc', {}))
 
+# Every method from the same procedure with the command's busyness limited (tune.py).
+_TUNED_SMOOTH_PRESET = dict(_DEFAULT_PRESET)
+for _tuned in TUNED_SMOOTH.values():
+    _TUNED_SMOOTH_PRESET.update(_tuned)
+
 #: Named complete parameter sets (see the module docstring for what each one does).
 PRESETS = {'default': _DEFAULT_PRESET, 'smooth': _SMOOTH_PRESET, 'paper': _PAPER_PRESET,
-           'tuned': _TUNED_PRESET}
+           'tuned': _TUNED_PRESET, 'tuned_smooth': _TUNED_SMOOTH_PRESET}
 
 
 def _spec(name, type_, unit, description, min_=None, max_=None, read_only=False,

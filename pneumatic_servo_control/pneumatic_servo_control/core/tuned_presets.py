@@ -1,47 +1,93 @@
 """Gains found by the common tuning procedure (generated; do not edit by hand).
 
-Regenerate with ``make tune`` (``python -m pneumatic_servo_bringup.tune --write``); the
-procedure, its budget and its cost are described in that module.
+Regenerate with ``make tune`` (``python -m pneumatic_servo_bringup.tune --write [--variant smooth]``);
+the procedure, its budget and its cost are described in that module.
 """
 
-#: Procedure summary: tuning signal, rigs, budget, and the cost per method (mm).
+#: Variant 'rmse': procedure, date and the cost per method (mm).
 TUNING = {'procedure': {'signal': 'tuning sine, 100 mm, 0.4 Hz, 20 s, RMSE over [5, 20) s',
                'rigs': ['seed 900 nominal', 'seed 901 randomised'],
                'budget': 128,
                'rounds': 'start + 63 Sobol + 32 (10 %) + 32 (3 %)',
-               'penalty_mm': 1000.0},
+               'penalty_mm': 1000.0,
+               'max_saturated_fraction': 0.05},
  'date': '2026-12-12',
- 'cost_mm': {'absmc': {'given': 1.7031, 'tuned': 1.0782},
-             'ren11': {'given': 1000.0, 'tuned': 1.2812},
-             'ren12': {'given': 3.1263, 'tuned': 1.6363},
+ 'cost_mm': {'absmc': {'given': 1.7031, 'tuned': 1.141},
+             'ren11': {'given': 1005.9166, 'tuned': 1.2812},
+             'ren12': {'given': 3.1263, 'tuned': 1.2924},
              'nguyen14': {'given': 5.5761, 'tuned': 2.9949},
-             'bone16': {'given': 1000.0, 'tuned': 1.5947},
-             'boubakir21': {'given': 44.841, 'tuned': 0.4417}}}
+             'bone16': {'given': 1004.3456, 'tuned': 2.5882},
+             'boubakir21': {'given': 44.841, 'tuned': 0.3864}}}
 
-#: Tuned live gains per controller type, as parameter values.
-TUNED = {'absmc': {'gains.c1': 100.00000000000004,
-           'gains.c2': 100.00000000000004,
-           'gains.c3': 0.05950765008370094,
-           'gains.c4': 0.1288721199225124,
-           'gains.beta2': 0.18037963479458244},
+#: Variant 'rmse': tuned live gains per controller type.
+TUNED = {'absmc': {'gains.c1': 55.126769347417216,
+           'gains.c2': 55.126769347417216,
+           'gains.c3': 0.05136093339513725,
+           'gains.c4': 0.11947820342272826,
+           'gains.beta2': 1.6064853779417716},
  'ren11': {'ren11.c1': 77.48464156200457,
            'ren11.c2': 77.48464156200457,
            'ren11.c3': 77.48464156200457,
            'ren11.gamma': 11.950340348879452,
            'ren11.lambda': 4.202036293531893e-10},
- 'ren12': {'ren12.c1': 72.52146733971105,
-           'ren12.c2': 72.52146733971105,
-           'ren12.c3': 72.52146733971105,
-           'ren12.beta0': 0.00111024245944553,
-           'ren12.beta1': 0.00111024245944553,
-           'ren12.beta2': 0.00111024245944553,
-           'ren12.lambda': 0.8368748590908771},
+ 'ren12': {'ren12.c1': 76.90589593400432,
+           'ren12.c2': 76.90589593400432,
+           'ren12.c3': 76.90589593400432,
+           'ren12.beta0': 23.025851517324917,
+           'ren12.beta1': 23.025851517324917,
+           'ren12.beta2': 23.025851517324917,
+           'ren12.lambda': 0.3659555610281324},
  'nguyen14': {'nguyen14.omega': 87.80969287035003,
               'nguyen14.ks2': 1.59455427191715,
               'nguyen14.delta': 0.30644209708073117},
- 'bone16': {'bone16.lambda': 75.08442935400411,
-            'bone16.ks1': 773.6491880290283,
-            'bone16.phi': 0.5090686294611644},
- 'boubakir21': {'boubakir21.k0': 41.91501015266206,
-                'boubakir21.k': 194.23074792988885,
-                'boubakir21.eta0': 217.6316258571591}}
+ 'bone16': {'bone16.lambda': 55.3805990301975,
+            'bone16.ks1': 862.5177901018775,
+            'bone16.phi': 0.0350072952882931},
+ 'boubakir21': {'boubakir21.k0': 53.32584941364662,
+                'boubakir21.k': 174.33249571391127,
+                'boubakir21.eta0': 0.00045397254396944774}}
+
+#: Variant 'smooth': procedure, date and the cost per method (mm).
+TUNING_SMOOTH = {'procedure': {'signal': 'tuning sine, 100 mm, 0.4 Hz, 20 s, RMSE over [5, 20) s',
+               'rigs': ['seed 900 nominal', 'seed 901 randomised'],
+               'budget': 128,
+               'rounds': 'start + 63 Sobol + 32 (10 %) + 32 (3 %)',
+               'penalty_mm': 1000.0,
+               'max_saturated_fraction': 0.05,
+               'variant': 'smooth',
+               'max_du_rms_v': 0.5},
+ 'date': '2026-12-12',
+ 'cost_mm': {'absmc': {'given': 501.7031, 'tuned': 1.4528},
+             'ren11': {'given': 1005.9166, 'tuned': 1.2812},
+             'ren12': {'given': 3.1263, 'tuned': 1.2924},
+             'nguyen14': {'given': 1005.5761, 'tuned': 3.1484},
+             'bone16': {'given': 1004.3456, 'tuned': 2.9311},
+             'boubakir21': {'given': 44.841, 'tuned': 0.5685}}}
+
+#: Variant 'smooth': tuned live gains per controller type.
+TUNED_SMOOTH = {'absmc': {'gains.c1': 90.25570673650415,
+           'gains.c2': 90.25570673650415,
+           'gains.c3': 0.01735015318825776,
+           'gains.c4': 0.004140617051704809,
+           'gains.beta2': 0.14236623255229702},
+ 'ren11': {'ren11.c1': 77.48464156200457,
+           'ren11.c2': 77.48464156200457,
+           'ren11.c3': 77.48464156200457,
+           'ren11.gamma': 11.950340348879452,
+           'ren11.lambda': 4.202036293531893e-10},
+ 'ren12': {'ren12.c1': 76.90589593400432,
+           'ren12.c2': 76.90589593400432,
+           'ren12.c3': 76.90589593400432,
+           'ren12.beta0': 23.025851517324917,
+           'ren12.beta1': 23.025851517324917,
+           'ren12.beta2': 23.025851517324917,
+           'ren12.lambda': 0.3659555610281324},
+ 'nguyen14': {'nguyen14.omega': 71.61756133970997,
+              'nguyen14.ks2': 0.48238323410260336,
+              'nguyen14.delta': 3.525286035806211},
+ 'bone16': {'bone16.lambda': 59.388619069636036,
+            'bone16.ks1': 774.1470931099725,
+            'bone16.phi': 10.196611183923208},
+ 'boubakir21': {'boubakir21.k0': 46.1293424823964,
+                'boubakir21.k': 127.82874463544704,
+                'boubakir21.eta0': 0.004438254567594667}}

@@ -1,0 +1,144 @@
+# Generated from the parameter schemas by
+#   python -m pneumatic_servo_bringup.config --write pneumatic_servo_bringup/config
+# Do not edit by hand (a test compares). Units: SI (m, s, V); see the README parameter table.
+# Preset: tuned_smooth
+reference_generator:
+  ros__parameters:
+    use_sim_time: true
+    signal: sine
+    duration: 20.0
+    sine:
+      amplitude: 0.167475
+      omega: 1.5707963267948966
+      centre: 0.225
+    s_curve:
+      amplitude: 0.055825
+      omega: 1.5707963267948966
+      variant: rise_return
+      start: .nan
+    multi_sine:
+      amplitude: 0.033495000000000004
+      centre: 0.225
+absmc_controller:
+  ros__parameters:
+    use_sim_time: true
+    preset: tuned_smooth
+    gains:
+      c1: 90.25570673650415
+      c2: 90.25570673650415
+      c3: 0.01735015318825776
+      c4: 0.004140617051704809
+      k1: 1.0
+      k2: 1.0
+      beta1: 1.0
+      beta2: 0.14236623255229702
+      beta3: 100000.0
+      lambda: 1000000000.0
+    adaptation:
+      enabled: true
+      projection: true
+      b_min: 0.0002
+      b_max: 0.0035
+      freeze_on_saturation: true
+      leakage: 0.05
+      tau1_radius: 1000000000000000.0
+      tau2_radius: 1000000000000000.0
+      tau3_radius: 1000000000000000.0
+    model:
+      a1: 0.0
+      a2: -1217.0
+      a3: -30.0
+      g: 1458.0
+    estimator:
+      type: model_kf
+      jerk_noise: 100.0
+      sigma_y: 5.0e-05
+      lsb: 0.00010986328125
+      hgo_epsilon: 0.04
+    limits:
+      u_min: -2.0
+      u_max: 2.0
+    control:
+      period: 0.01
+    gain_preset: ''
+    bumpless:
+      steps: 20
+    watchdog:
+      measurement_periods: 200
+    controller:
+      type: absmc
+    ren11:
+      c1: 77.48464156200457
+      c2: 77.48464156200457
+      c3: 77.48464156200457
+      gamma: 11.950340348879452
+      lambda: 4.202036293531893e-10
+    ren12:
+      c1: 76.90589593400432
+      c2: 76.90589593400432
+      c3: 76.90589593400432
+      beta0: 23.025851517324917
+      beta1: 23.025851517324917
+      beta2: 23.025851517324917
+      lambda: 0.3659555610281324
+    nguyen14:
+      omega: 71.61756133970997
+      xi: 1.0
+      ks2: 0.48238323410260336
+      delta: 3.525286035806211
+      acceleration_source: pressure
+      mass: 2.0
+      piston_area: 0.0004908738521234052
+      viscous: 60.0
+    bone16:
+      lambda: 59.388619069636036
+      ks1: 774.1470931099725
+      phi: 10.196611183923208
+      normalised_surface: false
+      n2: 30.0
+      n1: 1217.0
+      n0: 0.0
+      m0: 1458.0
+    boubakir21:
+      beta1: 1.0
+      beta2: 3.0
+      beta3: 3.0
+      k0: 46.1293424823964
+      k: 127.82874463544704
+      eta0: 0.004438254567594667
+      sigma: 0.1
+rmse_evaluator:
+  ros__parameters:
+    use_sim_time: true
+    window_start: 5.0
+    window_end: 20.0
+    result_file: ''
+plant_simulator:
+  ros__parameters:
+    use_sim_time: false
+    model: nonlinear
+    rig:
+      randomise: false
+      moving_mass: 0.0
+    seed: 0
+    initial_position: 0.225
+    linear:
+      a1: 0.0
+      a2: -1217.0
+      a3: -30.0
+      g: 1458.0
+    sensor:
+      noise_std: 5.0e-05
+      adc_bits: 12
+      pressures: false
+    mode: lockstep
+    period: 0.01
+    duration: 20.0
+    exit_when_done: true
+    lockstep:
+      expected_subscribers: 3
+      start_timeout: 30.0
+      step_timeout: 1.0
+    stats_file: ''
+    realtime:
+      command_timeout: 0.05
