@@ -45,11 +45,12 @@ class BaselineGains:
     law: str
     values: tuple
 
-    def __getattr__(self, name):
-        for key, value in object.__getattribute__(self, 'values'):
-            if key == name:
-                return value
-        raise AttributeError(name)
+    def __post_init__(self):
+        """Expose each gain as an attribute (``gains.phi``; ``getattr(gains, 'lambda')``)."""
+        for key, value in self.values:
+            if key in ('law', 'values'):
+                raise ValueError(f'gain name {key!r} is reserved')
+            object.__setattr__(self, key, value)
 
     def as_dict(self):
         """Return the gains as a plain {name: value} dict."""

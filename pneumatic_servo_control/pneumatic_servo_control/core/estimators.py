@@ -21,6 +21,7 @@ import scipy.linalg
 #: Default noise figures of the rig's position channel (reference notes §4.2).
 DEFAULT_SIGMA_Y = 0.05e-3
 DEFAULT_LSB = 0.45 / 4096
+_EYE3 = np.eye(3)
 
 
 class StateEstimator(abc.ABC):
@@ -93,10 +94,15 @@ class _KalmanBase(StateEstimator):
         gain = p[:, 0] / (p[0, 0] + self.measurement_variance)
         self._x = self._x + gain * (float(y_measured) - self._x[0])
         # Joseph form keeps P symmetric and positive with SI-scaled (badly conditioned) P.
-        i_kh = np.eye(3)
+        i_kh = _EYE3.copy()
         i_kh[:, 0] -= gain
-        self._p = i_kh @ p @ i_kh.T + self.measurement_variance * np.outer(gain, gain)
+        self._p = (i_kh @ p @ i_kh.T
+                   + self.measurement_variance * (gain[:, None] * gain[None, :]))
         return self._x.copy()
+
+
+# (model, jerk noise, dt) -> (F, G, Qd); the arrays are only ever read.
+_MODEL_DISCRETISATIONS = {}
 
 
 class ModelKalmanFilter(_KalmanBase):
@@ -134,6 +140,15 @@ class ModelKalmanFilter(_KalmanBase):
         super().__init__(jerk_noise, sigma_y, lsb, initial_std)
 
     def _discretise(self, dt):
+        # Shared by every filter with the same model (a study builds hundreds of them).
+        key = (tuple(self.a_matrix.ravel()), tuple(self.b_vector), self.jerk_noise, dt)
+        cached = _MODEL_DISCRETISATIONS.get(key)
+        if cached is None:
+            cached = self._discretise_exactly(dt)
+            _MODEL_DISCRETISATIONS[key] = cached
+        return cached
+
+    def _discretise_exactly(self, dt):
         a = self.a_matrix
         augmented = np.zeros((4, 4))
         augmented[:3, :3] = a
