@@ -246,3 +246,28 @@ def test_no_stroke_limit_is_a_parameter(loop):
     names = ros.wait(client.list_parameters([], 0)).result.names
     assert 'limits.u_min' in names
     assert not [n for n in names if 'stroke' in n]
+
+
+def test_a_baseline_controller_is_tuned_live_and_refuses_a_destabilising_gain():
+    ros, controller, driver, client = _loop([('controller.type', 'bone16')])
+    try:
+        _, state = driver.step()
+        assert state.controller == 'bone16'
+        revision, hash_before = state.gains_revision, state.gains_hash
+        refused = ros.wait(client.set_parameters([Parameter('bone16.lambda', value=150.0)]))
+        assert not refused.results[0].successful
+        assert 'bone16.lambda = 150.0 1/s is beyond' in refused.results[0].reason
+        assert controller.get_parameter('bone16.lambda').value != 150.0
+        _, state = driver.step()
+        assert (state.gains_revision, state.gains_hash) == (revision, hash_before)
+        accepted = ros.wait(client.set_parameters([Parameter('bone16.phi', value=0.2)]))
+        assert accepted.results[0].successful
+        _, state = driver.step()
+        assert state.gains_revision == revision + 1 and state.gains_hash != hash_before
+        assert controller.controller.law.gains.phi == 0.2
+        # The law type itself cannot change while the node runs.
+        result = ros.wait(client.set_parameters([Parameter('controller.type',
+                                                           value='absmc')]))
+        assert not result.results[0].successful and 'read-only' in result.results[0].reason
+    finally:
+        ros.close()
