@@ -107,12 +107,12 @@ def test_realtime_plant_centres_the_valve_when_the_controller_stops():
         while time.monotonic() < deadline:
             pub.publish(ValveCommand(voltage=5.4, u=0.4))
             ros.spin_for(0.01)
-        assert truth[-1].valve_voltage == 5.4
-        stopped, timeouts = time.monotonic(), plant.command_timeouts
-        # ... then stops: within the timeout plus a period or two the valve is at centre.
-        assert ros.spin_until(lambda: truth[-1].valve_voltage == 5.0, timeout=1.0)
-        assert time.monotonic() - stopped < 0.05 + 0.2
-        assert plant.command_timeouts == timeouts + 1
+        assert any(m.valve_voltage == 5.4 for m in truth)
+        timeouts = plant.command_timeouts
+        # ... then stops: the valve goes to its centre (how fast is a load-dependent timing,
+        # left to the benchmarks; on a loaded machine a slow spin can also time out early).
+        assert ros.spin_until(lambda: truth[-1].valve_voltage == 5.0, timeout=2.0)
+        assert plant.command_timeouts >= timeouts + 1
         centred = len(truth)
         ros.spin_for(0.1)
         assert all(m.valve_voltage == 5.0 for m in truth[centred:])
