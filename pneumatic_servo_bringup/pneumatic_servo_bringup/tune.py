@@ -166,7 +166,8 @@ def tune(methods=None, workers=None, variant='rmse'):
         'rigs': [f'seed {s}' + (' randomised' if r else ' nominal') for s, r in TUNING_SEEDS],
         'budget': BUDGET, 'rounds': 'start + 63 Sobol + 32 (10 %) + 32 (3 %)',
         'penalty_mm': PENALTY_MM, 'max_saturated_fraction': MAX_SATURATED,
-        'variant': variant, 'max_du_rms_v': MAX_DU_RMS[variant]},
+        'variant': variant,
+        'max_du_rms_v': MAX_DU_RMS[variant] if math.isfinite(MAX_DU_RMS[variant]) else None},
         'methods': {}}
     state = {}
     for kind in methods:

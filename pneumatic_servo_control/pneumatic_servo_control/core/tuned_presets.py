@@ -12,7 +12,7 @@ TUNING = {'procedure': {'signal': 'tuning sine, 100 mm, 0.4 Hz, 20 s, RMSE over 
                'penalty_mm': 1000.0,
                'max_saturated_fraction': 0.05,
                'variant': 'rmse',
-               'max_du_rms_v': inf},
+               'max_du_rms_v': None},
  'date': '2026-12-12',
  'cost_mm': {'absmc': {'given': 1.7031, 'tuned': 1.141},
              'ren11': {'given': 1005.9166, 'tuned': 1.2812},
