@@ -133,3 +133,19 @@ def test_search_space_coding_round_trips():
     assert values['bone16.lambda'] == pytest.approx(math.exp(
         math.log(5.0) + 0.25 * (math.log(100.0) - math.log(5.0))))
     assert tune._encode(space, values) == pytest.approx(point)
+
+
+def test_written_presets_file_is_python_and_keeps_the_other_variant(tmp_path):
+    path = tmp_path / 'tuned_presets.py'
+    for variant, c1 in (('rmse', 50.0), ('smooth', 40.0)):
+        report = {'procedure': {'variant': variant,
+                                'max_du_rms_v': None if variant == 'rmse' else 0.5},
+                  'date': '2026-12-12',
+                  'methods': {'absmc': {'values': {'gains.c1': c1}, 'given_cost_mm': 2.0,
+                                        'best_cost_mm': 1.0}}}
+        tune.write_presets(report, path)
+    namespace = {}
+    exec(compile(path.read_text(), str(path), 'exec'), namespace)
+    assert namespace['TUNED'] == {'absmc': {'gains.c1': 50.0}}
+    assert namespace['TUNED_SMOOTH'] == {'absmc': {'gains.c1': 40.0}}
+    assert namespace['TUNING']['procedure']['max_du_rms_v'] is None
