@@ -30,6 +30,8 @@ setup(
             'record = pneumatic_servo_bringup.recorder:main',
             'analyze = pneumatic_servo_bringup.analyze:main',
             'replay = pneumatic_servo_bringup.replay:main',
+            'compare = pneumatic_servo_bringup.compare:main',
+            'tune = pneumatic_servo_bringup.tune:main',
         ],
     },
 )
