@@ -450,7 +450,9 @@ class AbsmcLaw:
         x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
         ym, dym = float(ref.position), float(ref.velocity)
         ddym, dddym = float(ref.acceleration), float(ref.jerk)
-        if not all(math.isfinite(v) for v in (x1, x2, x3, ym, dym, ddym, dddym)):
+        # One sum is finite only if every term is (an overflow is re-checked one by one).
+        if not math.isfinite(x1 + x2 + x3 + ym + dym + ddym + dddym) and not all(
+                math.isfinite(v) for v in (x1, x2, x3, ym, dym, ddym, dddym)):
             raise ValueError(f'non-finite input to the law: x = ({x1!r}, {x2!r}, {x3!r}), '
                              f'ref = ({ym!r}, {dym!r}, {ddym!r}, {dddym!r})')
         if not (math.isfinite(dt) and dt > 0.0):

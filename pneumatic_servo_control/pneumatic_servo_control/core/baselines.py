@@ -224,7 +224,8 @@ class BaselineLaw:
         x = (float(x[0]), float(x[1]), float(x[2]))
         r = (float(ref.position), float(ref.velocity), float(ref.acceleration),
              float(ref.jerk))
-        if not all(math.isfinite(v) for v in x + r):
+        # One sum is finite only if every term is (an overflow is re-checked one by one).
+        if not math.isfinite(sum(x) + sum(r)) and not all(math.isfinite(v) for v in x + r):
             raise ValueError(f'non-finite input to the {self.name} law: x = {x!r}, '
                              f'ref = {r!r}')
         if not (math.isfinite(dt) and dt > 0.0):
