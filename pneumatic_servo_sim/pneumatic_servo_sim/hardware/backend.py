@@ -1,0 +1,78 @@
+"""The small interface every rig I/O backend implements, and the backend factory.
+
+A backend moves volts, not metres: it reads the potentiometer voltage and writes the valve
+voltage (absolute, 0-10 V for the MPYE). Calibration (volts <-> metres) and limits are the
+driver's business (``calibration.py``, ``hardware_node.py``), so a backend stays a few dozen
+lines of I/O that can be tested against a fake device.
+
+Thread safety: the driver reads from its sampling thread and writes from the thread that
+receives the commands; an implementation serialises its own device access.
+"""
+
+import abc
+
+
+class BackendError(RuntimeError):
+    """An I/O operation failed (device missing, timeout, bad reply)."""
+
+
+class Backend(abc.ABC):
+    """Potentiometer input and valve output of the rig.
+
+    Args:
+        centre: valve voltage that closes the valve (the MPYE's 5 V centre, or the rig's
+            measured null), V; :meth:`safe` writes it.
+
+    """
+
+    name = 'backend'
+
+    def __init__(self, centre=5.0):
+        self.centre = float(centre)
+
+    @abc.abstractmethod
+    def open(self):
+        """Open the device (and check it is the one expected); raise BackendError if not."""
+
+    @abc.abstractmethod
+    def read_position_volts(self):
+        """Sample the potentiometer; return its voltage, V."""
+
+    @abc.abstractmethod
+    def write_valve_volts(self, volts):
+        """Apply ``volts`` (absolute) to the valve; return the voltage actually applied, V."""
+
+    def safe(self):
+        """Put the valve at its centre (closed): the safe state of a closed-centre valve."""
+        return self.write_valve_volts(self.centre)
+
+    @abc.abstractmethod
+    def close(self):
+        """Release the device (after :meth:`safe`, by the caller's choice)."""
+
+    def describe(self):
+        """One line naming the device, for logs and diagnostics."""
+        return self.name
+
+
+BACKENDS = ('iio', 'serial')
+
+
+def make_backend(values):
+    """Build (not open) the backend named by ``values['backend']`` from driver parameters."""
+    kind = values['backend']
+    centre = values['valve.centre']
+    if kind == 'iio':
+        from .iio import IioBackend
+        return IioBackend(
+            root=values['iio.root'], adc_device=values['iio.adc_device'],
+            adc_channel=values['iio.adc_channel'], dac_device=values['iio.dac_device'],
+            dac_channel=values['iio.dac_channel'], adc_gain=values['iio.adc_gain'],
+            dac_gain=values['iio.dac_gain'], centre=centre)
+    if kind == 'serial':
+        from .serial_backend import SerialBackend
+        return SerialBackend(
+            port=values['serial.port'], baudrate=values['serial.baudrate'],
+            timeout=values['serial.timeout'], board_watchdog=values['serial.board_watchdog'],
+            centre=centre)
+    raise ValueError(f'backend {kind!r} is unknown; valid backends: ' + ', '.join(BACKENDS))

@@ -1,0 +1,307 @@
+"""Hardware-in-the-loop emulator: the rig's I/O board on a pseudo-terminal, the plant behind it.
+
+    hil_emulator --link /tmp/rig_tty            # then: rig_driver -p backend:=serial
+                                                #        -p serial.port:=/tmp/rig_tty
+
+One process plays the microcontroller board of ``docs/serial_protocol.md`` on the master
+end of a pseudo-terminal pair; the driver opens the slave end (its path is printed, and
+``--link`` makes a symlink to it) as it would open the board's USB serial port. Behind the
+protocol the nonlinear rig simulator (``plant_factory.make_plant``) runs in real time: each
+time a frame arrives, and at least every 10 ms, the plant is integrated from the last
+instant to ``time.monotonic()`` with the valve voltage held, in steps of at most 1 ms, so
+a command acts on the plant within the time it takes to arrive. The potentiometer is the
+plant's position sensor (its noise and 12-bit quantisation) seen through a linear
+characteristic, ``V = pot_offset + pot_direction * pot_gain * y``.
+
+The board logic (:class:`BoardEmulator`) is separate from the pty plumbing
+(:class:`HilEmulator`), and both can run inside a test process; the fault switches
+(``silent``, ``corrupt_replies``, ``version``) let tests break the link on purpose.
+"""
+
+import argparse
+import os
+import select
+import signal
+import sys
+import threading
+import time
+import tty
+
+from pneumatic_servo_sim.hardware import serial_protocol as proto
+from pneumatic_servo_sim.plant_factory import make_plant
+
+PLANT_CENTRE = 5.0  # the simulated valve's closed centre, V (physics, not a setting)
+
+
+class BoardEmulator:
+    """The I/O board's side of the protocol, on top of a plant stepped in real time.
+
+    Args:
+        plant: a :class:`~pneumatic_servo_sim.core.base.Plant` (u in V from its 5 V centre).
+        pot_offset: potentiometer voltage at y = 0, V.
+        pot_gain: potentiometer volts per metre (> 0).
+        pot_direction: +1, or -1 for a potentiometer wired the other way round.
+        max_step: longest plant integration step, s.
+        board_id: number the board reports in its HELLO reply.
+        clock: monotonic time source, s.
+
+    Attributes:
+        valve_volts: valve voltage being applied, V.
+        silent: when True, frames are read and acted on but never answered.
+        corrupt_replies: that many next replies are sent with a wrong checksum.
+        version: protocol version the board speaks.
+        watchdog_trips: times the board's watchdog centred the valve.
+        frames, bad_frames: frames received, and those refused (CRC, format).
+        history: (monotonic time, valve voltage) of every change of the valve voltage.
+
+    """
+
+    def __init__(self, plant, pot_offset=0.0, pot_gain=10.0 / 0.45, pot_direction=1,
+                 max_step=1e-3, board_id=1, clock=time.monotonic):
+        self.plant = plant
+        self.pot_offset = pot_offset
+        self.pot_gain = pot_gain
+        self.pot_direction = pot_direction
+        self.max_step = max_step
+        self.board_id = board_id
+        self.clock = clock
+        self.version = proto.PROTOCOL_VERSION
+        self.silent = False
+        self.corrupt_replies = 0
+        self.centre = PLANT_CENTRE
+        self.watchdog = None  # s; set by HELLO
+        self.hello = False
+        self.valve_volts = PLANT_CENTRE
+        self.watchdog_trips = 0
+        self.frames = 0
+        self.bad_frames = 0
+        self.history = []
+        self._watchdog_flag = False
+        self._last_frame = None
+        self._t = clock()
+        self._lock = threading.Lock()
+
+    # -- plant in real time -------------------------------------------------------------------
+    def advance(self, now=None):
+        """Integrate the plant up to ``now`` (default: the clock), holding the valve voltage."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            self._advance_locked(now)
+
+    def _advance_locked(self, now):
+        while now - self._t > 1e-6:
+            end = now
+            if self.watchdog is not None and self._last_frame is not None and \
+                    self.valve_volts != self.centre:
+                expiry = self._last_frame + self.watchdog
+                if expiry <= self._t:
+                    self._watchdog_centre(self._t)
+                    continue
+                end = min(end, expiry)
+            dt = min(self.max_step, end - self._t)
+            self.plant.step(self.valve_volts - PLANT_CENTRE, dt)
+            self._t += dt
+
+    def _watchdog_centre(self, t):
+        self._set_valve(self.centre, t)
+        self.watchdog_trips += 1
+        self._watchdog_flag = True
+
+    def _set_valve(self, volts, t):
+        if volts != self.valve_volts:
+            self.valve_volts = volts
+            self.history.append((t, volts))
+
+    def resync(self):
+        """Start real time now (after a slow start-up that the plant should not live through)."""
+        with self._lock:
+            self._t = self.clock()
+
+    def position_volts(self):
+        """The potentiometer voltage of the current (measured) position, V."""
+        return self.pot_offset + self.pot_direction * self.pot_gain * self.plant.measure()
+
+    # -- protocol -----------------------------------------------------------------------------
+    def handle(self, line, now=None):
+        """Act on one received line; return the reply bytes (b'' when there is none)."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            self._advance_locked(now)
+            self.frames += 1
+            reply = self._reply(line, now)
+        if self.silent or not reply:
+            return b''
+        if self.corrupt_replies > 0:
+            self.corrupt_replies -= 1
+            body, _, crc = reply.rstrip(b'\n').rpartition(b'*')
+            reply = b'%s*%04X\n' % (body, (int(crc, 16) + 1) % 0x10000)
+        return reply
+
+    def _reply(self, line, now):
+        try:
+            frame = proto.decode(line)
+        except proto.ChecksumError:
+            self.bad_frames += 1
+            return proto.encode(proto.ERROR, 0, proto.ERR_CRC)
+        except proto.ProtocolError:
+            self.bad_frames += 1
+            return proto.encode(proto.ERROR, 0, proto.ERR_FORMAT)
+        self._last_frame = now
+        if frame.type == proto.HELLO:
+            return self._on_hello(frame, now)
+        seq = frame.fields[0] if frame.fields else 0
+        if frame.type not in (proto.READ, proto.WRITE, proto.CENTRE):
+            return proto.encode(proto.ERROR, seq, proto.ERR_UNKNOWN)
+        if not self.hello:
+            return proto.encode(proto.ERROR, seq, proto.ERR_NO_HELLO)
+        status = proto.STATUS_WATCHDOG if self._watchdog_flag else 0
+        self._watchdog_flag = False
+        if frame.type == proto.READ:
+            volts = self.position_volts()
+            return proto.encode(proto.POSITION, seq, proto.volts_to_uv(volts), status)
+        if frame.type == proto.WRITE:
+            volts = proto.uv_to_volts(frame.fields[1])
+            if not 0.0 <= volts <= 10.0:
+                return proto.encode(proto.ERROR, seq, proto.ERR_RANGE)
+            self._set_valve(volts, now)
+        else:
+            self._set_valve(self.centre, now)
+        return proto.encode(proto.ACK, seq, proto.volts_to_uv(self.valve_volts), status)
+
+    def _on_hello(self, frame, now):
+        if len(frame.fields) != 3 or frame.fields[0] != self.version:
+            self.hello = False
+            self._set_valve(self.centre, now)
+            return proto.encode(proto.ERROR, 0, proto.ERR_VERSION)
+        self.hello = True
+        self.watchdog = frame.fields[1] * 1e-3 if frame.fields[1] > 0 else None
+        self.centre = proto.uv_to_volts(frame.fields[2])
+        self._set_valve(self.centre, now)
+        self._watchdog_flag = False
+        return proto.encode(proto.HELLO, self.version, self.board_id)
+
+
+class HilEmulator:
+    """A :class:`BoardEmulator` served on a pseudo-terminal by a background thread.
+
+    ``port`` is the slave end's path (what the driver opens); ``link``, if given, is made a
+    symlink to it. Use as a context manager, or :meth:`start` / :meth:`stop`.
+    """
+
+    def __init__(self, board, link=None, idle_period=0.01):
+        self.board = board
+        self.link = link
+        self.idle_period = idle_period
+        self.port = None
+        self._master = self._slave = None
+        self._thread = None
+        self._stop = threading.Event()
+
+    def start(self):
+        """Open the pty pair and start serving it; return the slave's path."""
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing: a byte pipe like a UART
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        if self.link:
+            if os.path.lexists(self.link):
+                os.unlink(self.link)
+            os.symlink(self.port, self.link)
+        self._stop.clear()
+        self.board.resync()
+        self._thread = threading.Thread(target=self._serve, name='hil_emulator', daemon=True)
+        self._thread.start()
+        return self.link or self.port
+
+    def _serve(self):
+        buffer = proto.LineBuffer()
+        board = self.board
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._master], [], [], self.idle_period)
+            if not ready:
+                board.advance()
+                continue
+            try:
+                data = os.read(self._master, 4096)
+            except BlockingIOError:
+                continue
+            except OSError:  # EIO while no one has the slave open on some kernels
+                time.sleep(self.idle_period)
+                continue
+            for line in buffer.feed(data):
+                reply = board.handle(line)
+                if reply:
+                    try:
+                        os.write(self._master, reply)
+                    except BlockingIOError:
+                        pass  # no reader is draining the line: the reply is lost, as on a UART
+
+    def stop(self):
+        """Stop serving and close the pty pair."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = None
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    def __enter__(self):
+        self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def make_board(seed=0, initial_position=0.225, model='nonlinear', pot_offset=0.0,
+               pot_gain=10.0 / 0.45, pot_direction=1):
+    """A board emulator in front of a freshly built plant (``plant_factory`` parameters)."""
+    plant = make_plant({'model': model, 'seed': seed, 'initial_position': initial_position})
+    plant.step(0.0, 1e-4)  # load or compile the compiled kernels now, not at the first frame
+    board = BoardEmulator(plant, pot_offset=pot_offset, pot_gain=pot_gain,
+                          pot_direction=pot_direction)
+    return board
+
+
+def main(argv=None):
+    """Run the emulator as its own process until SIGINT/SIGTERM."""
+    parser = argparse.ArgumentParser(prog='hil_emulator', description=__doc__.split('\n')[0])
+    parser.add_argument('--link', help='make this path a symlink to the pty slave')
+    parser.add_argument('--model', default='nonlinear', choices=('nonlinear', 'linear'))
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--initial-position', type=float, default=0.225, help='m')
+    parser.add_argument('--pot-offset', type=float, default=0.0, help='V at y = 0')
+    parser.add_argument('--pot-gain', type=float, default=10.0 / 0.45, help='V/m')
+    parser.add_argument('--pot-reversed', action='store_true')
+    args = parser.parse_args(argv)
+    board = make_board(args.seed, args.initial_position, args.model, args.pot_offset,
+                       args.pot_gain, -1 if args.pot_reversed else 1)
+    board.resync()
+    emulator = HilEmulator(board, link=args.link)
+    emulator.start()
+
+    def stop(*_):
+        emulator._stop.set()
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    print(f'hil_emulator: serving on {emulator.port}'
+          + (f' (link {args.link})' if args.link else ''), flush=True)
+    try:
+        while emulator._thread.is_alive():
+            emulator._thread.join(timeout=0.2)
+    finally:
+        emulator.stop()
+        print(f'hil_emulator: {board.frames} frames, {board.bad_frames} refused, '
+              f'{board.watchdog_trips} watchdog trips', file=sys.stderr, flush=True)
+
+
+if __name__ == '__main__':
+    main()
