@@ -1,0 +1,573 @@
+"""Rig driver node: the plant side of the loop on the real Festo rig (drop-in for the simulator).
+
+It has the simulator's topic interface, so the controller, the reference generator and the
+evaluator cannot tell the two apart: it publishes ``measurement`` (Measurement) and applies
+the ``valve_command`` (ValveCommand) it receives; swapping simulation for hardware is
+starting ``rig_driver`` instead of ``plant_simulator``. The I/O goes through a backend
+chosen by the read-only ``backend`` parameter (``hardware/backend.py``): ``iio`` (Linux IIO
+ADC/DAC through sysfs) or ``serial`` (the microcontroller I/O board of
+``docs/serial_protocol.md``; ``hil_emulator`` plays that board with the simulator behind it).
+
+Timing (real time only; ``use_sim_time`` stays false): a dedicated thread samples every
+``period`` on the steady clock, sleeping until absolute deadlines (``time.monotonic_ns``).
+Each sample is read, converted to metres (``calibration.*``), checked against the soft
+limits and published stamped with the ROS clock. A command is written to the valve as soon
+as it arrives (in the subscription callback), clipped to ``[valve.u_min, valve.u_max]``, as
+``valve.centre + (voltage - 5 V)``: the controller's command is relative to the nominal
+5 V centre and ``valve.centre`` is the rig's measured null. Measured and published on
+``diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics.period``:
+
+- period jitter, |t_k - t_(k-1) - period|, where t_k is the instant the sample is requested;
+- overruns: deadlines missed entirely (the loop woke or finished more than a period late;
+  those samples are skipped, never sent late);
+- latency: from t_k to the end of writing the command stamped with sample k's stamp.
+
+Safety: the valve goes to its centre and stays there
+
+- while no command has arrived for ``command_timeout`` (released by the next command);
+- on a latched fault: position outside ``[limits.position_min, limits.position_max]``,
+  ``backend.max_consecutive_errors`` I/O failures in a row, a failed calibration, or an
+  exception in the sampling thread. Only ``~/reset_fault`` clears it (refused while the
+  position is still outside the soft limits);
+- at shutdown, SIGINT/SIGTERM included (``close``); the serial board's own watchdog
+  covers a host that dies without running it.
+
+Calibration: ``~/calibrate`` (std_srvs/Trigger) starts the routine of
+``hardware/calibration.py`` in the sampling thread (controller commands are ignored while it
+runs; it is refused during a fault). When it succeeds its result is applied to the live
+``calibration.*`` parameters; when it fails a fault latches.
+
+Topics (relative names): publishes ``measurement``, ``diagnostics``; subscribes
+``valve_command``. Services: ``~/reset_fault``, ``~/calibrate`` (std_srvs/Trigger).
+"""
+
+import collections
+import json
+import math
+import os
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from pneumatic_servo_msgs.msg import Measurement, ValveCommand
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from std_srvs.srv import Trigger
+
+from pneumatic_servo_control.core.controller import VALVE_CENTRE
+from pneumatic_servo_control.core.parameters import ParamSpec, structural
+from pneumatic_servo_control.fast_cdr import get_codec
+from pneumatic_servo_control.ros_parameters import DeclaredParameters
+from pneumatic_servo_control.ros_util import loop_qos, run_node
+from pneumatic_servo_sim.hardware.backend import BackendError, BACKENDS, make_backend
+from pneumatic_servo_sim.hardware.calibration import (CalibrationError, CalibrationRoutine,
+                                                      PositionCalibration)
+
+
+def _live(name, type_, default, unit, description, lo=None, hi=None):
+    return ParamSpec(name=name, type=type_, default=default, unit=unit,
+                     description=description, min=lo, max=hi)
+
+
+#: Parameters of the rig driver, described once (descriptors, validation, docs).
+DRIVER_PARAMETERS = (
+    structural('backend', 'string', 'serial', '', "I/O backend: 'iio' (Linux IIO ADC/DAC via "
+               "sysfs) or 'serial' (microcontroller I/O board, docs/serial_protocol.md)",
+               choices=BACKENDS),
+    structural('period', 'double', 0.01, 's', 'Sampling period on the steady clock', 1e-3, 1.0),
+    structural('duration', 'double', 0.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
+    structural('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
+    structural('command_timeout', 'double', 0.05, 's', 'With no command for this long the '
+               'valve goes to its centre (until the next command)', 1e-3, 10.0),
+    structural('valve.centre', 'double', 5.0, 'V', "Valve voltage of the closed centre (the "
+               "rig's null; the MPYE's nominal is 5 V)", 0.0, 10.0),
+    structural('valve.u_min', 'double', 0.0, 'V', 'Lowest valve voltage ever written', 0.0,
+               10.0),
+    structural('valve.u_max', 'double', 10.0, 'V', 'Highest valve voltage ever written', 0.0,
+               10.0),
+    _live('calibration.offset', 'double', 0.0, 'V', 'Potentiometer voltage at y = 0 (the '
+          'A-end stop)', -100.0, 100.0),
+    _live('calibration.scale', 'double', 0.045, 'm/V', 'Carriage metres per potentiometer '
+          'volt (> 0; the sign is calibration.direction)', 1e-6, 100.0),
+    _live('calibration.direction', 'integer', 1, '', '+1 when the voltage rises towards the '
+          'B-end, -1 when the potentiometer is wired the other way', -1, 1),
+    _live('limits.position_min', 'double', 0.005, 'm', 'Soft limit: a position below it '
+          'centres the valve and latches a fault', -1.0, 1.0),
+    _live('limits.position_max', 'double', 0.445, 'm', 'Soft limit: a position above it '
+          'centres the valve and latches a fault', -1.0, 1.0),
+    structural('calibration.stroke', 'double', 0.45, 'm', 'Distance between the end stops '
+               '(DGPL-25-450: 0.45 m)', 0.01, 10.0),
+    structural('calibration.drive', 'double', 0.3, 'V', 'Valve voltage from the centre that '
+               'moves the carriage to the stops during calibration', 0.01, 5.0),
+    structural('calibration.still_band', 'double', 0.01, 'V', 'The carriage is at rest when '
+               'the potentiometer stays within this band ...', 1e-5, 1.0),
+    structural('calibration.still_time', 'double', 0.3, 's', '... for this long', 0.02, 10.0),
+    structural('calibration.phase_timeout', 'double', 10.0, 's', 'Each end must be reached '
+               'within this time, or calibration fails (a fault latches)', 0.1, 600.0),
+    structural('iio.root', 'string', '/sys/bus/iio/devices', '', 'IIO sysfs root (tests point '
+               'it at a fake tree)'),
+    structural('iio.adc_device', 'string', 'iio:device0', '', 'IIO device of the '
+               'potentiometer ADC'),
+    structural('iio.adc_channel', 'integer', 0, '', 'ADC channel: in_voltageN_raw', 0, 255),
+    structural('iio.adc_gain', 'double', 1.0, '', 'Potentiometer volts per ADC-input volt '
+               '(divider in front of the ADC)', -1e3, 1e3),
+    structural('iio.dac_device', 'string', 'iio:device1', '', 'IIO device of the valve DAC'),
+    structural('iio.dac_channel', 'integer', 0, '', 'DAC channel: out_voltageN_raw', 0, 255),
+    structural('iio.dac_gain', 'double', 1.0, '', 'Valve volts per DAC-output volt '
+               '(amplifier in front of the valve)', -1e3, 1e3),
+    structural('serial.port', 'string', '/dev/ttyACM0', '', 'Serial device of the I/O board '
+               '(or the hil_emulator pty)'),
+    structural('serial.baudrate', 'integer', 921600, 'bit/s', 'Line speed (ignored by USB CDC '
+               'and pseudo-terminals)', 1200, 20000000),
+    structural('serial.timeout', 'double', 0.008, 's', 'Wait this long for a reply before the '
+               'transaction counts as failed', 1e-4, 1.0),
+    structural('serial.board_watchdog', 'double', 0.1, 's', "The board centres the valve by "
+               'itself after this long without a valid frame (sent at the handshake)',
+               0.0, 10.0),
+    structural('backend.max_consecutive_errors', 'integer', 3, '', 'I/O failures in a row '
+               'that latch a fault (single ones are counted and the sample skipped)', 1, 1000),
+    structural('diagnostics.period', 'double', 1.0, 's', 'Publishing period of diagnostics',
+               0.05, 60.0),
+    structural('realtime.priority', 'integer', 0, '', 'SCHED_FIFO priority of the sampling '
+               'thread; 0 keeps normal scheduling (SCHED_FIFO needs CAP_SYS_NICE)', 0, 99),
+    structural('stats_file', 'string', '', '', 'Where to write the run statistics as JSON at '
+               'shutdown (empty: nowhere)'),
+)
+
+DRIVER_DEFAULTS = {spec.name: spec.default for spec in DRIVER_PARAMETERS}
+_STATS_WINDOW = 100_000  # samples kept for the whole-run figures (16 min at 10 ms)
+
+
+def validate_driver_parameters(values):
+    """Cross-parameter checks of a proposed set; one message per problem (empty = ok)."""
+    problems = []
+    if values['backend'] not in BACKENDS:
+        problems.append(f"backend {values['backend']!r} is not one of " + ', '.join(BACKENDS))
+    lo, centre, hi = values['valve.u_min'], values['valve.centre'], values['valve.u_max']
+    if not lo < centre < hi:
+        problems.append(f'valve limits need u_min < centre < u_max, got {lo:g} < {centre:g} '
+                        f'< {hi:g} V')
+    if not values['calibration.scale'] > 0.0:
+        problems.append(f"calibration.scale = {values['calibration.scale']!r} m/V must be > 0 "
+                        '(the sign goes in calibration.direction)')
+    if values['calibration.direction'] not in (1, -1):
+        problems.append(f"calibration.direction = {values['calibration.direction']!r} must be "
+                        '+1 or -1')
+    if not values['limits.position_min'] < values['limits.position_max']:
+        problems.append(f"soft limits need position_min < position_max, got "
+                        f"{values['limits.position_min']:g} >= "
+                        f"{values['limits.position_max']:g} m")
+    if not values['command_timeout'] > values['period']:
+        problems.append(f"command_timeout {values['command_timeout']:g} s must exceed the "
+                        f"period {values['period']:g} s")
+    for name in ('iio.adc_gain', 'iio.dac_gain'):
+        if values[name] == 0.0:
+            problems.append(f'{name} must be non-zero')
+    return problems
+
+
+def percentile(values, q):
+    """The q-th percentile (0-100) of a sequence, nearest rank; NaN when empty."""
+    if not values:
+        return math.nan
+    ordered = sorted(values)
+    rank = max(1, math.ceil(q / 100.0 * len(ordered)))
+    return ordered[rank - 1]
+
+
+class RigDriver(Node):
+    """Plant side on the real rig: samples the potentiometer, applies valve commands."""
+
+    def __init__(self, **kwargs):
+        super().__init__('rig_driver', **kwargs)
+        self._calibration = None
+        self._params = DeclaredParameters(self, DRIVER_PARAMETERS,
+                                          validate=validate_driver_parameters,
+                                          on_applied=self._apply)
+        values = self._params.values
+        self.period = values['period']
+        self.period_ns = int(round(self.period * 1e9))
+        duration = values['duration']
+        self.total_steps = int(round(duration / self.period)) if duration > 0 else None
+        self.centre = values['valve.centre']
+        self.u_min, self.u_max = values['valve.u_min'], values['valve.u_max']
+        self.command_timeout_ns = int(values['command_timeout'] * 1e9)
+        self.max_errors = values['backend.max_consecutive_errors']
+        self.done_future = Future() if values['exit_when_done'] else None
+        self.done = False
+        # Counters and state shared by the sampling thread and the executor's callbacks.
+        self.k = 0
+        self.overruns = 0
+        self.command_timeouts = 0
+        self.commands = 0
+        self.comm_errors = 0
+        self.faults = 0
+        self.fault_reason = ''
+        self.valve_volts = self.centre
+        self.position = math.nan
+        self.calibration_result = None
+        self.calibration_error = ''
+        self._consecutive_errors = 0
+        self._stale = True
+        self._last_command_ns = None
+        self._routine = None
+        self._sample_times = collections.OrderedDict()  # stamp_ns -> monotonic ns of sample
+        self._win_jitter, self._win_latency = [], []
+        self.jitter_ns = collections.deque(maxlen=_STATS_WINDOW)
+        self.latency_ns = collections.deque(maxlen=_STATS_WINDOW)
+        self._valve_lock = threading.RLock()
+        self._stop = threading.Event()
+        self._closed = False
+        self._values = values
+        self._meas_codec = get_codec(Measurement)
+        self._cmd_codec = get_codec(ValveCommand)
+        self.backend = make_backend(values)
+        self.backend.open()
+        try:
+            self._write_valve(self.centre)
+            self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
+            self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+            self.create_subscription(ValveCommand, 'valve_command', self._on_command,
+                                     loop_qos(), raw=True)
+            self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
+            self.create_service(Trigger, '~/calibrate', self._on_calibrate)
+            self.create_timer(values['diagnostics.period'], self._publish_diagnostics,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._thread = threading.Thread(target=self._run, name='rig_driver_sampling',
+                                            daemon=True)
+            self._thread.start()
+        except Exception:
+            self._shutdown_backend()
+            raise
+        self.get_logger().info(
+            f'{self.backend.describe()}; period {self.period:g} s, valve '
+            f'[{self.u_min:g}, {self.u_max:g}] V centre {self.centre:g} V, soft limits '
+            f"[{values['limits.position_min']:g}, {values['limits.position_max']:g}] m")
+
+    # -- parameters -------------------------------------------------------------------------
+    def _apply(self, values):
+        """Swap in the live calibration and soft limits (read once per sample)."""
+        self._calibration = PositionCalibration(
+            offset=values['calibration.offset'], scale=values['calibration.scale'],
+            direction=values['calibration.direction'])
+        self._limits = (values['limits.position_min'], values['limits.position_max'])
+
+    # -- valve ------------------------------------------------------------------------------
+    def _write_valve(self, volts):
+        """Write a valve voltage (clipped to the limits); caller holds no lock or the RLock."""
+        volts = min(max(volts, self.u_min), self.u_max)
+        with self._valve_lock:
+            self.valve_volts = self.backend.write_valve_volts(volts)
+
+    def _centre_valve(self):
+        with self._valve_lock:
+            self.valve_volts = self.backend.safe()
+
+    def latch_fault(self, reason):
+        """Centre the valve and latch a fault (kept until ~/reset_fault)."""
+        with self._valve_lock:
+            if self.fault_reason:
+                return
+            self.fault_reason = reason
+            self.faults += 1
+            self._routine = None
+            try:
+                self._centre_valve()
+            except BackendError as exc:
+                reason += f' (and centring the valve failed: {exc})'
+        self.get_logger().error(f'fault latched, valve to centre: {reason}')
+
+    def _io_error(self, exc):
+        self.comm_errors += 1
+        self._consecutive_errors += 1
+        if self._consecutive_errors >= self.max_errors:
+            self.latch_fault(f'{self._consecutive_errors} I/O errors in a row, last: {exc}')
+
+    # -- commands ---------------------------------------------------------------------------
+    def _on_command(self, raw):
+        msg = self._cmd_codec.decode(raw)
+        with self._valve_lock:
+            self._last_command_ns = time.monotonic_ns()
+            self.commands += 1
+            if self.fault_reason or self._routine is not None or self._closed or self.done:
+                return
+            try:
+                self._write_valve(self.centre + (msg.voltage - VALVE_CENTRE))
+                self._consecutive_errors = 0
+            except BackendError as exc:
+                self._io_error(exc)
+                return
+            self._stale = False
+        sampled = self._sample_times.get(msg.stamp_ns)
+        if sampled is not None:
+            latency = time.monotonic_ns() - sampled
+            self._win_latency.append(latency)
+            self.latency_ns.append(latency)
+
+    # -- sampling thread --------------------------------------------------------------------
+    def _run(self):
+        priority = self._values['realtime.priority']
+        if priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            except (OSError, AttributeError) as exc:
+                self.get_logger().warning(f'SCHED_FIFO {priority} refused ({exc}); sampling '
+                                          'with normal scheduling')
+        try:
+            self._sample_loop()
+        except Exception as exc:  # anything unexpected: safe state first, then say why
+            self.latch_fault(f'sampling thread failed: {exc!r}')
+            self._finish()
+
+    def _sample_loop(self):
+        period = self.period_ns
+        deadline = time.monotonic_ns()
+        previous = None
+        while not self._stop.is_set():
+            now = time.monotonic_ns()
+            if now < deadline:
+                time.sleep((deadline - now) * 1e-9)
+                now = time.monotonic_ns()
+            late = now - deadline
+            if late >= period:  # whole periods lost: skip them, never send samples late
+                missed = late // period
+                self.overruns += missed
+                deadline += missed * period
+                previous = None  # the period across a skip is not a sampling period
+            if previous is not None:
+                jitter = abs(now - previous - period)
+                self._win_jitter.append(jitter)
+                self.jitter_ns.append(jitter)
+            previous = now
+            self._sample(now)
+            if self.done:
+                return
+            deadline += period
+
+    def _sample(self, t_ns):
+        try:
+            volts = self.backend.read_position_volts()
+        except BackendError as exc:
+            self._io_error(exc)
+            return
+        self._consecutive_errors = 0
+        calibration = self._calibration
+        y = calibration.to_metres(volts)
+        self.position = y
+        routine = self._routine
+        if routine is not None:
+            self._calibration_step(routine, t_ns * 1e-9, volts)
+        elif not self.fault_reason:
+            lo, hi = self._limits
+            if not (math.isfinite(y) and lo <= y <= hi):
+                self.latch_fault(f'position {y:.4f} m outside the soft limits [{lo:g}, {hi:g}] m')
+            else:
+                self._check_command_timeout(t_ns)
+        stamp_ns = self.get_clock().now().nanoseconds
+        self._sample_times[stamp_ns] = t_ns
+        while len(self._sample_times) > 64:
+            self._sample_times.popitem(last=False)
+        self._meas_pub.publish(self._meas_codec.encode(stamp_ns, position=y, sequence=self.k))
+        self.k += 1
+        if self.total_steps is not None and self.k >= self.total_steps:
+            self._finish()
+
+    def _check_command_timeout(self, t_ns):
+        with self._valve_lock:
+            last = self._last_command_ns
+            if self._stale or (last is not None and t_ns - last <= self.command_timeout_ns):
+                return
+            if last is None:
+                return
+            self._stale = True
+            self.command_timeouts += 1
+            try:
+                self._centre_valve()
+            except BackendError as exc:
+                self._io_error(exc)
+        self.get_logger().warning(
+            f'no valve command for {self.command_timeout_ns * 1e-9:g} s: valve to its centre '
+            'until commands come again')
+
+    def _calibration_step(self, routine, t, volts):
+        try:
+            valve = routine.step(t, volts)
+        except CalibrationError as exc:
+            self.calibration_error = str(exc)
+            self.latch_fault(f'calibration failed: {exc}')
+            return
+        try:
+            self._write_valve(valve)
+        except BackendError as exc:
+            self._io_error(exc)
+            return
+        if routine.done:
+            with self._valve_lock:
+                self._routine = None
+                self._stale = True  # the controller's commands resume with the next one
+            result = routine.result
+            cal = result.calibration
+            outcome = self.set_parameters([
+                Parameter('calibration.offset', value=float(cal.offset)),
+                Parameter('calibration.scale', value=float(cal.scale)),
+                Parameter('calibration.direction', value=int(cal.direction))])
+            if all(r.successful for r in outcome):
+                self.calibration_result = result
+                self.get_logger().info(
+                    f'calibrated in {result.duration:.1f} s: A-end {result.volts_a_end:.4f} V, '
+                    f'B-end {result.volts_b_end:.4f} V -> offset {cal.offset:.4f} V, scale '
+                    f'{cal.scale:.6g} m/V, direction {cal.direction:+d}')
+            else:
+                reasons = '; '.join(r.reason for r in outcome if not r.successful)
+                self.calibration_error = reasons
+                self.latch_fault(f'calibration result refused: {reasons}')
+
+    def _finish(self):
+        if self.done:
+            return
+        self.done = True
+        try:
+            with self._valve_lock:
+                self._centre_valve()
+        except BackendError:
+            pass
+        self.get_logger().info(f'run complete: {self.k} samples, {self.overruns} overruns, '
+                               f'{self.command_timeouts} command timeouts')
+        if self.done_future is not None and not self.done_future.done():
+            self.done_future.set_result(True)
+
+    # -- services ---------------------------------------------------------------------------
+    def _on_reset_fault(self, request, response):
+        with self._valve_lock:
+            if not self.fault_reason:
+                response.success, response.message = True, 'no fault latched'
+                return response
+            lo, hi = self._limits
+            y = self.position
+            if not (math.isfinite(y) and lo <= y <= hi):
+                response.success = False
+                response.message = (f'refused: position {y:.4f} m is still outside the soft '
+                                    f'limits [{lo:g}, {hi:g}] m; fault kept: {self.fault_reason}')
+                return response
+            cleared, self.fault_reason = self.fault_reason, ''
+            self._consecutive_errors = 0
+            self._stale = True  # the valve stays centred until the next command
+        response.success, response.message = True, f'fault cleared: {cleared}'
+        self.get_logger().warning(response.message)
+        return response
+
+    def _on_calibrate(self, request, response):
+        values = self._params.values
+        with self._valve_lock:
+            if self.fault_reason:
+                response.success = False
+                response.message = f'refused during a fault: {self.fault_reason}'
+                return response
+            if self._routine is not None:
+                response.success, response.message = False, 'calibration already running'
+                return response
+            self.calibration_result = None
+            self.calibration_error = ''
+            self._routine = CalibrationRoutine(
+                centre=self.centre, stroke=values['calibration.stroke'],
+                drive=values['calibration.drive'], still_band=values['calibration.still_band'],
+                still_time=values['calibration.still_time'],
+                phase_timeout=values['calibration.phase_timeout'])
+        response.success = True
+        response.message = 'calibration started: driving to the A-end, then to the B-end'
+        self.get_logger().info(response.message)
+        return response
+
+    @property
+    def calibrating(self):
+        """True while the calibration routine drives the valve."""
+        return self._routine is not None
+
+    # -- diagnostics ------------------------------------------------------------------------
+    def _publish_diagnostics(self):
+        jitter, self._win_jitter = self._win_jitter, []
+        latency, self._win_latency = self._win_latency, []
+        status = DiagnosticStatus(name=f'{self.get_name()}: sampling and valve',
+                                  hardware_id=self.backend.describe())
+        if self.fault_reason:
+            status.level, status.message = DiagnosticStatus.ERROR, f'fault: {self.fault_reason}'
+        elif self._routine is not None:
+            status.level, status.message = DiagnosticStatus.OK, 'calibrating'
+        elif self._stale:
+            status.level, status.message = DiagnosticStatus.WARN, 'no commands: valve centred'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'running'
+        figures = {
+            'samples': self.k, 'period_ms': self.period * 1e3,
+            'jitter_p50_ms': percentile(jitter, 50) * 1e-6,
+            'jitter_p99_ms': percentile(jitter, 99) * 1e-6,
+            'jitter_max_ms': max(jitter, default=math.nan) * 1e-6,
+            'overruns': self.overruns,
+            'latency_p50_ms': percentile(latency, 50) * 1e-6,
+            'latency_p99_ms': percentile(latency, 99) * 1e-6,
+            'latency_max_ms': max(latency, default=math.nan) * 1e-6,
+            'commands': self.commands, 'command_timeouts': self.command_timeouts,
+            'io_errors': self.comm_errors, 'faults': self.faults,
+            'fault_reason': self.fault_reason, 'valve_volts': self.valve_volts,
+            'position_m': self.position, 'calibrating': self._routine is not None,
+        }
+        status.values = [KeyValue(key=k, value=(f'{v:.4g}' if isinstance(v, float) else str(v)))
+                         for k, v in figures.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    def stats(self):
+        """Whole-run figures (milliseconds) for reports and the bench."""
+        jitter, latency = list(self.jitter_ns), list(self.latency_ns)
+        return {
+            'samples': self.k, 'overruns': self.overruns, 'commands': self.commands,
+            'command_timeouts': self.command_timeouts, 'io_errors': self.comm_errors,
+            'faults': self.faults, 'fault_reason': self.fault_reason,
+            'jitter_samples': len(jitter), 'latency_samples': len(latency),
+            'jitter_p50_ms': percentile(jitter, 50) * 1e-6,
+            'jitter_p99_ms': percentile(jitter, 99) * 1e-6,
+            'jitter_max_ms': max(jitter, default=math.nan) * 1e-6,
+            'latency_p50_ms': percentile(latency, 50) * 1e-6,
+            'latency_p99_ms': percentile(latency, 99) * 1e-6,
+            'latency_max_ms': max(latency, default=math.nan) * 1e-6,
+        }
+
+    # -- shutdown ---------------------------------------------------------------------------
+    def _shutdown_backend(self):
+        with self._valve_lock:
+            self._closed = True
+            try:
+                self.valve_volts = self.backend.safe()
+            except BackendError as exc:
+                self.get_logger().error(f'could not centre the valve at shutdown: {exc}')
+            self.backend.close()
+
+    def close(self):
+        """Stop sampling, centre the valve, release the device, write the statistics."""
+        if self._closed:
+            return
+        self._stop.set()
+        thread = getattr(self, '_thread', None)
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=2.0)
+        self._shutdown_backend()
+        if self._values['stats_file']:
+            with open(self._values['stats_file'], 'w') as f:
+                json.dump(self.stats(), f, indent=2)
+
+    def destroy_node(self):
+        """Centre the valve before the node goes (close is idempotent)."""
+        self.close()
+        super().destroy_node()
+
+
+def main(args=None):
+    """Run the rig driver as its own process."""
+    run_node(RigDriver, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,213 @@
+"""One node: the rig driver on the IIO backend, against a fake sysfs tree.
+
+The test plays the potentiometer (writes in_voltage0_raw) and the controller (publishes
+valve_command), and watches the valve (reads out_voltage0_raw). Both converters are 12-bit
+over 0-10 V, so code 2048 is the 5 V centre.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+pytest.importorskip('pneumatic_servo_msgs')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from pneumatic_servo_msgs.msg import Measurement, ValveCommand  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from pneumatic_servo_control.ros_util import loop_qos  # noqa: E402
+from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_sim.hardware.iio import read_fake_raw, set_fake_raw, write_fake_tree  # noqa: E402,E501
+from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
+
+LSB = 10.0 / 4096
+CENTRE_CODE = 2048
+
+
+def code(volts):
+    return round(volts / LSB)
+
+
+class Rig:
+    """A driver on a fake tree, and a test node on its topics."""
+
+    def __init__(self, ros, root, **params):
+        self.ros = ros
+        self.adc, self.dac = write_fake_tree(root)
+        overrides = {'backend': 'iio', 'iio.root': root, 'command_timeout': 0.05,
+                     'valve.u_min': 3.0, 'valve.u_max': 7.0, 'diagnostics.period': 0.1}
+        overrides.update(params)
+        self.driver = ros.add(RigDriver(context=ros.context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()]))
+        self.node = ros.node('controller_stand_in')
+        self.meas, self.diag = [], []
+        self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self.diag.append, 10)
+        self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        self.reset = self.node.create_client(Trigger, 'rig_driver/reset_fault')
+        assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
+
+    def command(self, voltage, seconds=0.2):
+        """Publish a command every 10 ms for a while (answering the latest measurement)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            cmd = ValveCommand(voltage=voltage, u=voltage - 5.0)
+            cmd.header.stamp = self.meas[-1].header.stamp
+            self.pub.publish(cmd)
+            self.ros.spin_for(0.01)
+
+    def valve_code(self):
+        return read_fake_raw(self.dac)
+
+    def call_reset(self):
+        assert self.reset.wait_for_service(timeout_sec=5.0)
+        return self.ros.wait(self.reset.call_async(Trigger.Request()))
+
+
+@pytest.fixture
+def rig(tmp_path):
+    with RosHarness() as ros:
+        yield Rig(ros, str(tmp_path))
+
+
+def test_measurement_is_the_calibrated_potentiometer(tmp_path):
+    with RosHarness() as ros:
+        rig = Rig(ros, str(tmp_path), **{'calibration.offset': 1.0, 'calibration.scale': 0.05,
+                                         'calibration.direction': -1})
+        set_fake_raw(rig.adc, code(3.0))
+        n = len(rig.meas)
+        assert ros.spin_until(lambda: len(rig.meas) > n + 2)
+        # y = -0.05 m/V * (3.0 V - 1.0 V) ... rounded to the ADC code
+        assert rig.meas[-1].position == pytest.approx(-0.05 * (code(3.0) * LSB - 1.0))
+        sequences = [m.sequence for m in rig.meas]
+        assert sequences == list(range(sequences[0], sequences[0] + len(sequences)))
+
+
+def test_commands_are_applied_within_the_valve_limits(rig):
+    assert rig.valve_code() == CENTRE_CODE
+    rig.command(5.4)
+    assert rig.valve_code() == code(5.4)
+    rig.command(9.5)  # above valve.u_max = 7 V
+    assert rig.valve_code() == code(7.0)
+    assert rig.driver.latency_ns  # each answered sample's latency was measured
+
+
+def test_command_timeout_centres_the_valve_until_commands_return(rig):
+    rig.command(5.6)
+    assert rig.valve_code() == code(5.6)
+    assert rig.ros.spin_until(lambda: rig.valve_code() == CENTRE_CODE, timeout=2.0)
+    assert rig.driver.command_timeouts == 1 and not rig.driver.fault_reason
+    rig.command(4.5)  # not latched: the next command moves the valve again
+    assert rig.valve_code() == code(4.5)
+
+
+def test_soft_limit_latches_a_fault_until_reset(rig):
+    rig.command(5.5)
+    set_fake_raw(rig.adc, 4090)  # 0.4494 m > limits.position_max 0.445 m
+    assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
+    assert 'soft limits' in rig.driver.fault_reason
+    assert rig.valve_code() == CENTRE_CODE
+    rig.command(5.5)  # ignored while latched
+    assert rig.valve_code() == CENTRE_CODE
+    response = rig.call_reset()
+    assert not response.success and 'still outside' in response.message
+    set_fake_raw(rig.adc, code(5.0))
+    rig.ros.spin_for(0.05)
+    assert rig.driver.fault_reason  # back inside, but latched: only the reset clears it
+    response = rig.call_reset()
+    assert response.success and 'soft limits' in response.message
+    assert not rig.driver.fault_reason and rig.valve_code() == CENTRE_CODE
+    rig.command(5.3)
+    assert rig.valve_code() == code(5.3)
+
+
+def test_repeated_io_errors_latch_a_fault(rig):
+    rig.command(5.5)
+    with open(rig.adc, 'w') as f:
+        f.write('garbage\n')
+    assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
+    assert 'I/O errors in a row' in rig.driver.fault_reason
+    assert rig.valve_code() == CENTRE_CODE and rig.driver.comm_errors >= 3
+
+
+def test_exception_in_the_sampling_thread_centres_the_valve(rig):
+    rig.command(5.5)
+
+    def broken():
+        raise RuntimeError('ADC driver bug')
+    rig.driver.backend.read_position_volts = broken
+    assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
+    assert 'ADC driver bug' in rig.driver.fault_reason
+    assert rig.valve_code() == CENTRE_CODE and rig.driver.done
+
+
+def test_diagnostics_report_timing_and_state(rig):
+    rig.command(5.2, seconds=0.3)
+    assert rig.ros.spin_until(lambda: rig.diag, timeout=2.0)
+    status = rig.diag[-1].status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    for key in ('jitter_p99_ms', 'overruns', 'latency_p99_ms', 'command_timeouts', 'io_errors',
+                'fault_reason', 'valve_volts'):
+        assert key in values
+    assert int(values['samples']) > 0 and 'iio' in status.hardware_id
+
+
+def test_close_centres_the_valve(rig):
+    rig.command(6.0)
+    assert rig.valve_code() == code(6.0)
+    rig.driver.close()
+    assert rig.valve_code() == CENTRE_CODE
+
+
+@pytest.mark.parametrize('params, reason', [
+    ({'valve.u_min': 5.0}, 'u_min < centre < u_max'),
+    ({'limits.position_min': 0.3, 'limits.position_max': 0.2}, 'position_min < position_max'),
+    ({'calibration.direction': 0}, 'direction'),
+    ({'command_timeout': 0.005}, 'must exceed the period'),
+])
+def test_inconsistent_parameters_are_refused_with_the_reason(tmp_path, params, reason):
+    write_fake_tree(str(tmp_path))
+    overrides = {'backend': 'iio', 'iio.root': str(tmp_path)}
+    overrides.update(params)
+    with RosHarness() as ros:
+        with pytest.raises(ValueError, match=reason.replace('(', r'\(').replace(')', r'\)')):
+            RigDriver(context=ros.context, parameter_overrides=[
+                Parameter(k, value=v) for k, v in overrides.items()])
+
+
+def test_live_changes_are_validated_as_a_whole(rig):
+    result = rig.driver.set_parameters([Parameter('limits.position_max', value=0.001)])[0]
+    assert not result.successful and 'position_min < position_max' in result.reason
+    result = rig.driver.set_parameters([Parameter('calibration.scale', value=0.05)])[0]
+    assert result.successful and rig.driver._calibration.scale == 0.05
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_signal_centres_the_valve_before_the_process_exits(tmp_path, sig):
+    root = str(tmp_path)
+    _, dac = write_fake_tree(root)
+    with RosHarness() as ros:
+        node = ros.node('controller_stand_in')
+        pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+             '-p', 'backend:=iio', '-p', f'iio.root:={root}', '-p', 'command_timeout:=1.0'],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            def moved():
+                pub.publish(ValveCommand(voltage=6.5, u=1.5))
+                return read_fake_raw(dac) == code(6.5)
+            assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
+            proc.send_signal(sig)
+            assert proc.wait(timeout=10.0) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert read_fake_raw(dac) == CENTRE_CODE
