@@ -1,0 +1,159 @@
+"""One node: the rig driver on the serial backend, against the board emulator in real time.
+
+The emulator (a pty served by a thread of this process, the nonlinear rig behind it) is
+the device; the test plays the controller and reads the board's valve voltage directly.
+"""
+
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+pytest.importorskip('pneumatic_servo_msgs')
+pytest.importorskip('serial')
+
+from pneumatic_servo_msgs.msg import Measurement, ValveCommand  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from pneumatic_servo_control.ros_util import loop_qos  # noqa: E402
+from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_sim.hardware import serial_protocol as proto  # noqa: E402
+from pneumatic_servo_sim.hardware.backend import BackendError  # noqa: E402
+from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
+from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board  # noqa: E402
+
+
+class Rig:
+    """Emulated board on a pty, the driver on it, and a test node on the driver's topics."""
+
+    def __init__(self, ros, board, **params):
+        self.ros = ros
+        self.board = board
+        self.emulator = HilEmulator(board)
+        port = self.emulator.start()
+        # Generous I/O timeout: the emulator shares this process (and a loaded machine).
+        overrides = {'backend': 'serial', 'serial.port': port, 'serial.timeout': 0.1,
+                     'serial.board_watchdog': 0.5, 'command_timeout': 0.1}
+        overrides.update(params)
+        self.driver = ros.add(RigDriver(context=ros.context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()]))
+        self.node = ros.node('controller_stand_in')
+        self.meas = []
+        self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
+        self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
+
+    def command(self, voltage, seconds=0.2, until=None):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and not (until and until()):
+            cmd = ValveCommand(voltage=voltage, u=voltage - 5.0)
+            cmd.header.stamp = self.meas[-1].header.stamp
+            self.pub.publish(cmd)
+            self.ros.spin_for(0.01)
+
+    def call(self, service):
+        client = self.node.create_client(Trigger, f'rig_driver/{service}')
+        assert client.wait_for_service(timeout_sec=5.0)
+        return self.ros.wait(client.call_async(Trigger.Request()))
+
+    def close(self):
+        self.driver.close()
+        self.emulator.stop()
+
+
+@pytest.fixture
+def make_rig():
+    rigs = []
+    with RosHarness() as ros:
+        def make(initial_position=0.225, board=None, **params):
+            rig = Rig(ros, board or make_board(seed=2, initial_position=initial_position),
+                      **params)
+            rigs.append(rig)
+            return rig
+        yield make
+        for rig in rigs:
+            rig.close()
+
+
+def test_commands_reach_the_valve_and_the_carriage_moves(make_rig):
+    rig = make_rig()
+    start = rig.meas[-1].position
+    assert start == pytest.approx(0.225, abs=1e-3)
+    rig.command(5.5, seconds=0.3)
+    assert rig.board.valve_volts == pytest.approx(5.5)
+    assert rig.meas[-1].position > start + 0.01  # +0.5 V moves it towards the B-end
+    assert rig.driver.comm_errors == 0 and rig.driver.latency_ns
+
+
+def test_command_timeout_centres_the_valve(make_rig):
+    rig = make_rig()
+    rig.command(4.6)
+    assert rig.board.valve_volts == pytest.approx(4.6)
+    assert rig.ros.spin_until(lambda: rig.board.valve_volts == 5.0, timeout=2.0)
+    assert rig.driver.command_timeouts == 1 and not rig.driver.fault_reason
+    assert rig.board.watchdog_trips == 0  # the driver centred it, not the board's watchdog
+
+
+def test_soft_limit_centres_the_valve_and_latches(make_rig):
+    rig = make_rig(initial_position=0.25, **{'limits.position_max': 0.3})
+    rig.command(5.6, seconds=3.0, until=lambda: rig.driver.fault_reason)
+    assert 'soft limits' in rig.driver.fault_reason
+    assert rig.board.valve_volts == 5.0
+    rig.command(5.6, seconds=0.1)
+    assert rig.board.valve_volts == 5.0  # commands are ignored while latched
+    assert not rig.call('reset_fault').success  # the carriage is still beyond 0.3 m
+    rig.driver.set_parameters([Parameter('limits.position_max', value=0.445)])
+    assert rig.call('reset_fault').success
+    rig.command(4.8, seconds=0.1)
+    assert rig.board.valve_volts == pytest.approx(4.8)
+
+
+def test_lost_link_latches_a_fault_and_centres_the_valve(make_rig):
+    rig = make_rig(**{'serial.timeout': 0.02})
+    rig.command(5.4)
+    rig.board.silent = True  # the board hears (and obeys) but its replies are lost
+    assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=3.0)
+    assert 'I/O errors in a row' in rig.driver.fault_reason
+    assert rig.board.valve_volts == 5.0
+
+
+def test_board_watchdog_centres_the_valve_when_the_driver_stops_talking(make_rig):
+    rig = make_rig(**{'serial.board_watchdog': 0.05})
+    rig.command(5.4)
+    rig.driver._stop.set()  # sampling stops as if the process hung (no C frame is sent)
+    rig.driver._thread.join()
+    with rig.driver._valve_lock:
+        rig.driver._closed = True  # nor any later command
+    time.sleep(0.2)
+    rig.board.advance()
+    assert rig.board.valve_volts == 5.0 and rig.board.watchdog_trips == 1
+
+
+def test_driver_refuses_a_board_of_another_version():
+    board = make_board(seed=2)
+    board.version = proto.PROTOCOL_VERSION + 1
+    with HilEmulator(board) as emulator, RosHarness() as ros:
+        with pytest.raises(BackendError, match='version'):
+            RigDriver(context=ros.context, parameter_overrides=[
+                Parameter('serial.port', value=emulator.port)])
+
+
+def test_calibrate_service_finds_the_range_on_the_emulated_rig(make_rig):
+    board = make_board(seed=3, initial_position=0.05, pot_offset=0.5, pot_gain=20.0)
+    rig = make_rig(board=board, **{'calibration.drive': 0.5})
+    rig.command(5.2, seconds=0.05)
+    assert rig.call('calibrate').success
+    assert not rig.call('calibrate').success  # one at a time
+    assert rig.ros.spin_until(lambda: rig.driver.calibration_result or rig.driver.fault_reason,
+                              timeout=20.0)
+    assert not rig.driver.fault_reason
+    values = {name: rig.driver.get_parameter(name).value
+              for name in ('calibration.offset', 'calibration.scale', 'calibration.direction')}
+    lsb = 20.0 * 0.45 / 4096
+    assert values['calibration.offset'] == pytest.approx(0.5, abs=2 * lsb)
+    assert values['calibration.scale'] == pytest.approx(1 / 20.0, rel=2e-3)
+    assert values['calibration.direction'] == 1
+    assert rig.board.valve_volts == 5.0  # centred at the end, until the controller speaks
+    rig.ros.spin_for(0.05)
+    assert rig.meas[-1].position == pytest.approx(0.45, abs=1e-3)  # now in metres
