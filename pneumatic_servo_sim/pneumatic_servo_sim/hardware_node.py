@@ -79,6 +79,11 @@ DRIVER_PARAMETERS = (
     structural('period', 'double', 0.01, 's', 'Sampling period on the steady clock', 1e-3, 1.0),
     structural('duration', 'double', 0.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
     structural('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
+    structural('start.subscribers', 'integer', 0, '', 'Before the first sample, wait until this '
+               'many subscribers of measurement and a publisher of valve_command are matched '
+               '(0: start at once); the valve stays centred meanwhile', 0, 100),
+    structural('start.timeout', 'double', 30.0, 's', 'Longest wait for them (then start '
+               'anyway, with a warning)', 0.0, 3600.0),
     structural('command_timeout', 'double', 0.05, 's', 'With no command for this long the '
                'valve goes to its centre (until the next command)', 1e-3, 10.0),
     structural('valve.centre', 'double', 5.0, 'V', "Valve voltage of the closed centre (the "
@@ -229,8 +234,8 @@ class RigDriver(Node):
             self._write_valve(self.centre)
             self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
             self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-            self.create_subscription(ValveCommand, 'valve_command', self._on_command,
-                                     loop_qos(), raw=True)
+            self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command',
+                                                     self._on_command, loop_qos(), raw=True)
             self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
             self.create_service(Trigger, '~/calibrate', self._on_calibrate)
             self.create_timer(values['diagnostics.period'], self._publish_diagnostics,
@@ -321,7 +326,25 @@ class RigDriver(Node):
             self.latch_fault(f'sampling thread failed: {exc!r}')
             self._finish()
 
+    def _wait_for_graph(self):
+        """Hold the first sample until the graph is connected (``start.*``)."""
+        wanted = self._values['start.subscribers']
+        if wanted <= 0:
+            return
+        deadline = time.monotonic() + self._values['start.timeout']
+        while not self._stop.is_set():
+            # Matched endpoints, not graph entries: a node listed in the graph may not yet
+            # receive what is published to it.
+            if (self._meas_pub.get_subscription_count() >= wanted
+                    and self._cmd_sub.get_publisher_count() >= 1):
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning('starting without the full graph connected')
+                return
+            time.sleep(0.01)
+
     def _sample_loop(self):
+        self._wait_for_graph()
         period = self.period_ns
         deadline = time.monotonic_ns()
         previous = None

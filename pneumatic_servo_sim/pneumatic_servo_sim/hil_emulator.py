@@ -22,6 +22,7 @@ import argparse
 import os
 import select
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -268,6 +269,22 @@ def make_board(seed=0, initial_position=0.225, model='nonlinear', pot_offset=0.0
     board = BoardEmulator(plant, pot_offset=pot_offset, pot_gain=pot_gain,
                           pot_direction=pot_direction)
     return board
+
+
+def start_process(link, *args, timeout=30.0):
+    """Start ``hil_emulator --link link [args]`` as a child process; return it once serving.
+
+    For tests and benches; the caller terminates it (SIGTERM) when done.
+    """
+    proc = subprocess.Popen([sys.executable, '-m', 'pneumatic_servo_sim.hil_emulator',
+                             '--link', str(link), *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    line = proc.stdout.readline() if ready else ''
+    if 'serving' not in line:
+        proc.kill()
+        raise RuntimeError(f'hil_emulator did not start: {line!r} {proc.stderr.read()!r}')
+    return proc
 
 
 def main(argv=None):

@@ -1,0 +1,76 @@
+"""The real driver, controller and reference generator against the HIL emulator process.
+
+Real time, not lockstep (``use_sim_time`` false): ``hil_emulator`` runs the nonlinear rig
+in its own process behind the serial protocol on a pty; ``rig_driver`` samples it every
+10 ms; the ABSMC controller and the reference generator answer over DDS as they would on
+the rig. Pass/fail is behaviour (tracking, no faults, the valve centred at the end) with
+generous liveness bounds; the timing figures are measured by bench/bench_rt.py.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip('serial')
+
+from rclpy.parameter import Parameter  # noqa: E402
+
+from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
+from pneumatic_servo_control.evaluator_node import RmseEvaluator  # noqa: E402
+from pneumatic_servo_control.reference_node import ReferenceGenerator  # noqa: E402
+from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_sim.hil_emulator import start_process  # noqa: E402
+
+RUN_S = 4.0
+
+
+def _params(**values):
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
+    link, stats_file = tmp_path / 'rig_tty', tmp_path / 'driver_stats.json'
+    emulator = start_process(link, '--seed', 5)
+    driver = None
+    try:
+        # The events executor, as run_node uses: it serves each message as it comes.
+        with RosHarness(executor_kind='events') as ros:
+            ros.add(ReferenceGenerator(context=ros.context, parameter_overrides=_params(
+                signal='sine', duration=RUN_S)))
+            controller = ros.add(AbsmcControllerNode(context=ros.context))
+            evaluator = ros.add(RmseEvaluator(context=ros.context, parameter_overrides=_params(
+                window_start=1.5, window_end=RUN_S)))
+            # The driver as its own process, as it runs on the rig; a generous I/O timeout,
+            # since three processes share a loaded two-core machine here.
+            driver = subprocess.Popen(
+                [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+                 '-p', 'backend:=serial', '-p', f'serial.port:={link}',
+                 '-p', 'serial.timeout:=0.05', '-p', f'duration:={RUN_S + 0.5}',
+                 '-p', 'start.subscribers:=3',
+                 '-p', f'stats_file:={stats_file}'],
+                env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
+                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            started = time.monotonic()
+            assert ros.spin_until(lambda: driver.poll() is not None, timeout=RUN_S + 30.0)
+            wall = time.monotonic() - started
+            result = evaluator.result()
+            log = driver.stderr.read()
+        assert driver.returncode == 0, log
+        stats = json.loads(stats_file.read_text())
+    finally:
+        if driver is not None and driver.poll() is None:
+            driver.kill()
+        emulator.terminate()
+        emulator.wait(timeout=10.0)
+    assert not stats['fault_reason'] and not controller.fault_reason
+    assert stats['samples'] == round((RUN_S + 0.5) / 0.01)
+    assert wall < 3 * (RUN_S + 0.5) + 10.0  # liveness only (start-up of the process included)
+    assert stats['latency_samples'] > 0.9 * stats['samples']  # the controller answered them
+    assert result['window_samples'] > 200
+    # The lockstep figure for this rig is about 1.1 mm; real time adds up to a sample of
+    # delay (and, on a loaded machine, the odd late command).
+    assert result['rmse_mm'] < 5.0, (result, stats)
