@@ -222,6 +222,7 @@ class RigDriver(Node):
         self._win_jitter, self._win_latency = [], []
         self.jitter_ns = collections.deque(maxlen=_STATS_WINDOW)
         self.latency_ns = collections.deque(maxlen=_STATS_WINDOW)
+        self.write_ns = collections.deque(maxlen=_STATS_WINDOW)  # command arrival -> written
         self._valve_lock = threading.RLock()
         self._stop = threading.Event()
         self._closed = False
@@ -292,9 +293,10 @@ class RigDriver(Node):
 
     # -- commands ---------------------------------------------------------------------------
     def _on_command(self, raw):
+        received = time.monotonic_ns()
         msg = self._cmd_codec.decode(raw)
         with self._valve_lock:
-            self._last_command_ns = time.monotonic_ns()
+            self._last_command_ns = received
             self.commands += 1
             if self.fault_reason or self._routine is not None or self._closed or self.done:
                 return
@@ -307,9 +309,10 @@ class RigDriver(Node):
             self._stale = False
         sampled = self._sample_times.get(msg.stamp_ns)
         if sampled is not None:
-            latency = time.monotonic_ns() - sampled
-            self._win_latency.append(latency)
-            self.latency_ns.append(latency)
+            written = time.monotonic_ns()
+            self._win_latency.append(written - sampled)
+            self.latency_ns.append(written - sampled)
+            self.write_ns.append(written - received)
 
     # -- sampling thread --------------------------------------------------------------------
     def _run(self):
@@ -544,7 +547,7 @@ class RigDriver(Node):
 
     def stats(self):
         """Whole-run figures (milliseconds) for reports and the bench."""
-        jitter, latency = list(self.jitter_ns), list(self.latency_ns)
+        jitter, latency, write = list(self.jitter_ns), list(self.latency_ns), list(self.write_ns)
         return {
             'samples': self.k, 'overruns': self.overruns, 'commands': self.commands,
             'command_timeouts': self.command_timeouts, 'io_errors': self.comm_errors,
@@ -556,6 +559,8 @@ class RigDriver(Node):
             'latency_p50_ms': percentile(latency, 50) * 1e-6,
             'latency_p99_ms': percentile(latency, 99) * 1e-6,
             'latency_max_ms': max(latency, default=math.nan) * 1e-6,
+            'write_p50_ms': percentile(write, 50) * 1e-6,
+            'write_p99_ms': percentile(write, 99) * 1e-6,
         }
 
     # -- shutdown ---------------------------------------------------------------------------

@@ -1,0 +1,157 @@
+"""Real-time closed loop on the HIL emulator: sample-to-command latency and sampling jitter.
+
+Three processes, as on the rig: ``hil_emulator`` (the nonlinear rig behind the serial
+protocol on a pty), ``rig_driver`` (serial backend, 10 ms sampling thread), and this one,
+which runs the reference generator, the ABSMC controller (default preset) and the RMSE
+evaluator on the events executor. Sine reference, 60 s, ``use_sim_time`` false.
+
+Figures (JSON lines), from the driver's own measurements over the whole run:
+
+- ``rt_latency_p99_ms``: 99th percentile of the time from the instant sample k is
+  requested from the board to the end of writing the command stamped with sample k's
+  stamp to the board (it includes both serial transactions, the DDS hops driver ->
+  reference generator -> controller -> driver, and the controller's step); target <= 2.
+- ``rt_jitter_p99_ms``: 99th percentile of |t_k - t_(k-1) - 10 ms| over consecutive
+  sampling instants; target <= 1.
+- also p50 and max of both, the p99 of the driver's own share of the latency (command
+  arrival to written: ``rt_command_write_p99_ms``), the overrun count (deadlines missed
+  entirely), I/O errors, command timeouts, and the tracking RMSE over [5, 60) s.
+
+Driver settings: a 20 ms serial timeout and 10 failed transactions in a row before a
+fault, instead of 8 ms and 3: on this shared two-core virtual machine a process is now and
+then not scheduled for tens of milliseconds (seen with every process under SCHED_FIFO,
+i.e. outside this bench's control), and with the defaults that latched a fault in about
+one 10 s run in three. The I/O errors are reported.
+
+One 60 s run per configuration (about 6000 samples, so a p99 rests on about 60 samples);
+not a median of several runs, to keep the bench short on a shared machine. Two runs:
+
+- ``*_normal``: every process under normal scheduling (SCHED_OTHER);
+- unsuffixed (the figures the targets are for): the way a rig runs its loop, the three
+  processes under SCHED_FIFO priority 50 (as ``chrt -f 50`` starts them) and the driver's
+  sampling thread at 51 (``realtime.priority``). Needs CAP_SYS_NICE; without it the run
+  falls back to normal scheduling and says so.
+
+Run: ``python bench/bench_rt.py [seconds]`` with the workspace environment (make bench).
+"""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+from rclpy.parameter import Parameter
+
+from pneumatic_servo_control.controller_node import AbsmcControllerNode
+from pneumatic_servo_control.evaluator_node import RmseEvaluator
+from pneumatic_servo_control.reference_node import ReferenceGenerator
+from pneumatic_servo_control.testing import RosHarness
+from pneumatic_servo_sim.hil_emulator import start_process
+
+
+def emit(name, value, unit, target=None, **extra):
+    line = {'name': name, 'value': round(value, 3) if isinstance(value, float) else value,
+            'unit': unit, 'target': target}
+    line.update(extra)
+    print(json.dumps(line), flush=True)
+
+
+def set_scheduling(priority):
+    """SCHED_FIFO at `priority` for this process and what it starts (0: normal); True if set."""
+    try:
+        if priority > 0:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        else:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+def run(seconds, priority=0):
+    """One closed-loop run; return (driver stats, evaluator result).
+
+    With ``priority`` > 0 this process (controller side) and the two it starts (they
+    inherit the policy: emulator and driver) run under SCHED_FIFO at that priority, and
+    the driver's sampling thread one above it, as ``chrt -f`` would run them on a rig.
+    """
+    fifo = set_scheduling(priority) and priority > 0
+    try:
+        return _run(seconds, priority + 1 if fifo else 0), fifo
+    finally:
+        set_scheduling(0)
+
+
+def _run(seconds, driver_priority):
+    with tempfile.TemporaryDirectory() as tmp:
+        link, stats_file = os.path.join(tmp, 'rig_tty'), os.path.join(tmp, 'stats.json')
+        emulator = start_process(link, '--seed', 0)
+        driver = None
+        try:
+            with RosHarness(executor_kind='events') as ros:
+                ros.add(ReferenceGenerator(context=ros.context, parameter_overrides=[
+                    Parameter('signal', value='sine'), Parameter('duration', value=seconds)]))
+                ros.add(AbsmcControllerNode(context=ros.context))
+                evaluator = ros.add(RmseEvaluator(context=ros.context, parameter_overrides=[
+                    Parameter('window_start', value=5.0),
+                    Parameter('window_end', value=float(seconds))]))
+                driver = subprocess.Popen(
+                    [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+                     '-p', 'backend:=serial', '-p', f'serial.port:={link}',
+                     '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
+                     '-p', 'serial.timeout:=0.02', '-p', 'backend.max_consecutive_errors:=10',
+                     '-p', f'realtime.priority:={driver_priority}',
+                     '-p', f'stats_file:={stats_file}',
+                     '--disable-rosout-logs'],
+                    env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
+                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                ros.spin_until(lambda: driver.poll() is not None, timeout=seconds + 60.0)
+                result = evaluator.result()
+            log = driver.stderr.read()
+            if driver.returncode != 0:
+                raise RuntimeError(f'rig_driver exited with {driver.returncode}: {log}')
+            with open(stats_file) as f:
+                stats = json.load(f)
+        finally:
+            if driver is not None and driver.poll() is None:
+                driver.kill()
+            emulator.terminate()
+            emulator.wait(timeout=10.0)
+    return stats, result
+
+
+def report(stats, result, suffix='', seconds=60):
+    runs = f'1 run of {seconds:g} s'
+    emit('rt_latency_p99_ms' + suffix, stats['latency_p99_ms'], 'ms', '<= 2', runs=runs,
+         samples=stats['latency_samples'])
+    emit('rt_jitter_p99_ms' + suffix, stats['jitter_p99_ms'], 'ms', '<= 1', runs=runs,
+         samples=stats['jitter_samples'])
+    emit('rt_latency_p50_ms' + suffix, stats['latency_p50_ms'], 'ms')
+    emit('rt_latency_max_ms' + suffix, stats['latency_max_ms'], 'ms')
+    emit('rt_command_write_p99_ms' + suffix, stats['write_p99_ms'], 'ms')
+    emit('rt_jitter_p50_ms' + suffix, stats['jitter_p50_ms'], 'ms')
+    emit('rt_jitter_max_ms' + suffix, stats['jitter_max_ms'], 'ms')
+    emit('rt_overruns' + suffix, stats['overruns'], 'deadlines missed', 0)
+    emit('rt_io_errors' + suffix, stats['io_errors'], 'transactions', 0)
+    emit('rt_command_timeouts' + suffix, stats['command_timeouts'], 'events', 0)
+    emit('rt_sine_rmse_mm' + suffix, result['rmse_mm'], 'mm', None, window_s=result['window_s'],
+         fault=stats['fault_reason'])
+
+
+def main():
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    started = time.monotonic()
+    (stats, result), _ = run(seconds)
+    report(stats, result, suffix='_normal', seconds=seconds)
+    (stats, result), fifo = run(seconds, priority=50)
+    if not fifo:
+        print('# SCHED_FIFO refused here: the second run used normal scheduling too',
+              flush=True)
+    report(stats, result, seconds=seconds)
+    print(f'# bench_rt: {time.monotonic() - started:.0f} s', file=sys.stderr)
+
+
+if __name__ == '__main__':
+    main()
