@@ -30,13 +30,18 @@ def _fake_modules(monkeypatch):
     subs = types.ModuleType('launch.substitutions')
     subs.LaunchConfiguration = _Recorder
     subs.PathJoinSubstitution = _Recorder
+    subs.PythonExpression = _Recorder
+    conditions = types.ModuleType('launch.conditions')
+    conditions.IfCondition = type('IfCondition', (_Recorder,), {})
+    conditions.UnlessCondition = type('UnlessCondition', (_Recorder,), {})
     launch_ros = types.ModuleType('launch_ros')
     ros_actions = types.ModuleType('launch_ros.actions')
     ros_actions.Node = _Recorder
     ament = types.ModuleType('ament_index_python.packages')
     ament.get_package_share_directory = lambda pkg: f'/share/{pkg}'
     for name, module in {'launch': launch, 'launch.actions': actions,
-                         'launch.substitutions': subs, 'launch_ros': launch_ros,
+                         'launch.substitutions': subs, 'launch.conditions': conditions,
+                         'launch_ros': launch_ros,
                          'launch_ros.actions': ros_actions,
                          'ament_index_python.packages': ament}.items():
         monkeypatch.setitem(sys.modules, name, module)
@@ -62,12 +67,29 @@ def test_launch_file_starts_the_four_installed_executables(monkeypatch):
         ('pneumatic_servo_control', 'reference_generator'),
         ('pneumatic_servo_control', 'absmc_controller'),
         ('pneumatic_servo_control', 'rmse_evaluator'),
-        ('pneumatic_servo_sim', 'plant_simulator')}
+        ('pneumatic_servo_sim', 'plant_simulator'),
+        ('pneumatic_servo_sim', 'rig_driver')}
     for node in nodes:
         assert node['executable'] in _console_scripts(node['package'])
         assert node['name'] == node['executable']  # the params file is keyed by node name
     arguments = {e.args[0] for e in entities if e.args}
-    assert {'preset', 'params_file', 'signal', 'seed', 'duration'} <= arguments
+    assert {'preset', 'params_file', 'signal', 'seed', 'duration', 'plant'} <= arguments
+
+
+def test_plant_argument_swaps_the_simulator_for_the_rig_driver(monkeypatch):
+    entities = _describe(monkeypatch)
+    nodes = {e.kwargs['executable']: e.kwargs for e in entities if 'executable' in e.kwargs}
+    simulator, rig = nodes['plant_simulator']['condition'], nodes['rig_driver']['condition']
+    assert type(simulator).__name__ == 'UnlessCondition'
+    assert type(rig).__name__ == 'IfCondition'
+    # One predicate, `plant == 'rig'`, starts one and suppresses the other.
+    assert simulator.args[0] is rig.args[0]
+    parts = [getattr(p, 'args', (p,))[0] for p in rig.args[0].args[0]]
+    assert parts == ["'", 'plant', "' == 'rig'"]
+    for name in ('reference_generator', 'absmc_controller', 'rmse_evaluator'):
+        assert 'condition' not in nodes[name]
+        run_values = nodes[name]['parameters'][1]
+        assert 'use_sim_time' in run_values  # false on the rig: no /clock there
 
 
 def test_discovery_stays_on_the_host_unless_the_user_chose(monkeypatch):

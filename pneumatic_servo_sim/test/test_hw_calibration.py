@@ -42,7 +42,8 @@ def _run_routine(board, clock, routine, max_time=30.0, period=0.01):
     valves = []
     while not routine.done and clock.t < max_time:
         clock.t += period
-        volts = proto.uv_to_volts(proto.decode(board.handle(proto.encode(proto.READ, 1))).fields[1])
+        reply = proto.decode(board.handle(proto.encode(proto.READ, 1)))
+        volts = proto.uv_to_volts(reply.fields[1])
         valve = routine.step(clock.t, volts)
         board.handle(proto.encode(proto.WRITE, 2, proto.volts_to_uv(valve)))
         valves.append(valve)
