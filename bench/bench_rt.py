@@ -101,7 +101,7 @@ def _run(seconds, driver_priority):
                     [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
                      '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                      '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
-                     '-p', 'serial.timeout:=0.02', '-p', 'backend.max_consecutive_errors:=10',
+                     '-p', 'serial.timeout:=0.02', '-p', 'io.max_consecutive_errors:=10',
                      '-p', f'realtime.priority:={driver_priority}',
                      '-p', f'stats_file:={stats_file}',
                      '--disable-rosout-logs'],

@@ -46,6 +46,7 @@ def schemas():
     from pneumatic_servo_control.core.parameters import CONTROLLER_PARAMETERS
     from pneumatic_servo_control.evaluator_node import EVALUATOR_PARAMETERS
     from pneumatic_servo_control.reference_node import REFERENCE_PARAMETERS
+    from pneumatic_servo_sim.hardware_node import DRIVER_PARAMETERS
     from pneumatic_servo_sim.plant_factory import PLANT_PARAMETERS
     from pneumatic_servo_sim.plant_node import SIMULATOR_PARAMETERS
     return {
@@ -53,6 +54,7 @@ def schemas():
         'absmc_controller': (PRESET_PARAMETER,) + tuple(CONTROLLER_PARAMETERS),
         'rmse_evaluator': EVALUATOR_PARAMETERS,
         'plant_simulator': tuple(PLANT_PARAMETERS) + tuple(SIMULATOR_PARAMETERS),
+        'rig_driver': DRIVER_PARAMETERS,  # the plant side on the hardware (launch plant:=rig)
     }
 
 
@@ -69,7 +71,8 @@ def preset_parameters(preset='default'):
             values = dict(PRESETS[preset])
             values['preset'] = preset
         flat = _defaults(specs, values)
-        flat = {'use_sim_time': node != 'plant_simulator', **flat}
+        # The plant side keeps the wall clock: the simulator owns /clock, the rig has none.
+        flat = {'use_sim_time': node not in ('plant_simulator', 'rig_driver'), **flat}
         tree[node] = {'ros__parameters': _nest(flat)}
     return tree
 

@@ -10,6 +10,7 @@ pytest.importorskip('rclpy')
 from pneumatic_servo_bringup import config  # noqa: E402
 from pneumatic_servo_control.core.parameters import (PRESETS,  # noqa: E402
                                                      validate_controller_parameters)
+from pneumatic_servo_sim.hardware_node import validate_driver_parameters  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'pneumatic_servo_bringup' / 'config'
@@ -27,11 +28,13 @@ def test_config_file_equals_the_schema(preset):
 def test_config_file_is_node_keyed_and_valid(preset):
     tree = yaml.safe_load((CONFIG / f'{preset}.yaml').read_text())
     assert set(tree) == {'reference_generator', 'absmc_controller', 'rmse_evaluator',
-                         'plant_simulator'}
+                         'plant_simulator', 'rig_driver'}
     values = config.node_values(tree, 'absmc_controller')
     assert values['preset'] == preset
     del values['preset']
     assert validate_controller_parameters(values) == []
+    assert validate_driver_parameters(config.node_values(tree, 'rig_driver')) == []
+    assert tree['rig_driver']['ros__parameters']['use_sim_time'] is False
 
 
 def test_readme_parameter_table_is_current():

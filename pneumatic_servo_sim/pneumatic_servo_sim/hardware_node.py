@@ -26,7 +26,7 @@ Safety: the valve goes to its centre and stays there
 
 - while no command has arrived for ``command_timeout`` (released by the next command);
 - on a latched fault: position outside ``[limits.position_min, limits.position_max]``,
-  ``backend.max_consecutive_errors`` I/O failures in a row, a failed calibration, or an
+  ``io.max_consecutive_errors`` I/O failures in a row, a failed calibration, or an
   exception in the sampling thread. Only ``~/reset_fault`` clears it (refused while the
   position is still outside the soft limits);
 - at shutdown, SIGINT/SIGTERM included (``close``); the serial board's own watchdog
@@ -131,7 +131,7 @@ DRIVER_PARAMETERS = (
     structural('serial.board_watchdog', 'double', 0.1, 's', "The board centres the valve by "
                'itself after this long without a valid frame (sent at the handshake)',
                0.0, 10.0),
-    structural('backend.max_consecutive_errors', 'integer', 3, '', 'I/O failures in a row '
+    structural('io.max_consecutive_errors', 'integer', 3, '', 'I/O failures in a row '
                'that latch a fault (single ones are counted and the sample skipped)', 1, 1000),
     structural('diagnostics.period', 'double', 1.0, 's', 'Publishing period of diagnostics',
                0.05, 60.0),
@@ -199,7 +199,7 @@ class RigDriver(Node):
         self.centre = values['valve.centre']
         self.u_min, self.u_max = values['valve.u_min'], values['valve.u_max']
         self.command_timeout_ns = int(values['command_timeout'] * 1e9)
-        self.max_errors = values['backend.max_consecutive_errors']
+        self.max_errors = values['io.max_consecutive_errors']
         self.done_future = Future() if values['exit_when_done'] else None
         self.done = False
         # Counters and state shared by the sampling thread and the executor's callbacks.
