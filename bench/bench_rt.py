@@ -23,8 +23,9 @@ then not scheduled for tens of milliseconds (seen with every process under SCHED
 i.e. outside this bench's control), and with the defaults that latched a fault in about
 one 10 s run in three. The I/O errors are reported.
 
-One 60 s run per configuration (about 6000 samples, so a p99 rests on about 60 samples);
-not a median of several runs, to keep the bench short on a shared machine. Two runs:
+By default one 60 s run per configuration (about 6000 samples, so a p99 rests on about 60
+samples), not a median of several runs, to keep the bench short on a shared machine.
+Two configurations:
 
 - ``*_normal``: every process under normal scheduling (SCHED_OTHER);
 - unsuffixed (the figures the targets are for): the way a rig runs its loop, the three
@@ -32,11 +33,14 @@ not a median of several runs, to keep the bench short on a shared machine. Two r
   sampling thread at 51 (``realtime.priority``). Needs CAP_SYS_NICE; without it the run
   falls back to normal scheduling and says so.
 
-Run: ``python bench/bench_rt.py [seconds]`` with the workspace environment (make bench).
+Run: ``python bench/bench_rt.py [seconds] [runs]`` with the workspace environment (make bench
+runs one of each); with ``runs`` > 1 each line is the median over the runs, with each
+run's value in ``per_run``.
 """
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -95,7 +99,7 @@ def _run(seconds, driver_priority):
                     Parameter('signal', value='sine'), Parameter('duration', value=seconds)]))
                 ros.add(AbsmcControllerNode(context=ros.context))
                 evaluator = ros.add(RmseEvaluator(context=ros.context, parameter_overrides=[
-                    Parameter('window_start', value=5.0),
+                    Parameter('window_start', value=min(5.0, seconds / 2)),
                     Parameter('window_end', value=float(seconds))]))
                 driver = subprocess.Popen(
                     [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
@@ -122,34 +126,47 @@ def _run(seconds, driver_priority):
     return stats, result
 
 
-def report(stats, result, suffix='', seconds=60):
-    runs = f'1 run of {seconds:g} s'
-    emit('rt_latency_p99_ms' + suffix, stats['latency_p99_ms'], 'ms', '<= 2', runs=runs,
-         samples=stats['latency_samples'])
-    emit('rt_jitter_p99_ms' + suffix, stats['jitter_p99_ms'], 'ms', '<= 1', runs=runs,
-         samples=stats['jitter_samples'])
-    emit('rt_latency_p50_ms' + suffix, stats['latency_p50_ms'], 'ms')
-    emit('rt_latency_max_ms' + suffix, stats['latency_max_ms'], 'ms')
-    emit('rt_command_write_p99_ms' + suffix, stats['write_p99_ms'], 'ms')
-    emit('rt_jitter_p50_ms' + suffix, stats['jitter_p50_ms'], 'ms')
-    emit('rt_jitter_max_ms' + suffix, stats['jitter_max_ms'], 'ms')
-    emit('rt_overruns' + suffix, stats['overruns'], 'deadlines missed', 0)
-    emit('rt_io_errors' + suffix, stats['io_errors'], 'transactions', 0)
-    emit('rt_command_timeouts' + suffix, stats['command_timeouts'], 'events', 0)
-    emit('rt_sine_rmse_mm' + suffix, result['rmse_mm'], 'mm', None, window_s=result['window_s'],
-         fault=stats['fault_reason'])
+_FIGURES = (  # (name, stats key or None for the RMSE, unit, target)
+    ('rt_latency_p99_ms', 'latency_p99_ms', 'ms', '<= 2'),
+    ('rt_jitter_p99_ms', 'jitter_p99_ms', 'ms', '<= 1'),
+    ('rt_latency_p50_ms', 'latency_p50_ms', 'ms', None),
+    ('rt_latency_max_ms', 'latency_max_ms', 'ms', None),
+    ('rt_command_write_p99_ms', 'write_p99_ms', 'ms', None),
+    ('rt_jitter_p50_ms', 'jitter_p50_ms', 'ms', None),
+    ('rt_jitter_max_ms', 'jitter_max_ms', 'ms', None),
+    ('rt_overruns', 'overruns', 'deadlines missed', 0),
+    ('rt_io_errors', 'io_errors', 'transactions', 0),
+    ('rt_command_timeouts', 'command_timeouts', 'events', 0),
+    ('rt_sine_rmse_mm', None, 'mm', None),
+)
+
+
+def report(outcomes, suffix='', seconds=60.0):
+    """One line per figure: the median over the runs, and each run's value."""
+    for name, key, unit, target in _FIGURES:
+        values = [result['rmse_mm'] if key is None else stats[key]
+                  for stats, result in outcomes]
+        extra = {'runs': f'{len(values)} x {seconds:g} s',
+                 'per_run': [round(v, 3) if isinstance(v, float) else v for v in values]}
+        if key in ('latency_p99_ms', 'jitter_p99_ms'):
+            extra['samples_per_run'] = outcomes[0][0][key.split('_')[0] + '_samples']
+        if key is None:
+            extra['faults'] = [stats['fault_reason'] for stats, _ in outcomes]
+        emit(name + suffix, statistics.median(values), unit, target, **extra)
 
 
 def main():
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     started = time.monotonic()
-    (stats, result), _ = run(seconds)
-    report(stats, result, suffix='_normal', seconds=seconds)
-    (stats, result), fifo = run(seconds, priority=50)
+    report([run(seconds)[0] for _ in range(runs)], suffix='_normal', seconds=seconds)
+    outcomes = []
+    for _ in range(runs):
+        outcome, fifo = run(seconds, priority=50)
+        outcomes.append(outcome)
     if not fifo:
-        print('# SCHED_FIFO refused here: the second run used normal scheduling too',
-              flush=True)
-    report(stats, result, seconds=seconds)
+        print('# SCHED_FIFO refused here: these runs used normal scheduling too', flush=True)
+    report(outcomes, seconds=seconds)
     print(f'# bench_rt: {time.monotonic() - started:.0f} s', file=sys.stderr)
 
 

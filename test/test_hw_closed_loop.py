@@ -71,6 +71,7 @@ def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
     assert wall < 3 * (RUN_S + 0.5) + 10.0  # liveness only (start-up of the process included)
     assert stats['latency_samples'] > 0.9 * stats['samples']  # the controller answered them
     assert result['window_samples'] > 200
-    # The lockstep figure for this rig is about 1.1 mm; real time adds up to a sample of
-    # delay (and, on a loaded machine, the odd late command).
-    assert result['rmse_mm'] < 5.0, (result, stats)
+    # Measured 1.3-1.6 mm here (lockstep: about 1.1 mm; real time adds up to a sample of
+    # delay, and on a loaded machine the odd late command). The bound is for liveness: it
+    # fails a loop that does not control (the sine's amplitude is 167 mm).
+    assert result['rmse_mm'] < 10.0, (result, stats)

@@ -4,6 +4,10 @@ The emulator (a pty served by a thread of this process, the nonlinear rig behind
 the device; the test plays the controller and reads the board's valve voltage directly.
 """
 
+import os
+import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -157,3 +161,49 @@ def test_calibrate_service_finds_the_range_on_the_emulated_rig(make_rig):
     assert rig.board.valve_volts == 5.0  # centred at the end, until the controller speaks
     rig.ros.spin_for(0.05)
     assert rig.meas[-1].position == pytest.approx(0.45, abs=1e-3)  # now in metres
+
+
+def test_close_centres_the_valve(make_rig):
+    rig = make_rig()
+    rig.command(5.7)
+    assert rig.board.valve_volts == pytest.approx(5.7)
+    rig.driver.close()
+    assert rig.board.valve_volts == 5.0 and rig.board.watchdog_trips == 0
+
+
+def test_exception_in_the_sampling_thread_centres_the_valve(make_rig):
+    rig = make_rig()
+    rig.command(4.4)
+
+    def broken():
+        raise RuntimeError('firmware answered nonsense')
+    rig.driver.backend.read_position_volts = broken
+    assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
+    assert 'firmware answered nonsense' in rig.driver.fault_reason
+    assert rig.board.valve_volts == 5.0
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_signal_centres_the_valve_before_the_process_exits(sig):
+    board = make_board(seed=2)
+    with HilEmulator(board) as emulator, RosHarness() as ros:
+        node = ros.node('controller_stand_in')
+        pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+             '-p', f'serial.port:={emulator.port}', '-p', 'serial.timeout:=0.1',
+             '-p', 'command_timeout:=1.0', '-p', 'serial.board_watchdog:=0.0'],
+            env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            def moved():
+                pub.publish(ValveCommand(voltage=5.3, u=0.3))
+                return board.valve_volts == pytest.approx(5.3)
+            assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
+            proc.send_signal(sig)
+            assert proc.wait(timeout=10.0) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        # The driver centred it (the board's watchdog is off in this test).
+        assert board.valve_volts == 5.0 and board.watchdog_trips == 0
