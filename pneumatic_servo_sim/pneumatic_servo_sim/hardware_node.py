@@ -241,6 +241,10 @@ class RigDriver(Node):
             self.create_service(Trigger, '~/calibrate', self._on_calibrate)
             self.create_timer(values['diagnostics.period'], self._publish_diagnostics,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+            # A signal handler shuts the context down (run_node): stop sampling and ignore
+            # commands from then on. Only flags here: the handler may have interrupted this
+            # very thread inside a device transaction, so no I/O may be done from it.
+            self.context.on_shutdown(self._stop.set)
             self._thread = threading.Thread(target=self._run, name='rig_driver_sampling',
                                             daemon=True)
             self._thread.start()
@@ -298,7 +302,8 @@ class RigDriver(Node):
         with self._valve_lock:
             self._last_command_ns = received
             self.commands += 1
-            if self.fault_reason or self._routine is not None or self._closed or self.done:
+            if (self.fault_reason or self._routine is not None or self._closed or self.done
+                    or self._stop.is_set()):
                 return
             try:
                 self._write_valve(self.centre + (msg.voltage - VALVE_CENTRE))
@@ -326,8 +331,20 @@ class RigDriver(Node):
         try:
             self._sample_loop()
         except Exception as exc:  # anything unexpected: safe state first, then say why
-            self.latch_fault(f'sampling thread failed: {exc!r}')
-            self._finish()
+            if self._stop.is_set() or not self.context.ok():
+                pass  # shutting down: publishing on a closed context fails, as it should
+            else:
+                self.latch_fault(f'sampling thread failed: {exc!r}')
+                self._finish()
+                return
+        if self._stop.is_set():
+            # Stopped by a shutdown (SIGINT/SIGTERM): centre now, from this thread, rather
+            # than when the main thread gets to close().
+            try:
+                with self._valve_lock:
+                    self._centre_valve()
+            except BackendError:
+                pass
 
     def _wait_for_graph(self):
         """Hold the first sample until the graph is connected (``start.*``)."""
@@ -543,6 +560,8 @@ class RigDriver(Node):
                          for k, v in figures.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
+        if self._stop.is_set() or not self.context.ok():
+            return  # a timer that fires during shutdown has no one to tell
         self._diag_pub.publish(msg)
 
     def stats(self):

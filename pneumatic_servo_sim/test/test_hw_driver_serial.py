@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -125,13 +126,18 @@ def test_lost_link_latches_a_fault_and_centres_the_valve(make_rig):
 def test_board_watchdog_centres_the_valve_when_the_driver_stops_talking(make_rig):
     rig = make_rig(**{'serial.board_watchdog': 0.05})
     rig.command(5.4)
-    rig.driver._stop.set()  # sampling stops as if the process hung (no C frame is sent)
-    rig.driver._thread.join()
-    with rig.driver._valve_lock:
-        rig.driver._closed = True  # nor any later command
-    time.sleep(0.2)
-    rig.board.advance()
-    assert rig.board.valve_volts == 5.0 and rig.board.watchdog_trips == 1
+    hang = threading.Event()
+
+    def hung_read():  # the host hangs (no frame at all is sent, not even the centring C)
+        hang.wait(5.0)
+        raise BackendError('released')
+    rig.driver.backend.read_position_volts = hung_read
+    try:
+        time.sleep(0.3)
+        rig.board.advance()
+        assert rig.board.valve_volts == 5.0 and rig.board.watchdog_trips == 1
+    finally:
+        hang.set()
 
 
 def test_driver_refuses_a_board_of_another_version():
