@@ -28,10 +28,12 @@ samples), not a median of several runs, to keep the bench short on a shared mach
 Two configurations:
 
 - ``*_normal``: every process under normal scheduling (SCHED_OTHER);
-- unsuffixed (the figures the targets are for): the way a rig runs its loop, the three
-  processes under SCHED_FIFO priority 50 (as ``chrt -f 50`` starts them) and the driver's
-  sampling thread at 51 (``realtime.priority``). Needs CAP_SYS_NICE; without it the run
-  falls back to normal scheduling and says so.
+- unsuffixed (the figures the targets are for): the way a rig runs its loop, under
+  SCHED_FIFO (as ``chrt -f`` starts processes): the controller side (this process) at 50,
+  the driver process at 51 and its sampling thread at 52 (``realtime.priority``), and the
+  emulator at 60, since it stands for a separate microcontroller that the host's load does
+  not delay. Needs CAP_SYS_NICE; without it the run falls back to normal scheduling and
+  says so.
 
 Run: ``python bench/bench_rt.py [seconds] [runs]`` with the workspace environment (make bench
 runs one of each); with ``runs`` > 1 each line is the median over the runs, with each
@@ -77,21 +79,22 @@ def set_scheduling(priority):
 def run(seconds, priority=0):
     """One closed-loop run; return (driver stats, evaluator result).
 
-    With ``priority`` > 0 this process (controller side) and the two it starts (they
-    inherit the policy: emulator and driver) run under SCHED_FIFO at that priority, and
-    the driver's sampling thread one above it, as ``chrt -f`` would run them on a rig.
+    With ``priority`` > 0 everything runs under SCHED_FIFO: this process (controller side)
+    at ``priority``, the driver at ``priority + 1`` (its sampling thread + 2), the emulator
+    at ``priority + 10`` (see the module docstring).
     """
     fifo = set_scheduling(priority) and priority > 0
     try:
-        return _run(seconds, priority + 1 if fifo else 0), fifo
+        return _run(seconds, priority if fifo else 0), fifo
     finally:
         set_scheduling(0)
 
 
-def _run(seconds, driver_priority):
+def _run(seconds, priority):
     with tempfile.TemporaryDirectory() as tmp:
         link, stats_file = os.path.join(tmp, 'rig_tty'), os.path.join(tmp, 'stats.json')
-        emulator = start_process(link, '--seed', 0)
+        emulator = start_process(link, '--seed', 0,
+                                 *(('--priority', priority + 10) if priority else ()))
         driver = None
         try:
             with RosHarness(executor_kind='events') as ros:
@@ -106,11 +109,12 @@ def _run(seconds, driver_priority):
                      '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                      '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
                      '-p', 'serial.timeout:=0.02', '-p', 'io.max_consecutive_errors:=10',
-                     '-p', f'realtime.priority:={driver_priority}',
+                     '-p', f'realtime.priority:={priority + 2 if priority else 0}',
                      '-p', f'stats_file:={stats_file}',
                      '--disable-rosout-logs'],
                     env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
-                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                    preexec_fn=(lambda: set_scheduling(priority + 1)) if priority else None)
                 ros.spin_until(lambda: driver.poll() is not None, timeout=seconds + 60.0)
                 result = evaluator.result()
             log = driver.stderr.read()

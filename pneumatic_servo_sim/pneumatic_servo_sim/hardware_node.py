@@ -22,6 +22,9 @@ as it arrives (in the subscription callback), clipped to ``[valve.u_min, valve.u
   those samples are skipped, never sent late);
 - latency: from t_k to the end of writing the command stamped with sample k's stamp.
 
+With ``start.subscribers`` > 0 the first sample waits until the graph is matched (as the
+simulator's lockstep start does), so that a run's first samples are not lost to discovery.
+
 Safety: the valve goes to its centre and stays there
 
 - while no command has arrived for ``command_timeout`` (released by the next command);
@@ -29,8 +32,9 @@ Safety: the valve goes to its centre and stays there
   ``io.max_consecutive_errors`` I/O failures in a row, a failed calibration, or an
   exception in the sampling thread. Only ``~/reset_fault`` clears it (refused while the
   position is still outside the soft limits);
-- at shutdown, SIGINT/SIGTERM included (``close``); the serial board's own watchdog
-  covers a host that dies without running it.
+- at shutdown, SIGINT/SIGTERM included (the sampling thread centres it as it stops, and
+  ``close`` again); the serial board's own watchdog covers a host that dies without
+  running either (SIGKILL, power, cable).
 
 Calibration: ``~/calibrate`` (std_srvs/Trigger) starts the routine of
 ``hardware/calibration.py`` in the sampling thread (controller commands are ignored while it

@@ -297,7 +297,15 @@ def main(argv=None):
     parser.add_argument('--pot-offset', type=float, default=0.0, help='V at y = 0')
     parser.add_argument('--pot-gain', type=float, default=10.0 / 0.45, help='V/m')
     parser.add_argument('--pot-reversed', action='store_true')
+    parser.add_argument('--priority', type=int, default=0,
+                        help='SCHED_FIFO priority of this process (0: normal scheduling); a '
+                        'board is its own hardware, unaffected by the host\'s load')
     args = parser.parse_args(argv)
+    if args.priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.priority))
+        except OSError as exc:
+            print(f'hil_emulator: SCHED_FIFO {args.priority} refused ({exc})', file=sys.stderr)
     board = make_board(args.seed, args.initial_position, args.model, args.pot_offset,
                        args.pot_gain, -1 if args.pot_reversed else 1)
     board.resync()
