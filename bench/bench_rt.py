@@ -47,6 +47,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import uuid
 
 from rclpy.parameter import Parameter
 
@@ -96,16 +97,20 @@ def _run(seconds, priority):
         emulator = start_process(link, '--seed', 0,
                                  *(('--priority', priority + 10) if priority else ()))
         driver = None
+        # A namespace of its own: another graph on this host may have drawn the same domain.
+        ns = '/hw_' + uuid.uuid4().hex[:12]
         try:
             with RosHarness(executor_kind='events') as ros:
-                ros.add(ReferenceGenerator(context=ros.context, parameter_overrides=[
+                ros.add(ReferenceGenerator(context=ros.context, namespace=ns, parameter_overrides=[
                     Parameter('signal', value='sine'), Parameter('duration', value=seconds)]))
-                ros.add(AbsmcControllerNode(context=ros.context))
-                evaluator = ros.add(RmseEvaluator(context=ros.context, parameter_overrides=[
-                    Parameter('window_start', value=min(5.0, seconds / 2)),
-                    Parameter('window_end', value=float(seconds))]))
+                ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+                evaluator = ros.add(RmseEvaluator(
+                    context=ros.context, namespace=ns, parameter_overrides=[
+                        Parameter('window_start', value=min(5.0, seconds / 2)),
+                        Parameter('window_end', value=float(seconds))]))
                 driver = subprocess.Popen(
                     [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+                     '-r', f'__ns:={ns}',
                      '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                      '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
                      '-p', 'serial.timeout:=0.02', '-p', 'io.max_consecutive_errors:=10',

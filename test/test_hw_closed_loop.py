@@ -12,6 +12,7 @@ import os
 import subprocess
 import sys
 import time
+import uuid
 
 import pytest
 
@@ -35,19 +36,24 @@ def _params(**values):
 def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
     link, stats_file = tmp_path / 'rig_tty', tmp_path / 'driver_stats.json'
     emulator = start_process(link, '--seed', 5)
+    # A namespace of its own: another graph on this host may have drawn the same domain id.
+    ns = '/hw_' + uuid.uuid4().hex[:12]
     driver = None
     try:
         # The events executor, as run_node uses: it serves each message as it comes.
         with RosHarness(executor_kind='events') as ros:
-            ros.add(ReferenceGenerator(context=ros.context, parameter_overrides=_params(
-                signal='sine', duration=RUN_S)))
-            controller = ros.add(AbsmcControllerNode(context=ros.context))
-            evaluator = ros.add(RmseEvaluator(context=ros.context, parameter_overrides=_params(
-                window_start=1.5, window_end=RUN_S)))
+            ros.add(ReferenceGenerator(context=ros.context, namespace=ns,
+                                       parameter_overrides=_params(signal='sine',
+                                                                   duration=RUN_S)))
+            controller = ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+            evaluator = ros.add(RmseEvaluator(
+                context=ros.context, namespace=ns,
+                parameter_overrides=_params(window_start=1.5, window_end=RUN_S)))
             # The driver as its own process, as it runs on the rig; a generous I/O timeout,
             # since three processes share a loaded two-core machine here.
             driver = subprocess.Popen(
                 [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+                 '-r', f'__ns:={ns}',
                  '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                  '-p', 'serial.timeout:=0.05', '-p', f'duration:={RUN_S + 0.5}',
                  '-p', 'start.subscribers:=3',

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 
 import pytest
 
@@ -35,6 +36,11 @@ def code(volts):
     return round(volts / LSB)
 
 
+def _namespace():
+    """A namespace of its own: another graph on this host may have drawn the same domain id."""
+    return '/hw_' + uuid.uuid4().hex[:12]
+
+
 class Rig:
     """A driver on a fake tree, and a test node on its topics."""
 
@@ -44,9 +50,11 @@ class Rig:
         overrides = {'backend': 'iio', 'iio.root': root, 'command_timeout': 0.05,
                      'valve.u_min': 3.0, 'valve.u_max': 7.0, 'diagnostics.period': 0.1}
         overrides.update(params)
-        self.driver = ros.add(RigDriver(context=ros.context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in overrides.items()]))
-        self.node = ros.node('controller_stand_in')
+        self.ns = _namespace()
+        self.driver = ros.add(RigDriver(
+            context=ros.context, namespace=self.ns,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
+        self.node = ros.node('controller_stand_in', namespace=self.ns)
         self.meas, self.diag = [], []
         self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self.diag.append, 10)
@@ -194,11 +202,13 @@ def test_signal_centres_the_valve_before_the_process_exits(tmp_path, sig):
     root = str(tmp_path)
     _, dac = write_fake_tree(root)
     with RosHarness() as ros:
-        node = ros.node('controller_stand_in')
+        ns = _namespace()
+        node = ros.node('controller_stand_in', namespace=ns)
         pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
         env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
         proc = subprocess.Popen(
             [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+             '-r', f'__ns:={ns}',
              '-p', 'backend:=iio', '-p', f'iio.root:={root}', '-p', 'command_timeout:=1.0'],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+import uuid
 
 import pytest
 
@@ -29,6 +30,11 @@ from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
 from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board  # noqa: E402
 
 
+def _namespace():
+    """A namespace of its own: another graph on this host may have drawn the same domain id."""
+    return '/hw_' + uuid.uuid4().hex[:12]
+
+
 class Rig:
     """Emulated board on a pty, the driver on it, and a test node on the driver's topics."""
 
@@ -41,9 +47,11 @@ class Rig:
         overrides = {'backend': 'serial', 'serial.port': port, 'serial.timeout': 0.1,
                      'serial.board_watchdog': 0.5, 'command_timeout': 0.1}
         overrides.update(params)
-        self.driver = ros.add(RigDriver(context=ros.context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in overrides.items()]))
-        self.node = ros.node('controller_stand_in')
+        self.ns = _namespace()
+        self.driver = ros.add(RigDriver(
+            context=ros.context, namespace=self.ns,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
+        self.node = ros.node('controller_stand_in', namespace=self.ns)
         self.meas = []
         self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
         self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
@@ -193,10 +201,12 @@ def test_exception_in_the_sampling_thread_centres_the_valve(make_rig):
 def test_signal_centres_the_valve_before_the_process_exits(sig):
     board = make_board(seed=2)
     with HilEmulator(board) as emulator, RosHarness() as ros:
-        node = ros.node('controller_stand_in')
+        ns = _namespace()
+        node = ros.node('controller_stand_in', namespace=ns)
         pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
         proc = subprocess.Popen(
             [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+             '-r', f'__ns:={ns}',
              '-p', f'serial.port:={emulator.port}', '-p', 'serial.timeout:=0.1',
              '-p', 'command_timeout:=1.0', '-p', 'serial.board_watchdog:=0.0'],
             env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
