@@ -1,0 +1,183 @@
+"""Real-time closed loop on the HIL emulator: sample-to-command latency and sampling jitter.
+
+Three processes, as on the rig: ``hil_emulator`` (the nonlinear rig behind the serial
+protocol on a pty), ``rig_driver`` (serial backend, 10 ms sampling thread), and this one,
+which runs the reference generator, the ABSMC controller (default preset) and the RMSE
+evaluator on the events executor. Sine reference, 60 s, ``use_sim_time`` false.
+
+Figures (JSON lines), from the driver's own measurements over the whole run:
+
+- ``rt_latency_p99_ms``: 99th percentile of the time from the instant sample k is
+  requested from the board to the end of writing the command stamped with sample k's
+  stamp to the board (it includes both serial transactions, the DDS hops driver ->
+  reference generator -> controller -> driver, and the controller's step); target <= 2.
+- ``rt_jitter_p99_ms``: 99th percentile of |t_k - t_(k-1) - 10 ms| over consecutive
+  sampling instants; target <= 1.
+- also p50 and max of both, the p99 of the driver's own share of the latency (command
+  arrival to written: ``rt_command_write_p99_ms``), the overrun count (deadlines missed
+  entirely), I/O errors, command timeouts, and the tracking RMSE over [5, 60) s.
+
+Driver settings: a 20 ms serial timeout and 10 failed transactions in a row before a
+fault, instead of 8 ms and 3: on this shared two-core virtual machine a process is now and
+then not scheduled for tens of milliseconds (seen with every process under SCHED_FIFO,
+i.e. outside this bench's control), and with the defaults that latched a fault in about
+one 10 s run in three. The I/O errors are reported.
+
+By default one 60 s run per configuration (about 6000 samples, so a p99 rests on about 60
+samples), not a median of several runs, to keep the bench short on a shared machine.
+Two configurations:
+
+- ``*_normal``: every process under normal scheduling (SCHED_OTHER);
+- unsuffixed (the figures the targets are for): the way a rig runs its loop, under
+  SCHED_FIFO (as ``chrt -f`` starts processes): the controller side (this process) at 50,
+  the driver process at 51 and its sampling thread at 52 (``realtime.priority``), and the
+  emulator at 60, since it stands for a separate microcontroller that the host's load does
+  not delay. Needs CAP_SYS_NICE; without it the run falls back to normal scheduling and
+  says so.
+
+Run: ``python bench/bench_rt.py [seconds] [runs]`` with the workspace environment (make bench
+runs one of each); with ``runs`` > 1 each line is the median over the runs, with each
+run's value in ``per_run``.
+"""
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+
+from rclpy.parameter import Parameter
+
+from pneumatic_servo_control.controller_node import AbsmcControllerNode
+from pneumatic_servo_control.evaluator_node import RmseEvaluator
+from pneumatic_servo_control.reference_node import ReferenceGenerator
+from pneumatic_servo_control.testing import RosHarness
+from pneumatic_servo_sim.hil_emulator import start_process
+
+
+def emit(name, value, unit, target=None, **extra):
+    line = {'name': name, 'value': round(value, 3) if isinstance(value, float) else value,
+            'unit': unit, 'target': target}
+    line.update(extra)
+    print(json.dumps(line), flush=True)
+
+
+def set_scheduling(priority):
+    """SCHED_FIFO at `priority` for this process and what it starts (0: normal); True if set."""
+    try:
+        if priority > 0:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        else:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+def run(seconds, priority=0):
+    """One closed-loop run; return (driver stats, evaluator result).
+
+    With ``priority`` > 0 everything runs under SCHED_FIFO: this process (controller side)
+    at ``priority``, the driver at ``priority + 1`` (its sampling thread + 2), the emulator
+    at ``priority + 10`` (see the module docstring).
+    """
+    fifo = set_scheduling(priority) and priority > 0
+    try:
+        return _run(seconds, priority if fifo else 0), fifo
+    finally:
+        set_scheduling(0)
+
+
+def _run(seconds, priority):
+    with tempfile.TemporaryDirectory() as tmp:
+        link, stats_file = os.path.join(tmp, 'rig_tty'), os.path.join(tmp, 'stats.json')
+        emulator = start_process(link, '--seed', 0,
+                                 *(('--priority', priority + 10) if priority else ()))
+        driver = None
+        # A namespace of its own: another graph on this host may have drawn the same domain.
+        ns = '/hw_' + uuid.uuid4().hex[:12]
+        try:
+            with RosHarness(executor_kind='events') as ros:
+                ros.add(ReferenceGenerator(context=ros.context, namespace=ns, parameter_overrides=[
+                    Parameter('signal', value='sine'), Parameter('duration', value=seconds)]))
+                ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+                evaluator = ros.add(RmseEvaluator(
+                    context=ros.context, namespace=ns, parameter_overrides=[
+                        Parameter('window_start', value=min(5.0, seconds / 2)),
+                        Parameter('window_end', value=float(seconds))]))
+                driver = subprocess.Popen(
+                    [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+                     '-r', f'__ns:={ns}',
+                     '-p', 'backend:=serial', '-p', f'serial.port:={link}',
+                     '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
+                     '-p', 'serial.timeout:=0.02', '-p', 'io.max_consecutive_errors:=10',
+                     '-p', f'realtime.priority:={priority + 2 if priority else 0}',
+                     '-p', f'stats_file:={stats_file}',
+                     '--disable-rosout-logs'],
+                    env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
+                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                    preexec_fn=(lambda: set_scheduling(priority + 1)) if priority else None)
+                ros.spin_until(lambda: driver.poll() is not None, timeout=seconds + 60.0)
+                result = evaluator.result()
+            log = driver.stderr.read()
+            if driver.returncode != 0:
+                raise RuntimeError(f'rig_driver exited with {driver.returncode}: {log}')
+            with open(stats_file) as f:
+                stats = json.load(f)
+        finally:
+            if driver is not None and driver.poll() is None:
+                driver.kill()
+            emulator.terminate()
+            emulator.wait(timeout=10.0)
+    return stats, result
+
+
+_FIGURES = (  # (name, stats key or None for the RMSE, unit, target)
+    ('rt_latency_p99_ms', 'latency_p99_ms', 'ms', '<= 2'),
+    ('rt_jitter_p99_ms', 'jitter_p99_ms', 'ms', '<= 1'),
+    ('rt_latency_p50_ms', 'latency_p50_ms', 'ms', None),
+    ('rt_latency_max_ms', 'latency_max_ms', 'ms', None),
+    ('rt_command_write_p99_ms', 'write_p99_ms', 'ms', None),
+    ('rt_jitter_p50_ms', 'jitter_p50_ms', 'ms', None),
+    ('rt_jitter_max_ms', 'jitter_max_ms', 'ms', None),
+    ('rt_overruns', 'overruns', 'deadlines missed', 0),
+    ('rt_io_errors', 'io_errors', 'transactions', 0),
+    ('rt_command_timeouts', 'command_timeouts', 'events', 0),
+    ('rt_sine_rmse_mm', None, 'mm', None),
+)
+
+
+def report(outcomes, suffix='', seconds=60.0):
+    """One line per figure: the median over the runs, and each run's value."""
+    for name, key, unit, target in _FIGURES:
+        values = [result['rmse_mm'] if key is None else stats[key]
+                  for stats, result in outcomes]
+        extra = {'runs': f'{len(values)} x {seconds:g} s',
+                 'per_run': [round(v, 3) if isinstance(v, float) else v for v in values]}
+        if key in ('latency_p99_ms', 'jitter_p99_ms'):
+            extra['samples_per_run'] = outcomes[0][0][key.split('_')[0] + '_samples']
+        if key is None:
+            extra['faults'] = [stats['fault_reason'] for stats, _ in outcomes]
+        emit(name + suffix, statistics.median(values), unit, target, **extra)
+
+
+def main():
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
+    started = time.monotonic()
+    report([run(seconds)[0] for _ in range(runs)], suffix='_normal', seconds=seconds)
+    outcomes = []
+    for _ in range(runs):
+        outcome, fifo = run(seconds, priority=50)
+        outcomes.append(outcome)
+    if not fifo:
+        print('# SCHED_FIFO refused here: these runs used normal scheduling too', flush=True)
+    report(outcomes, seconds=seconds)
+    print(f'# bench_rt: {time.monotonic() - started:.0f} s', file=sys.stderr)
+
+
+if __name__ == '__main__':
+    main()
