@@ -142,3 +142,50 @@ plant_simulator:
     stats_file: ''
     realtime:
       command_timeout: 0.05
+rig_driver:
+  ros__parameters:
+    use_sim_time: false
+    backend: serial
+    period: 0.01
+    duration: 0.0
+    exit_when_done: true
+    start:
+      subscribers: 0
+      timeout: 30.0
+    command_timeout: 0.05
+    valve:
+      centre: 5.0
+      u_min: 0.0
+      u_max: 10.0
+    calibration:
+      offset: 0.0
+      scale: 0.045
+      direction: 1
+      stroke: 0.45
+      drive: 0.3
+      still_band: 0.01
+      still_time: 0.3
+      phase_timeout: 10.0
+    limits:
+      position_min: 0.005
+      position_max: 0.445
+    iio:
+      root: /sys/bus/iio/devices
+      adc_device: iio:device0
+      adc_channel: 0
+      adc_gain: 1.0
+      dac_device: iio:device1
+      dac_channel: 0
+      dac_gain: 1.0
+    serial:
+      port: /dev/ttyACM0
+      baudrate: 921600
+      timeout: 0.008
+      board_watchdog: 0.1
+    io:
+      max_consecutive_errors: 3
+    diagnostics:
+      period: 1.0
+    realtime:
+      priority: 0
+    stats_file: ''
