@@ -139,11 +139,13 @@ def test_board_watchdog_centres_the_valve_when_the_driver_stops_talking(make_rig
     def hung_read():  # the host hangs (no frame at all is sent, not even the centring C)
         hang.wait(5.0)
         raise BackendError('released')
+    # On a loaded machine a stall before the hang can already trip the 50 ms watchdog.
+    trips = rig.board.watchdog_trips
     rig.driver.backend.read_position_volts = hung_read
     try:
         time.sleep(0.3)
         rig.board.advance()
-        assert rig.board.valve_volts == 5.0 and rig.board.watchdog_trips == 1
+        assert rig.board.valve_volts == 5.0 and rig.board.watchdog_trips >= trips + 1
     finally:
         hang.set()
 
