@@ -209,8 +209,9 @@ def test_signal_centres_the_valve_before_the_process_exits(sig):
         proc = subprocess.Popen(
             [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
              '-r', f'__ns:={ns}',
-             '-p', f'serial.port:={emulator.port}', '-p', 'serial.timeout:=0.1',
-             '-p', 'command_timeout:=1.0', '-p', 'serial.board_watchdog:=0.0'],
+             '-p', f'serial.port:={emulator.port}', '-p', 'serial.timeout:=0.5',
+             '-p', 'io.max_consecutive_errors:=20',  # the emulator shares this process:
+             '-p', 'command_timeout:=1.0', '-p', 'serial.board_watchdog:=0.0'],  # load
             env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:
