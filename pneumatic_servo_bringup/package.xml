@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>pneumatic_servo_msgs</exec_depend>
   <exec_depend>pneumatic_servo_control</exec_depend>
   <exec_depend>pneumatic_servo_sim</exec_depend>

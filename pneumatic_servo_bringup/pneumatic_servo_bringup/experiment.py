@@ -66,11 +66,16 @@ def _make_nodes(params, context):
 
 def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                  share_clock=True, bag_dir=None, hooks=(), recorder_kwargs=None,
-                 return_recorder=False):
+                 return_recorder=False, tap=True):
     """Run the graph on one executor in this process; return the run's figures.
 
     With ``bag_dir`` a recorder node joins the graph and the run is recorded there (the plant
     then waits for one more measurement subscriber, so nothing before step 0 is missed).
+    With ``tap`` (default) the recorder takes the loop's topics straight from the nodes'
+    publishers (``BagRecorder.tap``) instead of through DDS subscriptions: rclpy has no
+    intra-process transport, and a same-process delivery to a Python callback costs about
+    as much as the rest of a lockstep step per recorded message; ``/parameter_events`` still
+    comes through a subscription. The bag is the same either way (tested).
     ``hooks``: [(step k, fn(nodes))], each called once the plant has reached step k (tests use
     it to change gains mid-run). With ``return_recorder`` the result is (figures, recorder).
     """
@@ -78,7 +83,9 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
     from rclpy.context import Context
 
     from pneumatic_servo_control.ros_util import make_executor, share_sim_time, spin_until_done
-    if bag_dir is not None:
+    topics = (recorder_kwargs or {}).get('topics')
+    if bag_dir is not None and (topics is None or any(
+            t.strip('/') == 'measurement' for t in topics)):
         params = copy.deepcopy(params)
         lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
         lockstep['expected_subscribers'] = int(lockstep.get('expected_subscribers', 3)) + 1
@@ -94,6 +101,8 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
         if bag_dir is not None:
             from pneumatic_servo_bringup.recorder import make_recorder
             recorder = make_recorder(context, bag_dir, **(recorder_kwargs or {}))
+            if tap:
+                recorder.tap(nodes.values())
         graph = list(nodes.values()) + ([recorder] if recorder is not None else [])
         plant, evaluator = nodes['plant_simulator'], nodes['rmse_evaluator']
         if share_clock:

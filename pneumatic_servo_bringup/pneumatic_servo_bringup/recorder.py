@@ -5,8 +5,8 @@
 What it writes (with rosbags, pure Python): ``<bag>/metadata.yaml`` (version 9, storage
 ``mcap``) and ``<bag>/<bag>.mcap`` with profile ``ros2``, one ``ros2msg`` schema per type (the
 project's .msg files with their dependencies), ``cdr`` channels carrying the publishers'
-offered QoS profiles, and the messages exactly as received (raw subscriptions: the CDR bytes
-are never decoded and re-encoded).
+offered QoS profiles, and the messages exactly as published (raw subscriptions or taps: the
+CDR bytes are never decoded and re-encoded). ``ros_distro`` in the metadata is ``jazzy``.
 
 Timestamps: the log time of a message is its ``header.stamp`` when the type starts with a
 ``std_msgs/Header`` (all loop topics: in lockstep that is the sim time t_k the sample is
@@ -14,17 +14,34 @@ for, independent of the order deliveries happen in), the value itself for ``/clo
 recorder's clock otherwise (``/parameter_events``; with ``use_sim_time`` true, which is the
 default here, that is sim time, as ``ros2 bag record --use-sim-time`` does).
 
+How messages reach it. Stand-alone (``python -m ...recorder``, any graph): one raw DDS
+subscription per topic, as ``ros2 bag record`` does. Composed with the loop in one process
+(what the experiment runner does): ``tap(nodes)`` wraps the nodes' publishers of the
+recorded topics, so that each publish also hands its CDR bytes to the recorder in the same
+call. Why: rclpy has no intra-process transport, so a subscription in the same process still
+costs a DDS delivery and a Python callback per message, 10-15 us each here, with seven
+recorded messages per 10 ms lockstep step; that made the loop about a third slower. rosbag2
+likewise offers its recorder as a composable node, to record inside the process of the nodes
+it records; the tap is the rclpy counterpart. ``/parameter_events`` still comes
+through a subscription (rare, and also published by nodes in other processes). The bag is the
+same either way: same topics, types, schemas, offered QoS (from the graph), stamps and bytes
+(tested).
+
+Writes are batched: every message goes into a list first (the bytes, plus the recorder
+clock's time for a type without a stamp); the flush writes the batch into the MCAP chunk.
+
 Crash safety: rosbags writes the MCAP summary, the footer and metadata.yaml only at close.
 So that a SIGKILL loses at most ``flush_period`` (default 0.5 s wall) of data, a steady-clock
-timer closes the pending MCAP chunk and flushes the file to the kernel; each chunk holds the
-schema and channel records of the connections added while it was open, so the file up to the
-last flush is readable by the mcap library's non-seeking reader even without a footer
-(``bag_reader`` falls back to that and reports the bag as not closed). SIGINT and SIGTERM
-close the bag properly.
+timer writes the batch, closes the pending MCAP chunk and flushes the file to the kernel;
+each chunk holds the schema and channel records of the connections added while it was open,
+so the file up to the last flush is readable by the mcap library's non-seeking reader even
+without a footer (``bag_reader`` falls back to that and reports the bag as not closed).
+SIGINT and SIGTERM close the bag properly.
 
 Composed in one process with the loop (what the experiment runner does)::
 
     recorder = make_recorder(context, bag_dir)       # after the loop's nodes exist
+    recorder.tap(nodes)                              # optional: record without DDS
     executor.add_node(recorder)
     ...spin the run...
     recorder.close()            # before destroy_node and before the context shuts down
@@ -37,6 +54,7 @@ readable up to its last flush, but has no metadata.yaml.
 import argparse
 import importlib
 import pathlib
+import re
 import signal
 import struct
 import sys
@@ -46,6 +64,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+
+from pneumatic_servo_control.ros_util import READY_TOPIC, ready_qos
 
 #: The experiment's topics and their types (relative names resolve in the node's namespace).
 EXPERIMENT_TOPICS = {
@@ -67,6 +88,9 @@ _MESSAGE_HEAD = struct.Struct('<BQHIQQ')
 #: rosbags closes a chunk above 1 MiB; the same here (flushes close them earlier).
 _CHUNK_BYTES = 2 ** 20
 _NS = 1_000_000_000
+#: What rosbag2 puts in metadata's ``ros_distro``: the distribution whose bag layout this is.
+ROS_DISTRO = 'jazzy'
+_DISTRO_LINE = re.compile(r'^(\s*)ros_distro: rosbags$', re.MULTILINE)
 
 
 def project_typestore():
@@ -127,8 +151,37 @@ def _rosbags_qos(profile):
                bool(profile.avoid_ros_namespace_conventions))
 
 
+class _Topic:
+    """One recorded topic: its type, how its log time is found, its bag connection."""
+
+    __slots__ = ('name', 'type_name', 'msgdef', 'rihs01', 'timed', 'cid', 'qos', 'batch_count')
+
+    def __init__(self, name, type_name, store, timed, qos):
+        self.name = name
+        self.type_name = type_name
+        # Worked out now, not at the first message (some ms per type, in the loop's time).
+        self.msgdef = store.generate_msgdef(type_name, ros_version=2)[0]
+        self.rihs01 = store.hash_rihs01(type_name)
+        #: True when the log time is read from the CDR (header stamp or /clock value).
+        self.timed = timed
+        #: The bag connection's (MCAP channel's) id; None until the first message.
+        self.cid = None
+        #: QoS to put in the metadata when the graph lists no publisher any more.
+        self.qos = qos
+        self.batch_count = 0
+
+
 class BagRecorder(Node):
-    """Records topics into a rosbag2 MCAP directory through raw subscriptions.
+    """Records topics into a rosbag2 MCAP directory, through raw subscriptions or taps.
+
+    Stand-alone (its own process, or any graph): one raw subscription per topic. Composed
+    with the loop's nodes in one process, ``tap(nodes)`` records the topics those nodes
+    publish straight from their publishers instead (see the module docs for why).
+
+    Every message goes into a buffer first (the CDR bytes, and the recorder clock's time
+    when the type carries no stamp of its own); ``flush()``, on a steady-clock timer every
+    ``flush_period``, writes the buffer into the MCAP chunk, closes the chunk and hands the
+    file to the kernel. ``counts`` and ``close()`` drain the buffer first.
 
     Args:
         bag_dir: the bag directory to create (must not exist).
@@ -137,11 +190,14 @@ class BagRecorder(Node):
             the graph shows its type (polled every 0.1 s, as rosbag2 does).
         flush_period: wall seconds between flushes of the file (crash safety).
         depth: history depth of the subscriptions (the loop publishes a burst per step).
+        ready_topic: where to announce, once, that every recorded topic has all its
+            publishers matched (std_msgs/Bool, reliable, transient local: a plant started
+            with ``lockstep.wait_for_recorder`` waits for it); None = not announced.
         node_name, kwargs: passed to rclpy's Node (context, namespace, parameter_overrides).
     """
 
     def __init__(self, bag_dir, topics=None, flush_period=0.5, depth=1000,
-                 node_name='bag_recorder', **kwargs):
+                 ready_topic=READY_TOPIC, node_name='bag_recorder', **kwargs):
         overrides = list(kwargs.pop('parameter_overrides', []))
         if not any(p.name == 'use_sim_time' for p in overrides):
             overrides.append(Parameter('use_sim_time', value=True))
@@ -158,12 +214,13 @@ class BagRecorder(Node):
         self.writer = Writer(self.bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.closed = False
-        self.counts = {}
+        self._counts = {}
         self.flushes = 0
+        self._buffer = []  # (_Topic, raw CDR, t_ns or None when the CDR has the stamp)
+        self._topics = {}  # resolved name -> _Topic
         self._pending = {}  # resolved topic -> type name, waiting for discovery
         self._subs = {}
-        self._connections = {}
-        # Stamp extraction per topic: 'header', 'clock' or None (the recorder's clock).
+        self._taps = []  # (publisher, topic) with the tap installed
         for topic, type_name in topics.items():
             resolved = self.resolve_topic_name(topic)
             if type_name is None:
@@ -174,6 +231,9 @@ class BagRecorder(Node):
         self._flush_timer = self.create_timer(flush_period, self.flush, clock=self._steady)
         self._discovery_timer = None
         self.announced_matched = False
+        self._ready_pub = None
+        if ready_topic:
+            self._ready_pub = self.create_publisher(Bool, ready_topic, ready_qos())
         self._matched_timer = self.create_timer(0.05, self._check_matched, clock=self._steady)
         if self._pending:
             self._discovery_timer = self.create_timer(0.1, self._discover, clock=self._steady)
@@ -181,16 +241,31 @@ class BagRecorder(Node):
 
     # -- subscriptions ------------------------------------------------------------------------
     def all_matched(self):
-        """True when every subscription has a matched publisher (DDS matching, not graph)."""
-        return not self._pending and all(s.get_publisher_count() for s in self._subs.values())
+        """True when every recorded topic has all its publishers matched (or is tapped).
+
+        DDS matching, not the graph: a publisher can be listed before this side has matched
+        it, and its samples until then would be lost here. A subscription counts as matched
+        when it has at least one matched publisher and no fewer than the graph lists.
+        """
+        if self._pending:
+            return False
+        for topic, sub in self._subs.items():
+            matched = sub.get_publisher_count()
+            if not matched or matched < self.count_publishers(topic):
+                return False
+        return True
 
     def _check_matched(self):
         # A publisher may start before this side has matched it (its first samples are
-        # then lost here); this line lets a supervisor wait for it.
-        if self.all_matched():
-            self.announced_matched = True
-            self._matched_timer.cancel()
-            self.get_logger().info(f'all {len(self._subs)} topics matched')
+        # then lost here); the log line and the ready message let a supervisor, or the
+        # plant (lockstep.wait_for_recorder), wait for it.
+        if self.closed or not self.all_matched():
+            return
+        self.announced_matched = True
+        self._matched_timer.cancel()
+        if self._ready_pub is not None:
+            self._ready_pub.publish(Bool(data=True))
+        self.get_logger().info(f'all {len(self._topics)} topics matched')
 
     def _discover(self):
         names_and_types = dict(self.get_topic_names_and_types())
@@ -209,15 +284,12 @@ class BagRecorder(Node):
             return
         msg_class = import_type(type_name)
         qos = self._adapted_qos(topic)
-        if type_name == 'rosgraph_msgs/msg/Clock':
-            stamp = 'clock'
-        elif _has_header(self.store, type_name):
-            stamp = 'header'
-        else:
-            stamp = None
-        self.counts[topic] = 0
+        timed = type_name == 'rosgraph_msgs/msg/Clock' or _has_header(self.store, type_name)
+        rec = _Topic(topic, type_name, self.store, timed, qos)
+        self._topics[topic] = rec
+        self._counts[topic] = 0
         self._subs[topic] = self.create_subscription(
-            msg_class, topic, self._callback(topic, type_name, stamp), qos, raw=True)
+            msg_class, topic, self._callback(rec), qos, raw=True)
 
     def _adapted_qos(self, topic):
         """Reliable / transient-local only when every current publisher offers it (rosbag2)."""
@@ -236,79 +308,179 @@ class BagRecorder(Node):
         offers = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
         return [_rosbags_qos(o) for o in offers] or [_rosbags_qos(fallback)]
 
-    def _callback(self, topic, type_name, stamp):
+    def _callback(self, rec):
         # Bound locals: this runs for every message of the run.
-        storage_write = None
-        counts = self.counts
-        unpack = _STAMP.unpack_from
-        clock = self.get_clock()
+        append = self._buffer.append
+        now = self.get_clock().now
+        timed = rec.timed
 
         def on_message(raw):
-            nonlocal storage_write
             if self.closed:
                 return
-            if stamp is not None:
-                sec, nanosec = unpack(raw, 4)
-                t_ns = sec * _NS + nanosec
-            else:
-                t_ns = clock.now().nanoseconds
-            if storage_write is None:
-                storage_write = self._connect(topic, type_name)
-            storage_write(t_ns, raw)
-            counts[topic] += 1
+            if rec.cid is None:  # the offered QoS, while the publisher is surely there
+                self._connect(rec)
+            append((rec, raw, None) if timed else (rec, raw, now().nanoseconds))
 
         return on_message
 
-    def _connect(self, topic, type_name):
-        """Add the bag connection at the first message, when the offered QoS are known."""
-        sub = self._subs[topic]
-        conn = self.writer.add_connection(
-            topic, type_name, typestore=self.store,
-            offered_qos_profiles=self._offered_profiles(topic, sub.qos_profile))
-        self._connections[topic] = conn
-        writer = self.writer
-        storage = writer.storage
-        cid = conn.id
-        pack = _MESSAGE_HEAD.pack
-        stats = storage.channel_stats
-        counts = writer.counts
+    # -- in-process taps ----------------------------------------------------------------------
+    def tap(self, nodes):
+        """Record what these nodes (in this process) publish straight from their publishers.
 
-        def write(t_ns, raw):
-            # What rosbags' McapWriter.write does, with one precompiled Struct for the
-            # Message record head (opcode 0x05, length, channel id, sequence 0, log and
-            # publish time; MCAP spec) instead of five helper calls: the recorder runs
-            # inside the loop's thread, so its per-message cost is loop time. The same
-            # bookkeeping (chunk index, statistics, bag bounds) is kept, so close() writes
-            # the same summary and metadata.
-            chunk = storage.chunk
-            bio = chunk.bio
-            chunk.msgs[cid].append((t_ns, bio.tell()))
-            bio.write(pack(5, 22 + len(raw), cid, 0, t_ns, t_ns))
-            bio.write(raw)
-            if t_ns < chunk.message_start_time:
-                chunk.message_start_time = t_ns
-            if t_ns > chunk.message_end_time:
-                chunk.message_end_time = t_ns
-            if t_ns < storage.message_start_time:
-                storage.message_start_time = t_ns
-            if t_ns > storage.message_end_time:
-                storage.message_end_time = t_ns
-            stats[cid] += 1
-            counts[cid] += 1
-            if t_ns < writer.min_timestamp:
-                writer.min_timestamp = t_ns
-            if t_ns > writer.max_timestamp:
-                writer.max_timestamp = t_ns
-            if bio.tell() > _CHUNK_BYTES:
-                storage.close_chunk()
+        For each publisher of a recorded topic, except ``/parameter_events`` (rare, and
+        published by nodes in other processes too), ``publish`` is wrapped: it publishes as
+        before (skipped when DDS has no matched subscriber and the publisher is volatile:
+        it would reach no one), then puts the serialised message (loop topics publish CDR
+        bytes already) in the recorder's buffer; ``get_subscription_count`` counts the recorder as one
+        subscriber, so messages that are only built for a listener (controller_state,
+        tracking_error, plant_state) are built. The recorder's subscription of a tapped
+        topic is destroyed: a publisher of that topic outside these nodes is then not
+        recorded. Stamps, connections, offered QoS and file layout are those of the
+        subscription path. ``close()`` removes the taps. Returns the tapped topics.
+        """
+        from rclpy.serialization import serialize_message
+        tapped = set()
+        for node in nodes:
+            for pub in list(node.publishers):
+                topic = pub.topic_name
+                rec = self._topics.get(topic)
+                if rec is None or topic == '/parameter_events' or pub is self._ready_pub:
+                    continue
+                self._install_tap(pub, rec, serialize_message)
+                tapped.add(topic)
+        for topic in sorted(tapped):
+            # Now, not at the first message: a connection costs about 1 ms (graph query,
+            # QoS to YAML), which would be the loop's time. A tapped topic is therefore in
+            # the bag even if its publisher never publishes (rosbag2 also adds a topic when
+            # it subscribes).
+            if self._topics[topic].cid is None:
+                self._connect(self._topics[topic])
+        for topic in tapped:
+            sub = self._subs.pop(topic, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
+        if tapped:
+            self.get_logger().info(f'tapped in process: {", ".join(sorted(tapped))}')
+        return sorted(tapped)
 
-        return write
+    def _install_tap(self, pub, rec, serialize_message):
+        publish = pub.publish  # the bound original
+        # The handle's own count, without rclpy's wrapper: this runs for every message.
+        count = pub.handle.get_subscription_count
+        heard = count
+        if pub.qos_profile.durability != DurabilityPolicy.VOLATILE:
+            heard = _always  # a late joiner gets the history: always publish
+        append = self._buffer.append
+        now = self.get_clock().now
+        timed = rec.timed
+        rec.qos = pub.qos_profile  # the metadata's fallback: the publisher's own QoS
+
+        def tapped_publish(msg):
+            if heard():  # nobody matched: DDS would deliver it to no one (volatile)
+                publish(msg)
+            if msg.__class__ is not bytes:
+                msg = serialize_message(msg)
+            append((rec, msg, None) if timed else (rec, msg, now().nanoseconds))
+
+        def subscription_count():
+            return count() + 1
+
+        # Instance attributes shadow the class's methods; deleting them restores those.
+        pub.publish = tapped_publish
+        pub.get_subscription_count = subscription_count
+        self._taps.append(pub)
+
+    def _untap(self):
+        for pub in self._taps:
+            for name in ('publish', 'get_subscription_count'):
+                pub.__dict__.pop(name, None)
+        self._taps = []
 
     # -- file ---------------------------------------------------------------------------------
+    def _connect(self, rec):
+        """Add the bag connection (schema and channel records go into the open chunk)."""
+        conn = self.writer.add_connection(
+            rec.name, rec.type_name, msgdef=rec.msgdef, rihs01=rec.rihs01,
+            offered_qos_profiles=self._offered_profiles(rec.name, rec.qos))
+        rec.cid = conn.id
+
+    def drain(self):
+        """Write the buffered messages into the open MCAP chunk, in arrival order.
+
+        What rosbags' McapWriter.write does per message (a Message record: opcode 0x05,
+        length, channel id, sequence 0, log and publish time, data; the chunk's message
+        index, statistics and time bounds), done for the whole batch at once with one
+        precompiled Struct and one write: in composed mode this runs in the loop's thread,
+        so its cost is loop time. The bookkeeping is rosbags', so close() writes the same
+        summary and metadata.
+        """
+        buffer = self._buffer
+        n = len(buffer)
+        if not n or self.writer.storage is None:
+            return
+        items = buffer[:n]
+        del buffer[:n]  # what another thread appended meanwhile stays for the next drain
+        for rec, _, _ in items:
+            if rec.cid is None:  # first message of a tapped topic
+                self._connect(rec)
+        writer = self.writer
+        storage = writer.storage
+        unpack = _STAMP.unpack_from
+        pack = _MESSAGE_HEAD.pack
+        head_size = _MESSAGE_HEAD.size
+        lo, hi = storage.message_start_time, storage.message_end_time
+        touched = set()
+        start = 0
+        while start < n:
+            chunk = storage.chunk
+            msgs = chunk.msgs
+            offset = chunk.bio.tell()
+            chunk_lo, chunk_hi = chunk.message_start_time, chunk.message_end_time
+            parts = []
+            i = start
+            while i < n and offset <= _CHUNK_BYTES:
+                rec, raw, t_ns = items[i]
+                i += 1
+                if t_ns is None:
+                    sec, nanosec = unpack(raw, 4)
+                    t_ns = sec * _NS + nanosec
+                cid = rec.cid
+                msgs[cid].append((t_ns, offset))
+                parts.append(pack(5, head_size - 9 + len(raw), cid, 0, t_ns, t_ns))
+                parts.append(raw)
+                offset += head_size + len(raw)
+                if t_ns < chunk_lo:
+                    chunk_lo = t_ns
+                if t_ns > chunk_hi:
+                    chunk_hi = t_ns
+                rec.batch_count += 1
+                touched.add(rec)
+            chunk.bio.write(b''.join(parts))
+            chunk.message_start_time, chunk.message_end_time = chunk_lo, chunk_hi
+            lo, hi = min(lo, chunk_lo), max(hi, chunk_hi)
+            if offset > _CHUNK_BYTES:
+                storage.close_chunk()
+            start = i
+        storage.message_start_time, storage.message_end_time = lo, hi
+        writer.min_timestamp = min(writer.min_timestamp, lo)
+        writer.max_timestamp = max(writer.max_timestamp, hi)
+        for rec in touched:
+            storage.channel_stats[rec.cid] += rec.batch_count
+            writer.counts[rec.cid] += rec.batch_count
+            self._counts[rec.name] += rec.batch_count
+            rec.batch_count = 0
+
+    @property
+    def counts(self):
+        """{topic: messages recorded so far} (drains the buffer first)."""
+        self.drain()
+        return self._counts
+
     def flush(self):
-        """Close the pending MCAP chunk and hand the file to the kernel (survives SIGKILL)."""
+        """Write the buffer, close the pending MCAP chunk, hand the file to the kernel."""
         if self.closed:
             return
+        self.drain()
         storage = self.writer.storage
         if storage.chunk.bio.tell():
             storage.close_chunk()
@@ -319,18 +491,47 @@ class BagRecorder(Node):
         """Write the MCAP summary, footer and metadata.yaml; stop recording. Idempotent."""
         if self.closed:
             return
+        self._untap()
+        self.drain()
         self.closed = True
         for timer in (self._flush_timer, self._discovery_timer, self._matched_timer):
             if timer is not None:
                 timer.cancel()
-        self.writer.close()
+        _close_writer(self.writer)
         self.get_logger().info(
-            f'bag closed: {sum(self.counts.values())} messages in {self.bag_dir}')
+            f'bag closed: {sum(self._counts.values())} messages in {self.bag_dir}')
 
     def destroy_node(self):
         """Close the bag first, then destroy the node."""
         self.close()
         super().destroy_node()
+
+
+def _always():
+    return 1
+
+
+def _close_writer(writer):
+    """Close a rosbags Writer with ``ros_distro: jazzy`` in both copies of the metadata.
+
+    rosbags writes the literal ``ros_distro: rosbags`` into metadata.yaml and into the MCAP
+    ``rosbag2``/``serialized_metadata`` record, and has no option for it; rosbag2 on Jazzy
+    writes the distribution's name. The one line is rewritten in both places (the storage's
+    close() gets the YAML text, metadata.yaml is replaced atomically); nothing else changes.
+    """
+    storage = writer.storage
+    close_storage = storage.close
+    storage.close = lambda version, text: close_storage(version, _with_distro(text))
+    writer.close()
+    meta = writer.metapath
+    tmp = meta.with_suffix('.yaml.tmp')
+    tmp.write_text(_with_distro(meta.read_text()), 'utf8')
+    tmp.replace(meta)
+
+
+def _with_distro(text):
+    fixed, n = _DISTRO_LINE.subn(rf'\g<1>ros_distro: {ROS_DISTRO}', text)
+    return fixed if n == 1 else text
 
 
 def make_recorder(context, bag_dir, topics=None, **kwargs):
@@ -343,16 +544,17 @@ def make_recorder(context, bag_dir, topics=None, **kwargs):
 
 
 def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record=True,
-                          hooks=(), **recorder_kwargs):
+                          hooks=(), tap=True, **recorder_kwargs):
     """Run the loop composed with a recorder: ``experiment.run_composed`` with ``bag_dir``.
 
     Returns (figures, recorder). With ``record`` false the run is the same without the
-    recorder (the benchmark's baseline) and the recorder is None.
+    recorder (the benchmark's baseline) and the recorder is None. ``tap`` false records
+    through DDS subscriptions only, as a recorder in another process does.
     """
     from pneumatic_servo_bringup.experiment import run_composed
     return run_composed(params, domain_id=domain_id, timeout=timeout,
                         bag_dir=bag_dir if record else None, hooks=hooks,
-                        recorder_kwargs=recorder_kwargs, return_recorder=True)
+                        recorder_kwargs=recorder_kwargs, return_recorder=True, tap=tap)
 
 
 def main(argv=None):

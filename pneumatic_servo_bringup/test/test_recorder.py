@@ -289,3 +289,38 @@ def test_topic_of_unknown_type_is_discovered_and_recorded(tmp_path):
     got = [(m.type, m.msg.data) for m in open_bag(bag).messages()]
     assert got == [('std_msgs/msg/String', f'hello {i}') for i in range(5)]
     assert open_bag(bag).closed
+
+
+def _bag_contents(bag):
+    """Per topic: [(log time, CDR bytes)] in recording order; and metadata per topic."""
+    import yaml
+    messages = {}
+    for m in open_bag(bag).messages(decode=False):
+        messages.setdefault(m.topic, []).append((m.log_time_ns, bytes(m.data)))
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    meta = {t['topic_metadata']['name']: (t['topic_metadata'], t['message_count'])
+            for t in info['topics_with_message_count']}
+    return messages, meta
+
+
+def test_in_process_tap_writes_the_same_bag_as_subscriptions(tmp_path):
+    """Composed mode records through publisher taps; the bag equals the DDS-recorded one."""
+    params = experiment_parameters('sine', duration=6.0)
+    result_tap, rec_tap = run_composed_recorded(params, tmp_path / 'tap',
+                                                domain_id=unique_domain_id(), tap=True)
+    result_dds, rec_dds = run_composed_recorded(params, tmp_path / 'dds',
+                                                domain_id=unique_domain_id(), tap=False)
+    assert result_tap['steps'] == result_dds['steps'] == 600
+    # the tap did replace the subscriptions of the loop topics, and only those
+    assert set(rec_tap._subs) == {'/parameter_events'}
+    assert set(LOOP_TOPICS) <= set(rec_dds._subs)
+    # and it is gone after close: the publishers are rclpy's own again
+    assert rec_tap._taps == []
+    messages_tap, meta_tap = _bag_contents(tmp_path / 'tap')
+    messages_dds, meta_dds = _bag_contents(tmp_path / 'dds')
+    for topic in LOOP_TOPICS:
+        assert len(messages_tap[topic]) == 600, topic
+        # same stamps and the same bytes (the run is deterministic)
+        assert messages_tap[topic] == messages_dds[topic], topic
+        assert meta_tap[topic] == meta_dds[topic], topic
+    assert set(meta_tap) == set(meta_dds)

@@ -7,7 +7,7 @@ import time
 from builtin_interfaces.msg import Time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
 
@@ -15,6 +15,18 @@ def loop_qos(depth=50):
     """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing)."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
+
+
+#: Relative topic on which a bag recorder announces (std_msgs/Bool, latched) that it has
+#: matched every publisher of the topics it records; a lockstep plant can wait for it.
+READY_TOPIC = 'recorder_ready'
+
+
+def ready_qos():
+    """QoS of the recorder's ready topic: reliable, transient local, so a late joiner gets it."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def stamp_to_ns(stamp):
