@@ -57,6 +57,55 @@ def test_bag_directory_and_metadata_v9(recorded):
         assert topics[name]['message_count'] == result['steps']
 
 
+QOS_KEYS = {'history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
+            'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions'}
+
+
+def _check_rosbag2_fields(info, mcap_name):
+    """The fields rosbag2 (Jazzy, metadata v9) decodes, with the types it expects."""
+    assert info['version'] == 9
+    assert info['storage_identifier'] == 'mcap'
+    assert info['ros_distro'] == 'jazzy'
+    assert info['relative_file_paths'] == [mcap_name]
+    assert isinstance(info['duration']['nanoseconds'], int)
+    assert isinstance(info['starting_time']['nanoseconds_since_epoch'], int)
+    assert info['compression_format'] == '' and info['compression_mode'] == ''
+    assert info['custom_data'] is None or isinstance(info['custom_data'], dict)
+    topics = info['topics_with_message_count']
+    assert info['message_count'] == sum(t['message_count'] for t in topics) > 0
+    for topic in topics:
+        meta = topic['topic_metadata']
+        assert set(meta) == {'name', 'type', 'serialization_format', 'offered_qos_profiles',
+                             'type_description_hash'}
+        assert meta['type'].count('/msg/') == 1
+        for qos in meta['offered_qos_profiles']:  # v9: a list of maps of strings
+            assert set(qos) == QOS_KEYS
+            assert qos['history'] in ('keep_last', 'keep_all', 'system_default', 'unknown')
+            assert qos['reliability'] in ('reliable', 'best_effort', 'system_default',
+                                          'unknown')
+            assert set(qos['deadline']) == {'sec', 'nsec'}
+    (only_file,) = info['files']
+    assert only_file['path'] == mcap_name
+    assert only_file['message_count'] == info['message_count']
+    assert only_file['starting_time'] == info['starting_time']
+    assert only_file['duration'] == info['duration']
+
+
+def test_metadata_has_what_ros2_bag_info_reads(recorded):
+    """metadata.yaml and the MCAP's rosbag2 metadata record: ros2_conventions.md 3.1."""
+    import yaml
+    from mcap.reader import make_reader
+    bag, _, _ = recorded
+    text = (bag / 'metadata.yaml').read_text()
+    info = yaml.safe_load(text)['rosbag2_bagfile_information']
+    _check_rosbag2_fields(info, 'run.mcap')
+    with open(bag / 'run.mcap', 'rb') as f:
+        records = list(make_reader(f).iter_metadata())
+    (record,) = [r for r in records if r.name == 'rosbag2']
+    embedded = yaml.safe_load(record.metadata['serialized_metadata'])
+    assert embedded == info
+
+
 def test_mcap_reader_sees_ros2_profile_schemas_and_qos(recorded):
     from mcap.reader import make_reader
     bag, result, _ = recorded
