@@ -94,6 +94,7 @@ plant_simulator:
     exit_when_done: true
     lockstep:
       expected_subscribers: 3
+      wait_for_recorder: false
       start_timeout: 30.0
       step_timeout: 1.0
     stats_file: ''

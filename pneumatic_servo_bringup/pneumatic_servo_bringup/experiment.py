@@ -158,22 +158,46 @@ def executable_path(package, executable):
     return str(path)
 
 
+def gate_on_recorder(params):
+    """Parameters of a processes-mode run recorded by a recorder process (a copy).
+
+    The plant waits for the recorder's announcement that it has matched every publisher
+    (``lockstep.wait_for_recorder``), and for one more measurement subscriber.
+    """
+    params = copy.deepcopy(params)
+    lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
+    lockstep['expected_subscribers'] = int(lockstep.get('expected_subscribers', 3)) + 1
+    lockstep['wait_for_recorder'] = True
+    return params
+
+
 def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=600.0,
-                  log_dir=None):
-    """Run each node as its own process (the installed executables); return the figures."""
+                  log_dir=None, bag_dir=None):
+    """Run each node as its own process (the installed executables); return the figures.
+
+    With ``bag_dir`` a recorder process (``record``) starts first and records the run there;
+    the parameters must then gate the plant on it (``gate_on_recorder``). It is stopped
+    last, after the nodes, and takes what is still queued before it closes the bag.
+    """
     env = dict(os.environ)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(int(domain_id))
     procs = {}
     logs = {}
     order = ('reference_generator', 'absmc_controller', 'rmse_evaluator', 'plant_simulator')
+    commands = {}
+    if bag_dir is not None:
+        commands['bag_recorder'] = [
+            sys.executable, executable_path('pneumatic_servo_bringup', 'record'), '-o',
+            str(bag_dir), '--confirm-publishers', '--ros-args', '--disable-rosout-logs']
+    for name in order:
+        package, exe = NODE_EXECUTABLES[name]
+        # Through this interpreter: the script's own shebang may name another Python
+        # (an apt install builds with /usr/bin/python3) without this one's packages.
+        commands[name] = [sys.executable, executable_path(package, exe), '--ros-args',
+                          '--params-file', str(params_file), '--disable-rosout-logs']
     try:
-        for name in order:
-            package, exe = NODE_EXECUTABLES[name]
-            # Through this interpreter: the script's own shebang may name another Python
-            # (an apt install builds with /usr/bin/python3) without this one's packages.
-            cmd = [sys.executable, executable_path(package, exe), '--ros-args',
-                   '--params-file', str(params_file), '--disable-rosout-logs']
+        for name, cmd in commands.items():
             out = subprocess.DEVNULL
             if log_dir is not None:
                 logs[name] = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
@@ -194,15 +218,20 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
             raise RuntimeError(f'plant_simulator exited with code {plant.returncode}')
         time.sleep(0.2)  # let the evaluator take the last sample
     finally:
-        for name, proc in procs.items():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for name, proc in procs.items():
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        # The recorder last: it takes whatever the nodes published until they stopped.
+        recorder = procs.pop('bag_recorder', None)
+        for group in (procs, {'bag_recorder': recorder} if recorder else {}):
+            for name, proc in group.items():
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+            for name, proc in group.items():
+                try:
+                    proc.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+        if recorder is not None:
+            procs['bag_recorder'] = recorder
         for f in logs.values():
             f.close()
     with open(result_file) as f:
@@ -211,6 +240,12 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
         result.update(json.load(f))
     result['wall_s_processes'] = wall
     result['exit_codes'] = {name: proc.returncode for name, proc in procs.items()}
+    if bag_dir is not None:
+        if procs['bag_recorder'].returncode != 0:
+            raise RuntimeError(f"the recorder exited with code "
+                               f"{procs['bag_recorder'].returncode}"
+                               + (f'; see {log_dir}/bag_recorder.log' if log_dir else ''))
+        result['bag'] = str(bag_dir)
     return result
 
 
@@ -218,8 +253,9 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
                run_dir, config_file=None, domain_id=None, overrides=None, record=False):
     """Run one signal; write params.yaml (and the evaluator's result) into run_dir.
 
-    With ``record`` (composed mode) the run is recorded to ``run_dir/bag``, a rosbag2 MCAP
-    directory, beside params.yaml.
+    With ``record`` the run is recorded to ``run_dir/bag``, a rosbag2 MCAP directory, beside
+    params.yaml: composed, by a recorder node tapping the nodes' publishers; as processes,
+    by a recorder process the plant waits for before step 0.
     """
     run_dir = pathlib.Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -229,6 +265,8 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
         signal_name, preset=preset, seed=seed, duration=duration, config_file=config_file,
         overrides=overrides, result_file=str(result_file.resolve()),
         stats_file=str(stats_file.resolve()))
+    if mode == 'processes' and record:
+        params = gate_on_recorder(params)
     params_file = run_dir / 'params.yaml'
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
@@ -236,11 +274,8 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
         bag_dir = run_dir / 'bag' if record else None
         result = run_composed(params, domain_id=domain_id, bag_dir=bag_dir)
     elif mode == 'processes':
-        if record:
-            print('  (recording is done in composed mode only; this run is not recorded)',
-                  file=sys.stderr)
         result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
-                               log_dir=run_dir)
+                               log_dir=run_dir, bag_dir=run_dir / 'bag' if record else None)
     else:
         raise ValueError(f"mode {mode!r} is unknown; use 'composed' or 'processes'")
     result['params_file'] = str(params_file)

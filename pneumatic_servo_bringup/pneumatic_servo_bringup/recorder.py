@@ -53,20 +53,23 @@ readable up to its last flush, but has no metadata.yaml.
 
 import argparse
 import importlib
+import json
 import pathlib
 import re
 import signal
 import struct
 import sys
+import time
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 
-from pneumatic_servo_control.ros_util import READY_TOPIC, ready_qos
+from pneumatic_servo_control.ros_util import (fq_node_name, MATCH_REPORT_TOPIC, READY_TOPIC,
+                                              ready_qos)
 
 #: The experiment's topics and their types (relative names resolve in the node's namespace).
 EXPERIMENT_TOPICS = {
@@ -87,6 +90,9 @@ _STAMP = struct.Struct('<iI')
 _MESSAGE_HEAD = struct.Struct('<BQHIQQ')
 #: rosbags closes a chunk above 1 MiB; the same here (flushes close them earlier).
 _CHUNK_BYTES = 2 ** 20
+#: Stopping the recorder process: how long nothing must have come, and the longest wait (s).
+QUIET_S = 0.3
+DRAIN_S = 5.0
 _NS = 1_000_000_000
 #: What rosbag2 puts in metadata's ``ros_distro``: the distribution whose bag layout this is.
 ROS_DISTRO = 'jazzy'
@@ -193,11 +199,15 @@ class BagRecorder(Node):
         ready_topic: where to announce, once, that every recorded topic has all its
             publishers matched (std_msgs/Bool, reliable, transient local: a plant started
             with ``lockstep.wait_for_recorder`` waits for it); None = not announced.
+        confirm_publishers: count a topic as matched only once each node publishing it
+            has also reported that its publisher matched this recorder (see all_matched;
+            the node processes of this project report, others do not).
         node_name, kwargs: passed to rclpy's Node (context, namespace, parameter_overrides).
     """
 
     def __init__(self, bag_dir, topics=None, flush_period=0.5, depth=1000,
-                 ready_topic=READY_TOPIC, node_name='bag_recorder', **kwargs):
+                 ready_topic=READY_TOPIC, confirm_publishers=False,
+                 node_name='bag_recorder', **kwargs):
         overrides = list(kwargs.pop('parameter_overrides', []))
         if not any(p.name == 'use_sim_time' for p in overrides):
             overrides.append(Parameter('use_sim_time', value=True))
@@ -216,6 +226,7 @@ class BagRecorder(Node):
         self.closed = False
         self._counts = {}
         self.flushes = 0
+        self.received = 0  # messages taken by the subscriptions (not the taps)
         self._buffer = []  # (_Topic, raw CDR, t_ns or None when the CDR has the stamp)
         self._topics = {}  # resolved name -> _Topic
         self._pending = {}  # resolved topic -> type name, waiting for discovery
@@ -231,6 +242,8 @@ class BagRecorder(Node):
         self._flush_timer = self.create_timer(flush_period, self.flush, clock=self._steady)
         self._discovery_timer = None
         self.announced_matched = False
+        self.confirm_publishers = bool(confirm_publishers)
+        self._reports = {}  # node -> its latest publishers_matched report
         self._ready_pub = None
         if ready_topic:
             self._ready_pub = self.create_publisher(Bool, ready_topic, ready_qos())
@@ -245,7 +258,13 @@ class BagRecorder(Node):
 
         DDS matching, not the graph: a publisher can be listed before this side has matched
         it, and its samples until then would be lost here. A subscription counts as matched
-        when it has at least one matched publisher and no fewer than the graph lists.
+        when it has at least one matched publisher and no fewer than the graph lists. With
+        ``confirm_publishers``, also the other side: matching is per side, and a writer in
+        another process can match this reader later than this reader matched it (seen here:
+        a whole second later, the first 30 steps of a run lost); so every node publishing a
+        recorded topic must also report (``ros_util.MatchReporter``) that its publisher has
+        matched this node. ``/parameter_events`` is left out of that (every node publishes
+        it, mostly at start-up, and not every node reports).
         """
         if self._pending:
             return False
@@ -253,7 +272,31 @@ class BagRecorder(Node):
             matched = sub.get_publisher_count()
             if not matched or matched < self.count_publishers(topic):
                 return False
+        if self.confirm_publishers:
+            me = fq_node_name(self.get_namespace(), self.get_name())
+            for topic in self._subs:
+                if topic == '/parameter_events':
+                    continue
+                writers = {fq_node_name(i.node_namespace, i.node_name)
+                           for i in self.get_publishers_info_by_topic(topic)} - {me}
+                if not writers:
+                    return False
+                for writer in writers:
+                    if me not in self._match_report(writer).get(topic, ()):
+                        return False
         return True
+
+    def _match_report(self, node):
+        """The latest publishers_matched report of a node ({} before the first)."""
+        if node not in self._reports:
+            self._reports[node] = {}
+
+            def on_report(msg, node=node):
+                self._reports[node] = json.loads(msg.data)
+
+            self.create_subscription(String, node + '/' + MATCH_REPORT_TOPIC.lstrip('~/'),
+                                     on_report, ready_qos())
+        return self._reports[node]
 
     def _check_matched(self):
         # A publisher may start before this side has matched it (its first samples are
@@ -317,6 +360,7 @@ class BagRecorder(Node):
         def on_message(raw):
             if self.closed:
                 return
+            self.received += 1
             if rec.cid is None:  # the offered QoS, while the publisher is surely there
                 self._connect(rec)
             append((rec, raw, None) if timed else (rec, raw, now().nanoseconds))
@@ -558,10 +602,10 @@ def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record
 
 
 def main(argv=None):
-    """Record until SIGINT/SIGTERM, then close the bag."""
-    from rclpy.executors import ExternalShutdownException
+    """Record until SIGINT/SIGTERM, take what is still queued, then close the bag."""
+    from rclpy.signals import SignalHandlerOptions
 
-    from pneumatic_servo_control.ros_util import make_executor, spin_until_done
+    from pneumatic_servo_control.ros_util import make_executor
     args_in = sys.argv[1:] if argv is None else list(argv)
     ros_args = []
     if '--ros-args' in args_in:
@@ -573,21 +617,38 @@ def main(argv=None):
     parser.add_argument('--topics', nargs='+', default=None,
                         help='topics to record (default: the experiment topics)')
     parser.add_argument('--flush-period', type=float, default=0.5, help='wall s')
+    parser.add_argument('--confirm-publishers', action='store_true',
+                        help='count a topic as matched only when its publishing nodes also '
+                        'report having matched this recorder (the project\'s nodes do)')
     parser.add_argument('--no-sim-time', action='store_true',
                         help='stamp untimed messages with the wall clock')
     args = parser.parse_args(args_in)
-    rclpy.init(args=['--ros-args', '--disable-rosout-logs'] + ros_args[1:])
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    # Own signal handling: rclpy's would shut the context down at once, and the messages
+    # already delivered to this process but not yet taken would be lost.
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'] + ros_args[1:],
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _: stop.append(signum))
     node = None
     try:
         overrides = [Parameter('use_sim_time', value=not args.no_sim_time)]
         node = BagRecorder(args.output, topics=args.topics, flush_period=args.flush_period,
+                           confirm_publishers=args.confirm_publishers,
                            parameter_overrides=overrides)
         executor = make_executor()
         executor.add_node(node)
-        spin_until_done(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        # Take what is queued: spin until nothing has come for QUIET_S (at most DRAIN_S).
+        deadline = time.monotonic() + DRAIN_S
+        last, quiet_since = node.received, time.monotonic()
+        while rclpy.ok() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+            if node.received != last:
+                last, quiet_since = node.received, time.monotonic()
+            elif time.monotonic() - quiet_since > QUIET_S:
+                break
     finally:
         if node is not None:
             node.destroy_node()  # closes the bag

@@ -373,3 +373,26 @@ def test_in_process_tap_writes_the_same_bag_as_subscriptions(tmp_path):
         assert messages_tap[topic] == messages_dds[topic], topic
         assert meta_tap[topic] == meta_dds[topic], topic
     assert set(meta_tap) == set(meta_dds)
+
+
+def test_processes_mode_records_every_message_of_every_run(tmp_path):
+    """Five processes, the recorder one of them: the plant's start gate loses nothing."""
+    import yaml
+
+    from pneumatic_servo_bringup.experiment import run_signal
+    for i in range(3):
+        run_dir = tmp_path / f'run{i}'
+        result = run_signal('sine', mode='processes', duration=6.0, run_dir=run_dir,
+                            domain_id=unique_domain_id(), record=True)
+        params = yaml.safe_load((run_dir / 'params.yaml').read_text())
+        assert params['plant_simulator']['ros__parameters']['lockstep'][
+            'wait_for_recorder'] is True
+        assert result['steps'] == 600 and result['missed_answers'] == 0
+        assert result['exit_codes'] == dict.fromkeys(result['exit_codes'], 0)
+        bag = open_bag(result['bag'])
+        assert bag.closed and not bag.problems
+        counts = {topic: n for topic, (_, n) in bag.topics().items()}
+        assert {t: counts.get(t) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, 600), i
+        sequences = [m.msg.sequence for m in bag.messages(topics=['/measurement'])]
+        assert sequences == list(range(600))
+        assert bag.metadata['ros_distro'] == 'jazzy'

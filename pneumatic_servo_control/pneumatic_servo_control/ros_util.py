@@ -1,18 +1,27 @@
 """Small ROS helpers shared by the nodes: QoS, stamps, executor choice and process main()."""
 
+import json
 import signal
 import sys
 import time
 
 from builtin_interfaces.msg import Time
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
 
-def loop_qos(depth=50):
-    """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing)."""
+def loop_qos(depth=1000):
+    """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing).
+
+    The depth is also the writer's history that a lost sample is re-sent from. With 50
+    (0.5 s of sim time, about 30 ms of wall time at 15 times real time) a recorder process
+    on this loaded 2-core machine lost runs of 7 samples mid-run in about 1 run of 9; with
+    1000 (about 0.7 s of wall time) none in 18 runs. (That the writer's history is the cause
+    is inferred, from where the losses were.)
+    """
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
 
@@ -27,6 +36,53 @@ def ready_qos():
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+#: Node-private topic on which a node process reports its publishers' matched subscribers.
+MATCH_REPORT_TOPIC = '~/publishers_matched'
+
+
+def fq_node_name(namespace, name):
+    """'/ns' + 'node' -> '/ns/node' (the root namespace gives '/node')."""
+    return namespace.rstrip('/') + '/' + name
+
+
+class MatchReporter:
+    """Reports, for each of a node's publishers, which subscribing nodes it has matched.
+
+    DDS matching is per side: a subscriber in another process (a bag recorder) can see its
+    reader matched to a writer while that writer has not matched the reader yet, and the
+    writer's samples until then never reach it. Only the writer's side can tell, so each node
+    process reports on ``~/publishers_matched`` (std_msgs/String, JSON, latched):
+    ``{topic: [fully qualified names of the subscribing nodes]}``, listing a topic's
+    subscribers once the publisher's matched count has reached the number of subscriptions
+    the graph lists for it (before that, an empty list). Sent whenever it changes; polled on
+    the steady clock every ``period`` seconds.
+    """
+
+    def __init__(self, node, period=0.05):
+        from std_msgs.msg import String
+        self._string = String
+        self.node = node
+        self.report = None
+        self._pub = node.create_publisher(String, MATCH_REPORT_TOPIC, ready_qos())
+        node.create_timer(period, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def check(self):
+        """Publish the report if it changed; return it."""
+        node = self.node
+        report = {}
+        for pub in list(node.publishers):
+            if pub is self._pub:
+                continue
+            infos = node.get_subscriptions_info_by_topic(pub.topic_name)
+            matched = pub.get_subscription_count() >= len(infos)
+            report[pub.topic_name] = sorted(
+                {fq_node_name(i.node_namespace, i.node_name) for i in infos}) if matched else []
+        if report != self.report:
+            self.report = report
+            self._pub.publish(self._string(data=json.dumps(report, sort_keys=True)))
+        return report
 
 
 def stamp_to_ns(stamp):
@@ -111,6 +167,8 @@ def run_node(node_class, args=None, executor_kind='events'):
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     try:
         node = node_class()
+        # A node process tells a recorder process when its publishers have matched it.
+        MatchReporter(node)
         executor = make_executor(kind=executor_kind)
         executor.add_node(node)
         spin_until_done(executor, getattr(node, 'done_future', None))

@@ -13,9 +13,16 @@ the plant side's own fail-safe when the controller stops; each such stop is coun
 ``command_timeouts`` and logged once). Lockstep needs no such timeout: without an answer
 sim time stops and nothing is integrated, the sample is only sent again.
 
+Start gate (lockstep): step 0 is sent once ``lockstep.expected_subscribers`` readers of the
+measurement and a command writer are matched, and, with ``lockstep.wait_for_recorder``, once
+a bag recorder has announced on ``recorder_ready`` that it has matched every publisher it
+records (a recorder in another process would otherwise miss the first samples of a topic it
+had not matched yet). Waiting ends after ``lockstep.start_timeout`` with a warning.
+
 Topics (relative names; ``/clock`` is absolute):
     publishes  ``measurement`` (Measurement), ``plant_state`` (PlantState), ``/clock``
-    subscribes ``valve_command`` (ValveCommand)
+    subscribes ``valve_command`` (ValveCommand), ``recorder_ready`` (std_msgs/Bool, latched;
+               only with ``lockstep.wait_for_recorder``)
 """
 
 import json
@@ -27,12 +34,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Bool
 
 from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import structural
 from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, run_node
+from pneumatic_servo_control.ros_util import loop_qos, READY_TOPIC, ready_qos, run_node
 from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
 
 
@@ -47,6 +55,10 @@ SIMULATOR_PARAMETERS = (
     structural('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
     structural('lockstep.expected_subscribers', 'integer', 3, '', 'Subscribers of measurement to '
           'wait for before step 0 (reference generator, controller, evaluator)', 0, 100),
+    structural('lockstep.wait_for_recorder', 'bool', False, '', 'Before step 0, also wait '
+          "until a bag recorder announces on 'recorder_ready' that it has matched every "
+          'publisher it records, and until every subscriber the graph lists for this '
+          "node's topics is matched (so a recorder in another process misses nothing)"),
     structural('lockstep.start_timeout', 'double', 30.0, 's', 'Wall time to wait for them', 0.0,
           3600.0),
     structural('lockstep.step_timeout', 'double', 1.0, 's', 'Wall time to wait for a command '
@@ -95,6 +107,10 @@ class PlantSimulator(Node):
         self._truth_pub = self.create_publisher(PlantState, 'plant_state', loop_qos())
         self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command', self._on_command,
                                                  loop_qos(), raw=True)
+        self.recorder_ready = None  # None: not waited for; then False until announced
+        if self.mode == 'lockstep' and values['lockstep.wait_for_recorder']:
+            self.recorder_ready = False
+            self.create_subscription(Bool, READY_TOPIC, self._on_recorder_ready, ready_qos())
         if self.mode == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', loop_qos(depth=10))
             self._wait_started = time.monotonic()
@@ -116,12 +132,15 @@ class PlantSimulator(Node):
             # DDS has connected it, and a sample sent then would be lost to it.
             ready = (self._meas_pub.get_subscription_count()
                      >= self._values['lockstep.expected_subscribers']
-                     and self._cmd_sub.get_publisher_count() >= 1)
+                     and self._cmd_sub.get_publisher_count() >= 1
+                     and self._recorder_connected())
             waited = now - self._wait_started
             if ready or waited > self._values['lockstep.start_timeout']:
                 if not ready:
                     self.get_logger().warning(
-                        f'starting after {waited:.1f} s without the full graph connected')
+                        f'starting after {waited:.1f} s without the full graph connected'
+                        + (' (no bag recorder ready: the run is not fully recorded)'
+                           if self.recorder_ready is False else ''))
                 self.wall_start = now
                 self._y = self.plant.measure()
                 self._publish_sample()
@@ -133,6 +152,25 @@ class PlantSimulator(Node):
                 f"{self._values['lockstep.step_timeout']:g} s; sending the sample again "
                 f'(missed answers: {self.missed_answers})')
             self._publish_sample()
+
+    def _on_recorder_ready(self, msg):
+        if msg.data and not self.recorder_ready:
+            self.recorder_ready = True
+            self.get_logger().info('bag recorder ready')
+
+    def _recorder_connected(self):
+        """The recorder has matched its publishers, and this node's have matched it.
+
+        Matching is per side: the recorder's announcement says its readers have matched
+        every writer; this side's writers must also have matched the readers (the graph's
+        list of subscribers is the reference), or their first samples never reach it.
+        """
+        if self.recorder_ready is None:
+            return True
+        if not self.recorder_ready:
+            return False
+        return all(pub.get_subscription_count() >= self.count_subscribers(pub.topic_name)
+                   for pub in (self._meas_pub, self._truth_pub, self._clock_pub))
 
     def _publish_sample(self):
         """Publish /clock, the measurement and the true state for the current step k."""

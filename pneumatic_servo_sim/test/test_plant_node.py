@@ -129,3 +129,28 @@ def test_lockstep_plant_holds_still_while_no_command_comes(rig):
     after = plant.plant.true_sample()
     assert plant.k == 0 and plant.missed_answers >= 2
     assert (after.position, after.velocity) == (before.position, before.velocity)
+
+
+def test_lockstep_start_waits_for_the_recorder_ready_message():
+    from std_msgs.msg import Bool
+
+    from pneumatic_servo_control.ros_util import READY_TOPIC, ready_qos
+    with RosHarness() as ros:
+        driver = ros.node('driver')
+        got = []
+        driver.create_subscription(Measurement, 'measurement', got.append, loop_qos())
+        driver.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        plant = ros.add(PlantSimulator(context=ros.context, parameter_overrides=[
+            Parameter('lockstep.expected_subscribers', value=1),
+            Parameter('lockstep.wait_for_recorder', value=True),
+            Parameter('lockstep.start_timeout', value=60.0),
+            Parameter('duration', value=0.05)]))
+        # The graph is connected, but no recorder has said it is ready: no step 0.
+        assert ros.spin_until(lambda: plant._meas_pub.get_subscription_count() >= 1)
+        ros.spin_for(0.5)
+        assert plant.recorder_ready is False and plant.wall_start is None and got == []
+        # A late "ready" (latched) is received and lets the run start.
+        ready = driver.create_publisher(Bool, READY_TOPIC, ready_qos())
+        ready.publish(Bool(data=True))
+        assert ros.spin_until(lambda: len(got) >= 1)
+        assert plant.recorder_ready is True and got[0].sequence == 0
