@@ -2,12 +2,19 @@
 
 One JSON line per figure:
 - recorder_overhead_pct: slow-down of the composed lockstep real-time factor (sine, 20 s)
-  with the recorder on all experiment topics, 100 * (1 - median RTF on / median RTF off);
-  runs with and without alternate in this process, so both see the same machine state;
+  with the recorder on all experiment topics, as the runner records (in-process taps on the
+  nodes' publishers, /parameter_events by subscription), 100 * (1 - median RTF on / median
+  RTF off); runs of every variant alternate in this process, so all see the same machine
+  state;
 - recorder_overhead_pct_always_published_topics: the same recording only the topics the
   loop publishes anyway (measurement, reference, valve_command, /clock), to separate the
   recorder's own cost from that of the messages the nodes only build for a subscriber
   (controller_state, tracking_error, plant_state);
+- recorder_overhead_pct_subscriptions: the composed recorder through DDS subscriptions
+  only (no taps), as before the taps;
+- recorder_overhead_pct_cpu: the first figure from the CPU time of the loop's thread per
+  step instead of the wall time (100 * (1 - median CPU off / median CPU on)), which the other
+  load on a shared machine disturbs less;
 - recorder_overhead_pct_recorder_process: the recorder in its own process (as
   ``ros2 bag record`` runs), the loop composed in this one: the loop then pays only the
   extra publications, the deliveries run on another core;
@@ -27,6 +34,7 @@ import time
 
 from pneumatic_servo_bringup import analyze
 from pneumatic_servo_bringup.config import experiment_parameters
+from pneumatic_servo_bringup.experiment import gate_on_recorder
 from pneumatic_servo_bringup.recorder import run_composed_recorded
 from pneumatic_servo_control.testing import unique_domain_id
 
@@ -40,10 +48,12 @@ def emit(name, value, unit, target=None, runs=None):
     print(json.dumps(line), flush=True)
 
 
-def rtf(tmp, tag, i, record, topics=None):
+def rtf(tmp, tag, i, record, topics=None, tap=True, cpu=None):
     params = experiment_parameters('sine')
     result, _ = run_composed_recorded(params, f'{tmp}/{tag}{i}', domain_id=unique_domain_id(),
-                                      record=record, topics=topics)
+                                      record=record, topics=topics, tap=tap)
+    if cpu is not None:
+        cpu.append(1e6 * result['thread_cpu_s'] / result['steps'])
     return result['sim_time_s'] / result['wall_s']
 
 
@@ -54,9 +64,7 @@ def rtf_recorder_process(tmp, i):
                              f'{tmp}/proc{i}'], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
-        params = experiment_parameters('sine')
-        lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
-        lockstep['expected_subscribers'] = 4  # wait for the recorder process
+        params = gate_on_recorder(experiment_parameters('sine'))  # wait for the recorder
         result, _ = run_composed_recorded(params, None, domain_id=domain_id, record=False)
     finally:
         proc.send_signal(signal.SIGINT)
@@ -68,15 +76,25 @@ def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 7
     with tempfile.TemporaryDirectory() as tmp:
         rtf(tmp, 'warm', 0, True)  # imports, compiled kernels, DDS start-up
-        off, on, subset, process = [], [], [], []
+        off, on, subset, dds, process = [], [], [], [], []
+        cpu_off, cpu_on = [], []
         for i in range(runs):
-            off.append(rtf(tmp, 'off', i, False))
-            on.append(rtf(tmp, 'on', i, True))
+            off.append(rtf(tmp, 'off', i, False, cpu=cpu_off))
+            on.append(rtf(tmp, 'on', i, True, cpu=cpu_on))
             subset.append(rtf(tmp, 'sub', i, True, ALWAYS_PUBLISHED))
+            dds.append(rtf(tmp, 'dds', i, True, tap=False))
             process.append(rtf_recorder_process(tmp, i))
-        m_off, m_on, m_sub, m_proc = (statistics.median(v) for v in (off, on, subset, process))
+        m_off, m_on, m_sub, m_dds, m_proc = (statistics.median(v)
+                                             for v in (off, on, subset, dds, process))
         emit('recorder_overhead_pct', 100 * (1 - m_on / m_off), '%', 10)
-        emit('recorder_overhead_pct_always_published_topics', 100 * (1 - m_sub / m_off), '%')
+        emit('recorder_overhead_pct_cpu',
+             100 * (1 - statistics.median(cpu_off) / statistics.median(cpu_on)), '%', None)
+        emit('loop_cpu_us_per_step_recording', statistics.median(cpu_on), 'us', None, cpu_on)
+        emit('loop_cpu_us_per_step_not_recording', statistics.median(cpu_off), 'us', None,
+             cpu_off)
+        emit('recorder_overhead_pct_always_published_topics', 100 * (1 - m_sub / m_off), '%',
+             None, subset)
+        emit('recorder_overhead_pct_subscriptions', 100 * (1 - m_dds / m_off), '%', None, dds)
         emit('recorder_overhead_pct_recorder_process', 100 * (1 - m_proc / m_off), '%', 10,
              process)
         emit('lockstep_rtf_recording', m_on, 'x real time', None, on)

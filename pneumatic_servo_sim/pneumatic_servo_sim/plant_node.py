@@ -92,6 +92,10 @@ class PlantSimulator(Node):
         self._stale = False
         self.wall_start = None
         self.wall_end = None
+        # CPU time of this node's thread over the run: in composed mode the whole loop's,
+        # a figure that other load on the machine disturbs less than the wall time.
+        self._cpu_start = None
+        self._cpu_end = None
         self._values = values
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Raw (serialized) messages on the loop topics: see fast_cdr for why. /clock's CDR is
@@ -142,6 +146,7 @@ class PlantSimulator(Node):
                         + (' (no bag recorder ready: the run is not fully recorded)'
                            if self.recorder_ready is False else ''))
                 self.wall_start = now
+                self._cpu_start = time.thread_time()
                 self._y = self.plant.measure()
                 self._publish_sample()
             return
@@ -239,6 +244,8 @@ class PlantSimulator(Node):
     def _finish(self):
         self.done = True
         self.wall_end = time.monotonic()
+        if self._cpu_start is not None:
+            self._cpu_end = time.thread_time()
         wall = self.wall_end - self.wall_start
         self.get_logger().info(
             f'run complete: {self.k} steps ({self.k * self.period:g} s) in {wall:.2f} s wall, '
@@ -259,6 +266,8 @@ class PlantSimulator(Node):
         if self.wall_start is not None and self.wall_end is not None:
             wall = self.wall_end - self.wall_start
         return {'steps': self.k, 'sim_time_s': self.k * self.period, 'wall_s': wall,
+                'thread_cpu_s': (None if self._cpu_end is None
+                                 else self._cpu_end - self._cpu_start),
                 'missed_answers': self.missed_answers,
                 'command_timeouts': self.command_timeouts}
 
