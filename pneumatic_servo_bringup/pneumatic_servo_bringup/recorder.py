@@ -52,7 +52,10 @@ readable up to its last flush, but has no metadata.yaml.
 """
 
 import argparse
+from collections import defaultdict
 import importlib
+from io import BytesIO
+from itertools import chain
 import json
 import pathlib
 import re
@@ -503,7 +506,7 @@ class BagRecorder(Node):
             chunk.message_start_time, chunk.message_end_time = chunk_lo, chunk_hi
             lo, hi = min(lo, chunk_lo), max(hi, chunk_hi)
             if offset > _CHUNK_BYTES:
-                storage.close_chunk()
+                _close_chunk(storage)
             start = i
         storage.message_start_time, storage.message_end_time = lo, hi
         writer.min_timestamp = min(writer.min_timestamp, lo)
@@ -527,7 +530,7 @@ class BagRecorder(Node):
         self.drain()
         storage = self.writer.storage
         if storage.chunk.bio.tell():
-            storage.close_chunk()
+            _close_chunk(storage)
         storage.bio.flush()
         self.flushes += 1
 
@@ -549,6 +552,44 @@ class BagRecorder(Node):
         """Close the bag first, then destroy the node."""
         self.close()
         super().destroy_node()
+
+
+def _close_chunk(storage):
+    """rosbags' McapWriter.close_chunk, with each channel's message index packed at once.
+
+    Same records, same bytes (tested against rosbags' own): the Chunk (0x06), one Message
+    Index (0x07) per channel, and the Chunk Index kept for the summary; rosbags writes the
+    index two integers at a time, which costs about as much as writing the messages.
+    """
+    from rosbags.rosbag2.storage_mcap import PendingChunk
+    chunk = storage.chunk
+    data = chunk.bio.getvalue()
+    compressed = storage.compressor(data)
+    compression = storage.compression.encode()
+    bio = storage.bio
+    chunk_start = bio.tell()
+    head = struct.pack(f'<QQQII{len(compression)}sQ', chunk.message_start_time,
+                       chunk.message_end_time, len(data), 0, len(compression), compression,
+                       len(compressed))
+    bio.write(struct.pack('<BQ', 0x06, len(head) + len(compressed)))
+    bio.write(head)
+    bio.write(compressed)
+    chunk_end = bio.tell()
+    offsets = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append((cid, bio.tell()))
+        flat = list(chain.from_iterable(msgs))
+        bio.write(struct.pack(f'<BQHI{len(flat)}Q', 0x07, 6 + 8 * len(flat), cid,
+                              8 * len(flat), *flat))
+    index = [struct.pack('<QQQQI', chunk.message_start_time, chunk.message_end_time,
+                         chunk_start, chunk_end - chunk_start, len(offsets) * 10)]
+    index += [struct.pack('<HQ', cid, offset) for cid, offset in offsets]
+    index.append(struct.pack(f'<QI{len(compression)}sQQ', bio.tell() - chunk_end,
+                             len(compression), compression, len(compressed), len(data)))
+    rec = BytesIO()
+    rec.write(b''.join(index))
+    storage.chunks.append(rec)
+    storage.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
 
 
 def _always():
