@@ -423,3 +423,48 @@ def test_chunk_closing_writes_the_bytes_rosbags_writes(tmp_path):
         writer.close()
     assert files[0] == files[1]
     assert len(files[0][1]) == 2 and len(files[0][0]) > 500
+
+
+_COMPOSED_CHILD = '''
+import sys, time
+from pneumatic_servo_bringup.config import experiment_parameters
+from pneumatic_servo_bringup.recorder import run_composed_recorded
+params = experiment_parameters('sine', duration=3600.0)
+def report(nodes):
+    print(time.monotonic(), nodes['plant_simulator'].k, flush=True)
+hooks = [(k, report) for k in range(0, 1_000_000, 50)]
+run_composed_recorded(params, sys.argv[1], domain_id=int(sys.argv[2]), hooks=hooks)
+'''
+
+
+def test_sigkill_of_a_composed_tapped_run_keeps_data_up_to_the_last_flush(tmp_path):
+    """The tap's buffer is written at each flush: a killed process loses at most ~0.5 s."""
+    bag = tmp_path / 'composed_killed'
+    proc = subprocess.Popen([sys.executable, '-c', _COMPOSED_CHILD, str(bag),
+                             str(unique_domain_id())], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    history = []  # (wall time, plant step) as the child reported them
+    try:
+        for line in proc.stdout:
+            t, k = line.split()
+            history.append((float(t), int(k)))
+            if time.monotonic() - history[0][0] > 2.5:
+                break
+        proc.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert history, 'the composed run did not start'
+    assert proc.returncode == -signal.SIGKILL
+    assert not (bag / 'metadata.yaml').exists()
+    k_one_second_before = max(k for t, k in history if t <= killed - 1.0)
+    reader = open_bag(bag)
+    assert not reader.closed
+    sequences = [m.msg.sequence for m in reader.messages(topics=['/measurement'])]
+    assert sequences and max(sequences) >= k_one_second_before > 0
+    assert sequences == list(range(len(sequences)))
+    counts = reader.topics()
+    assert {t for t in counts} >= set(LOOP_TOPICS)
