@@ -10,6 +10,9 @@ One JSON line per figure:
   loop publishes anyway (measurement, reference, valve_command, /clock), to separate the
   recorder's own cost from that of the messages the nodes only build for a subscriber
   (controller_state, tracking_error, plant_state);
+- recorder_overhead_pct_analysis_messages_unrecorded: no recorder, but the nodes build and
+  publish the three messages they only build for a subscriber (their publishers report a
+  subscriber): the part of the first figure that is the nodes' own work, not the recorder's;
 - recorder_overhead_pct_subscriptions: the composed recorder through DDS subscriptions
   only (no taps), as before the taps;
 - recorder_overhead_pct_cpu: the first figure from the CPU time of the loop's thread per
@@ -39,6 +42,7 @@ from pneumatic_servo_bringup.recorder import run_composed_recorded
 from pneumatic_servo_control.testing import unique_domain_id
 
 ALWAYS_PUBLISHED = ['measurement', 'reference', 'valve_command', '/clock']
+ANALYSIS_ONLY = ('controller_state', 'tracking_error', 'plant_state')
 
 
 def emit(name, value, unit, target=None, runs=None):
@@ -48,10 +52,18 @@ def emit(name, value, unit, target=None, runs=None):
     print(json.dumps(line), flush=True)
 
 
-def rtf(tmp, tag, i, record, topics=None, tap=True, cpu=None):
+def _listened_to(nodes):
+    """Make the nodes build their analysis-only messages (no one receives them)."""
+    for node in nodes.values():
+        for pub in node.publishers:
+            if pub.topic_name.lstrip('/') in ANALYSIS_ONLY:
+                pub.get_subscription_count = lambda: 1
+
+
+def rtf(tmp, tag, i, record, topics=None, tap=True, cpu=None, hooks=()):
     params = experiment_parameters('sine')
     result, _ = run_composed_recorded(params, f'{tmp}/{tag}{i}', domain_id=unique_domain_id(),
-                                      record=record, topics=topics, tap=tap)
+                                      record=record, topics=topics, tap=tap, hooks=hooks)
     if cpu is not None:
         cpu.append(1e6 * result['thread_cpu_s'] / result['steps'])
     return result['sim_time_s'] / result['wall_s']
@@ -76,16 +88,18 @@ def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 7
     with tempfile.TemporaryDirectory() as tmp:
         rtf(tmp, 'warm', 0, True)  # imports, compiled kernels, DDS start-up
-        off, on, subset, dds, process = [], [], [], [], []
+        off, on, subset, built, dds, process = [], [], [], [], [], []
         cpu_off, cpu_on = [], []
         for i in range(runs):
             off.append(rtf(tmp, 'off', i, False, cpu=cpu_off))
             on.append(rtf(tmp, 'on', i, True, cpu=cpu_on))
             subset.append(rtf(tmp, 'sub', i, True, ALWAYS_PUBLISHED))
+            # (a hook for step 0 runs at the first turn of the executor)
+            built.append(rtf(tmp, 'built', i, False, hooks=[(0, _listened_to)]))
             dds.append(rtf(tmp, 'dds', i, True, tap=False))
             process.append(rtf_recorder_process(tmp, i))
-        m_off, m_on, m_sub, m_dds, m_proc = (statistics.median(v)
-                                             for v in (off, on, subset, dds, process))
+        m_off, m_on, m_sub, m_built, m_dds, m_proc = (
+            statistics.median(v) for v in (off, on, subset, built, dds, process))
         emit('recorder_overhead_pct', 100 * (1 - m_on / m_off), '%', 10)
         emit('recorder_overhead_pct_cpu',
              100 * (1 - statistics.median(cpu_off) / statistics.median(cpu_on)), '%', None)
@@ -94,6 +108,8 @@ def main():
              cpu_off)
         emit('recorder_overhead_pct_always_published_topics', 100 * (1 - m_sub / m_off), '%',
              None, subset)
+        emit('recorder_overhead_pct_analysis_messages_unrecorded',
+             100 * (1 - m_built / m_off), '%', None, built)
         emit('recorder_overhead_pct_subscriptions', 100 * (1 - m_dds / m_off), '%', None, dds)
         emit('recorder_overhead_pct_recorder_process', 100 * (1 - m_proc / m_off), '%', 10,
              process)
