@@ -9,7 +9,9 @@ duration is over, stops the nodes cleanly and prints the RMSE per signal. The su
 ``runs/<run-id>/summary.json``.
 
 ``--mode composed`` (default) puts the nodes on one executor in this process;
-``--mode processes`` starts the installed executables, as ``ros2 run`` would.
+``--mode processes`` starts the installed executables, as ``ros2 run`` would. Runs are
+recorded unless ``--no-record`` (composed: a recorder node tapping the nodes' publishers;
+processes: a recorder process that the plant waits for before step 0).
 """
 
 import argparse

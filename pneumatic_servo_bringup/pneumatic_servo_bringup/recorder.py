@@ -234,7 +234,7 @@ class BagRecorder(Node):
         self._topics = {}  # resolved name -> _Topic
         self._pending = {}  # resolved topic -> type name, waiting for discovery
         self._subs = {}
-        self._taps = []  # (publisher, topic) with the tap installed
+        self._taps = []  # publishers with the tap installed
         for topic, type_name in topics.items():
             resolved = self.resolve_topic_name(topic)
             if type_name is None:
@@ -263,11 +263,11 @@ class BagRecorder(Node):
         it, and its samples until then would be lost here. A subscription counts as matched
         when it has at least one matched publisher and no fewer than the graph lists. With
         ``confirm_publishers``, also the other side: matching is per side, and a writer in
-        another process can match this reader later than this reader matched it (seen here:
-        a whole second later, the first 30 steps of a run lost); so every node publishing a
-        recorded topic must also report (``ros_util.MatchReporter``) that its publisher has
-        matched this node. ``/parameter_events`` is left out of that (every node publishes
-        it, mostly at start-up, and not every node reports).
+        another process can match this reader later than this reader matched it (seen
+        here: more than a second later, the first 30 steps of a run lost); so every node
+        publishing a recorded topic must also report (``ros_util.MatchReporter``) that its
+        publisher has matched this node. ``/parameter_events`` is left out of that (every
+        node publishes it, mostly at start-up, and not every node reports).
         """
         if self._pending:
             return False
@@ -378,9 +378,10 @@ class BagRecorder(Node):
         published by nodes in other processes too), ``publish`` is wrapped: it publishes as
         before (skipped when DDS has no matched subscriber and the publisher is volatile:
         it would reach no one), then puts the serialised message (loop topics publish CDR
-        bytes already) in the recorder's buffer; ``get_subscription_count`` counts the recorder as one
-        subscriber, so messages that are only built for a listener (controller_state,
-        tracking_error, plant_state) are built. The recorder's subscription of a tapped
+        bytes already) in the recorder's buffer; ``get_subscription_count`` counts the
+        recorder as one subscriber, so messages that are only built for a listener
+        (controller_state, tracking_error, plant_state) are built. The recorder's
+        subscription of a tapped
         topic is destroyed: a publisher of that topic outside these nodes is then not
         recorded. Stamps, connections, offered QoS and file layout are those of the
         subscription path. ``close()`` removes the taps. Returns the tapped topics.
