@@ -57,6 +57,55 @@ def test_bag_directory_and_metadata_v9(recorded):
         assert topics[name]['message_count'] == result['steps']
 
 
+QOS_KEYS = {'history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
+            'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions'}
+
+
+def _check_rosbag2_fields(info, mcap_name):
+    """The fields rosbag2 (Jazzy, metadata v9) decodes, with the types it expects."""
+    assert info['version'] == 9
+    assert info['storage_identifier'] == 'mcap'
+    assert info['ros_distro'] == 'jazzy'
+    assert info['relative_file_paths'] == [mcap_name]
+    assert isinstance(info['duration']['nanoseconds'], int)
+    assert isinstance(info['starting_time']['nanoseconds_since_epoch'], int)
+    assert info['compression_format'] == '' and info['compression_mode'] == ''
+    assert info['custom_data'] is None or isinstance(info['custom_data'], dict)
+    topics = info['topics_with_message_count']
+    assert info['message_count'] == sum(t['message_count'] for t in topics) > 0
+    for topic in topics:
+        meta = topic['topic_metadata']
+        assert set(meta) == {'name', 'type', 'serialization_format', 'offered_qos_profiles',
+                             'type_description_hash'}
+        assert meta['type'].count('/msg/') == 1
+        for qos in meta['offered_qos_profiles']:  # v9: a list of maps of strings
+            assert set(qos) == QOS_KEYS
+            assert qos['history'] in ('keep_last', 'keep_all', 'system_default', 'unknown')
+            assert qos['reliability'] in ('reliable', 'best_effort', 'system_default',
+                                          'unknown')
+            assert set(qos['deadline']) == {'sec', 'nsec'}
+    (only_file,) = info['files']
+    assert only_file['path'] == mcap_name
+    assert only_file['message_count'] == info['message_count']
+    assert only_file['starting_time'] == info['starting_time']
+    assert only_file['duration'] == info['duration']
+
+
+def test_metadata_has_what_ros2_bag_info_reads(recorded):
+    """metadata.yaml and the MCAP's rosbag2 metadata record: ros2_conventions.md 3.1."""
+    import yaml
+    from mcap.reader import make_reader
+    bag, _, _ = recorded
+    text = (bag / 'metadata.yaml').read_text()
+    info = yaml.safe_load(text)['rosbag2_bagfile_information']
+    _check_rosbag2_fields(info, 'run.mcap')
+    with open(bag / 'run.mcap', 'rb') as f:
+        records = list(make_reader(f).iter_metadata())
+    (record,) = [r for r in records if r.name == 'rosbag2']
+    embedded = yaml.safe_load(record.metadata['serialized_metadata'])
+    assert embedded == info
+
+
 def test_mcap_reader_sees_ros2_profile_schemas_and_qos(recorded):
     from mcap.reader import make_reader
     bag, result, _ = recorded
@@ -289,3 +338,133 @@ def test_topic_of_unknown_type_is_discovered_and_recorded(tmp_path):
     got = [(m.type, m.msg.data) for m in open_bag(bag).messages()]
     assert got == [('std_msgs/msg/String', f'hello {i}') for i in range(5)]
     assert open_bag(bag).closed
+
+
+def _bag_contents(bag):
+    """Per topic: [(log time, CDR bytes)] in recording order; and metadata per topic."""
+    import yaml
+    messages = {}
+    for m in open_bag(bag).messages(decode=False):
+        messages.setdefault(m.topic, []).append((m.log_time_ns, bytes(m.data)))
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    meta = {t['topic_metadata']['name']: (t['topic_metadata'], t['message_count'])
+            for t in info['topics_with_message_count']}
+    return messages, meta
+
+
+def test_in_process_tap_writes_the_same_bag_as_subscriptions(tmp_path):
+    """Composed mode records through publisher taps; the bag equals the DDS-recorded one."""
+    params = experiment_parameters('sine', duration=6.0)
+    result_tap, rec_tap = run_composed_recorded(params, tmp_path / 'tap',
+                                                domain_id=unique_domain_id(), tap=True)
+    result_dds, rec_dds = run_composed_recorded(params, tmp_path / 'dds',
+                                                domain_id=unique_domain_id(), tap=False)
+    assert result_tap['steps'] == result_dds['steps'] == 600
+    # the tap did replace the subscriptions of the loop topics, and only those
+    assert set(rec_tap._subs) == {'/parameter_events'}
+    assert set(LOOP_TOPICS) <= set(rec_dds._subs)
+    # and it is gone after close: the publishers are rclpy's own again
+    assert rec_tap._taps == []
+    messages_tap, meta_tap = _bag_contents(tmp_path / 'tap')
+    messages_dds, meta_dds = _bag_contents(tmp_path / 'dds')
+    for topic in LOOP_TOPICS:
+        assert len(messages_tap[topic]) == 600, topic
+        # same stamps and the same bytes (the run is deterministic)
+        assert messages_tap[topic] == messages_dds[topic], topic
+        assert meta_tap[topic] == meta_dds[topic], topic
+    assert set(meta_tap) == set(meta_dds)
+
+
+def test_processes_mode_records_every_message_of_every_run(tmp_path):
+    """Five processes, the recorder one of them: the plant's start gate loses nothing."""
+    import yaml
+
+    from pneumatic_servo_bringup.experiment import run_signal
+    for i in range(3):
+        run_dir = tmp_path / f'run{i}'
+        result = run_signal('sine', mode='processes', duration=6.0, run_dir=run_dir,
+                            domain_id=unique_domain_id(), record=True)
+        params = yaml.safe_load((run_dir / 'params.yaml').read_text())
+        assert params['plant_simulator']['ros__parameters']['lockstep'][
+            'wait_for_recorder'] is True
+        assert result['steps'] == 600 and result['missed_answers'] == 0
+        assert result['exit_codes'] == dict.fromkeys(result['exit_codes'], 0)
+        bag = open_bag(result['bag'])
+        assert bag.closed and not bag.problems
+        counts = {topic: n for topic, (_, n) in bag.topics().items()}
+        assert {t: counts.get(t) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, 600), i
+        sequences = [m.msg.sequence for m in bag.messages(topics=['/measurement'])]
+        assert sequences == list(range(600))
+        assert bag.metadata['ros_distro'] == 'jazzy'
+
+
+def test_chunk_closing_writes_the_bytes_rosbags_writes(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from pneumatic_servo_bringup.recorder import _close_chunk, project_typestore
+    store = project_typestore()
+    files = []
+    for name, close in (('rosbags', lambda storage: storage.close_chunk()),
+                        ('ours', _close_chunk)):
+        writer = Writer(tmp_path / name, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        conns = [writer.add_connection(topic, 'std_msgs/msg/String', typestore=store)
+                 for topic in ('/a', '/b')]
+        for chunk in range(2):
+            for i in range(5):
+                raw = store.serialize_cdr(store.types['std_msgs/msg/String'](data=f'{i}'),
+                                          'std_msgs/msg/String')
+                writer.write(conns[i % 2], 1000 * (chunk * 10 + 5 - i), raw)
+            close(writer.storage)
+        storage = writer.storage
+        storage.bio.flush()
+        files.append(((tmp_path / name / f'{name}.mcap').read_bytes(),
+                      [c.getvalue() for c in storage.chunks]))
+        writer.close()
+    assert files[0] == files[1]
+    assert len(files[0][1]) == 2 and len(files[0][0]) > 500
+
+
+_COMPOSED_CHILD = '''
+import sys, time
+from pneumatic_servo_bringup.config import experiment_parameters
+from pneumatic_servo_bringup.recorder import run_composed_recorded
+params = experiment_parameters('sine', duration=3600.0)
+def report(nodes):
+    print(time.monotonic(), nodes['plant_simulator'].k, flush=True)
+hooks = [(k, report) for k in range(0, 1_000_000, 50)]
+run_composed_recorded(params, sys.argv[1], domain_id=int(sys.argv[2]), hooks=hooks)
+'''
+
+
+def test_sigkill_of_a_composed_tapped_run_keeps_data_up_to_the_last_flush(tmp_path):
+    """The tap's buffer is written at each flush: a killed process loses at most ~0.5 s."""
+    bag = tmp_path / 'composed_killed'
+    proc = subprocess.Popen([sys.executable, '-c', _COMPOSED_CHILD, str(bag),
+                             str(unique_domain_id())], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    history = []  # (wall time, plant step) as the child reported them
+    try:
+        for line in proc.stdout:
+            t, k = line.split()
+            history.append((float(t), int(k)))
+            if time.monotonic() - history[0][0] > 2.5:
+                break
+        proc.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert history, 'the composed run did not start'
+    assert proc.returncode == -signal.SIGKILL
+    assert not (bag / 'metadata.yaml').exists()
+    k_one_second_before = max(k for t, k in history if t <= killed - 1.0)
+    reader = open_bag(bag)
+    assert not reader.closed
+    sequences = [m.msg.sequence for m in reader.messages(topics=['/measurement'])]
+    assert sequences and max(sequences) >= k_one_second_before > 0
+    assert sequences == list(range(len(sequences)))
+    counts = reader.topics()
+    assert {t for t in counts} >= set(LOOP_TOPICS)
