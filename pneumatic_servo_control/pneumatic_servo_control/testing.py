@@ -5,8 +5,12 @@
         ros.spin_until(lambda: node.count > 3, timeout=5.0)
 """
 
+import fcntl
+import itertools
 import os
 import random
+import tempfile
+import threading
 import time
 
 import rclpy
@@ -16,9 +20,46 @@ from rclpy.executors import SingleThreadedExecutor
 from pneumatic_servo_control.ros_util import make_executor
 
 
+#: Domain IDs 1-200 in slots of 40; each process that runs nodes holds one slot.
+DOMAIN_SLOTS = 5
+DOMAINS_PER_SLOT = 40
+_slot_lock = threading.Lock()
+_slot = {}
+_next = itertools.count()
+
+
+def _process_slot():
+    """Claim a slot no other running process holds (an exclusive lock file), once."""
+    with _slot_lock:
+        if 'index' not in _slot:
+            order = list(range(DOMAIN_SLOTS))
+            random.Random(os.getpid()).shuffle(order)
+            _slot['index'] = order[0]  # every slot taken: share one, as before
+            for index in order:
+                path = os.path.join(tempfile.gettempdir(),
+                                    f'pneumatic_servo_test_domains.{index}.lock')
+                handle = open(path, 'a')
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    handle.close()
+                    continue
+                _slot['index'], _slot['handle'] = index, handle  # held until exit
+                break
+            _slot['offset'] = random.Random(os.getpid()).randrange(DOMAINS_PER_SLOT)
+        return _slot['index'], _slot['offset']
+
+
 def unique_domain_id():
-    """A ROS_DOMAIN_ID in [1, 100] unlikely to be used by a concurrent test run."""
-    return random.Random(os.getpid() * 7919 + time.monotonic_ns()).randint(1, 100)
+    """A ROS_DOMAIN_ID that no concurrent test run uses and this one did not use just now.
+
+    Two test runs on one host (two checkouts, or CI beside a developer) used to pick from
+    the same 100 IDs at random, and a collision mixed their graphs. Each process now holds
+    a slot of 40 IDs (a lock file in the temp directory) and walks through it in turn, so
+    a node left over from the previous test is not on the next test's domain either.
+    """
+    index, offset = _process_slot()
+    return 1 + index * DOMAINS_PER_SLOT + (offset + next(_next)) % DOMAINS_PER_SLOT
 
 
 class RosHarness:

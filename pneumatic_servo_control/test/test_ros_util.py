@@ -27,3 +27,18 @@ def test_shared_clock_subscription_drives_every_node():
                                           for n in nodes))
         assert all(n.get_parameter('use_sim_time').value for n in nodes)
         assert wall.get_clock().now().nanoseconds > 10 ** 18  # still the system clock
+
+
+def test_concurrent_processes_get_disjoint_domain_ranges_and_ids_rotate():
+    import subprocess
+    import sys
+
+    from pneumatic_servo_control import testing
+    ours = [testing.unique_domain_id() for _ in range(testing.DOMAINS_PER_SLOT)]
+    assert len(set(ours)) == testing.DOMAINS_PER_SLOT  # no reuse within one turn
+    assert all(1 <= d <= testing.DOMAIN_SLOTS * testing.DOMAINS_PER_SLOT for d in ours)
+    other = subprocess.run(
+        [sys.executable, '-c', 'from pneumatic_servo_control.testing import unique_domain_id;'
+         'print(" ".join(str(unique_domain_id()) for _ in range(40)))'],
+        capture_output=True, text=True, check=True).stdout.split()
+    assert not set(ours) & {int(d) for d in other}
