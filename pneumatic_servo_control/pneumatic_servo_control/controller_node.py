@@ -129,10 +129,8 @@ class AbsmcControllerNode(Node):
         self.controller_type = values['controller.type']
         # The law's internal signals of the last step it ran (kept through a fault).
         nan = math.nan
-        self._internals = {
-            'position_estimate': nan, 'velocity_estimate': nan, 'acceleration_estimate': nan,
-            'z1': nan, 'z2': nan, 'z3': nan, 's': nan, 'tau_hat': (nan, nan, nan),
-            'b_hat': nan, 'u_unsaturated': nan, 'gains_hash': ''}
+        # (x1, x2, x3 estimates, z1, z2, z3, s, tau_hat, b_hat, u_unsat, gains hash)
+        self._internals = (nan, nan, nan, nan, nan, nan, nan, (nan, nan, nan), nan, nan, '')
         self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', loop_qos())
         self._state_pub = self.create_publisher(ControllerState, 'controller_state', loop_qos())
         # Raw (serialized) messages on the loop topics: see fast_cdr for why.
@@ -295,21 +293,20 @@ class AbsmcControllerNode(Node):
                      self.fault_reason)
 
     def _publish_state(self, stamp_ns, ref, y, out, u, saturated, revision, fault_reason):
-        internals = self._internals
+        # Built every step a subscriber (or a recording) listens: kept to plain values and
+        # one encode call (numpy's tolist() rather than a float() per element).
         if out is not None:
-            x_hat = out.x_hat
-            internals.update(
-                position_estimate=float(x_hat[0]), velocity_estimate=float(x_hat[1]),
-                acceleration_estimate=float(x_hat[2]), z1=float(out.z1), z2=float(out.z2),
-                z3=float(out.z3), s=float(out.s),
-                tau_hat=tuple(float(v) for v in out.tau_hat), b_hat=float(out.b_hat),
-                u_unsaturated=float(out.u_unsat), gains_hash=out.gains_fingerprint)
+            self._internals = (*out.x_hat.tolist(), out.z1, out.z2, out.z3, out.s,
+                               out.tau_hat.tolist(), out.b_hat, out.u_unsat,
+                               out.gains_fingerprint)
+        pe, ve, ae, z1, z2, z3, s, tau_hat, b_hat, u_unsat, gains_hash = self._internals
         self._state_pub.publish(self._state_codec.encode(
             stamp_ns, controller=self.controller_type, estimator=self.estimator_type,
-            reference_position=float(ref.position), measured_position=float(y),
-            u_applied=u, saturated=bool(saturated), gains_revision=revision,
-            fault=bool(fault_reason), fault_reason=fault_reason, **internals))
-
+            reference_position=ref.position, measured_position=y, position_estimate=pe,
+            velocity_estimate=ve, acceleration_estimate=ae, z1=z1, z2=z2, z3=z3, s=s,
+            tau_hat=tau_hat, b_hat=b_hat, u_unsaturated=u_unsat, u_applied=u,
+            saturated=bool(saturated), gains_hash=gains_hash, gains_revision=revision,
+            fault=bool(fault_reason), fault_reason=fault_reason))
 
 def main(args=None):
     """Run the controller as its own process."""
