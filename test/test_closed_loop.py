@@ -109,3 +109,17 @@ def test_presets_cover_every_controller_parameter():
     names = {s.name for s in run_config.schemas()['absmc_controller']} - {'preset'}
     for preset in PRESETS.values():
         assert names <= set(preset) | names
+
+
+def test_experiment_cli_runs_a_comparison_controller_through_the_graph(tmp_path, capfd):
+    """--controller selects the law; [14] gets the plant's pressure sensors with it."""
+    assert experiment_main(['--signals', 'sine', '--duration', '6', '--controller',
+                            'nguyen14', '--no-record', '--runs-dir', str(tmp_path),
+                            '--domain-id', str(unique_domain_id())]) == 0
+    out = capfd.readouterr().out  # capfd: the run needs real file descriptors
+    assert 'controller nguyen14' in out and 'missed answers 0' in out
+    (summary_file,) = tmp_path.glob('*/summary.json')
+    summary = json.loads(summary_file.read_text())
+    assert summary['controller'] == 'nguyen14'
+    result = summary['signals']['sine']
+    assert math.isfinite(result['rmse_mm']) and result['rmse_mm'] < 50.0  # not the fault's 5 V

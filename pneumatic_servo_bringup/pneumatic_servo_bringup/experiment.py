@@ -290,6 +290,10 @@ def main(argv=None):
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--signals', nargs='+', default=list(SIGNALS), choices=SIGNALS)
     parser.add_argument('--preset', default='default', help='controller gain preset')
+    parser.add_argument('--controller', default=None,
+                        choices=('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21'),
+                        help="controller.type (default: the preset's or --config's, absmc); "
+                        'nguyen14 also turns on the plant\'s pressure sensors')
     parser.add_argument('--config', default=None,
                         help='node-keyed params YAML applied on top of the preset')
     parser.add_argument('--seed', type=int, default=0)
@@ -306,18 +310,27 @@ def main(argv=None):
     run_id = args.run_id or (datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
                              + f'-{random.randrange(16 ** 4):04x}')
     run_root = pathlib.Path(args.runs_dir) / run_id
-    summary = {'run_id': run_id, 'controller': 'absmc', 'preset': args.preset,
+    overrides = None
+    if args.controller is not None:
+        overrides = {'absmc_controller': {'ros__parameters': {
+            'controller': {'type': args.controller}}}}
+        if args.controller == 'nguyen14':
+            overrides['plant_simulator'] = {'ros__parameters': {'sensor': {'pressures': True}}}
+    summary = {'run_id': run_id, 'controller': args.controller or 'absmc',
+               'preset': args.preset,
                'plant': None, 'seed': args.seed, 'duration_s': args.duration,
                'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
-    print(f'run {run_id}: ABSMC preset {args.preset!r}, seed {args.seed}, {args.duration:g} s '
-          f'per signal, {args.mode}, lockstep sim time')
+    print(f"run {run_id}: controller {args.controller or '(from the parameters)'}, preset "
+          f'{args.preset!r}, seed {args.seed}, {args.duration:g} s per signal, {args.mode}, '
+          'lockstep sim time')
     failed = False
     for name in args.signals:
         try:
             result = run_signal(name, preset=args.preset, seed=args.seed,
                                 duration=args.duration, mode=args.mode,
                                 run_dir=run_root / name, config_file=args.config,
-                                domain_id=args.domain_id, record=args.record)
+                                domain_id=args.domain_id, record=args.record,
+                                overrides=overrides)
         except Exception as exc:  # report per signal and carry on with the others
             print(f'  {name:<11} FAILED: {exc}', file=sys.stderr)
             summary['signals'][name] = {'error': str(exc)}
@@ -326,6 +339,8 @@ def main(argv=None):
         with open(result['params_file']) as f:
             params = yaml.safe_load(f)
         summary['plant'] = params['plant_simulator']['ros__parameters']['model']
+        summary['controller'] = params['absmc_controller']['ros__parameters']['controller'][
+            'type']
         summary['estimator'] = params['absmc_controller']['ros__parameters']['estimator'][
             'type']
         summary['signals'][name] = result
