@@ -54,7 +54,8 @@ from rclpy.parameter import Parameter
 from pneumatic_servo_control.controller_node import AbsmcControllerNode
 from pneumatic_servo_control.evaluator_node import RmseEvaluator
 from pneumatic_servo_control.reference_node import ReferenceGenerator
-from pneumatic_servo_control.testing import RosHarness
+from pneumatic_servo_control.testing import RosHarness, unique_domain_id
+from pneumatic_servo_sim.hardware_node import percentile
 from pneumatic_servo_sim.hil_emulator import start_process
 
 
@@ -77,21 +78,60 @@ def set_scheduling(priority):
         return False
 
 
-def run(seconds, priority=0):
-    """One closed-loop run; return (driver stats, evaluator result).
+def _time_controller(controller, out):
+    """Record how long each of the controller's steps takes (pairing to command published)."""
+    step = controller._try_step
 
-    With ``priority`` > 0 everything runs under SCHED_FIFO: this process (controller side)
-    at ``priority``, the driver at ``priority + 1`` (its sampling thread + 2), the emulator
-    at ``priority + 10`` (see the module docstring).
+    def timed(stamp_ns):
+        began = time.monotonic_ns()
+        steps = controller.steps
+        step(stamp_ns)
+        if controller.steps != steps:  # a step ran (not just half of a pair arriving)
+            out.append(time.monotonic_ns() - began)
+    controller._try_step = timed
+
+
+def run(seconds, priority=0, mode='composed'):
+    """One closed-loop run; return ((driver stats, evaluator result, step times), fifo).
+
+    With ``priority`` > 0 everything runs under SCHED_FIFO: the controller side at
+    ``priority``, the driver process at ``priority + 1`` (processes mode), the sampling thread
+    at ``priority + 2``, the emulator at ``priority + 10`` (see the module docstring).
     """
     fifo = set_scheduling(priority) and priority > 0
     try:
-        return _run(seconds, priority if fifo else 0), fifo
+        runner = _run_composed if mode == 'composed' else _run_processes
+        return runner(seconds, priority if fifo else 0), fifo
     finally:
         set_scheduling(0)
 
 
-def _run(seconds, priority):
+_DRIVER_SETTINGS = {'serial.timeout': 0.02, 'io.max_consecutive_errors': 10}
+
+
+def _run_composed(seconds, priority):
+    from pneumatic_servo_bringup.rig import rig_parameters, run_rig
+    steps = []
+    with tempfile.TemporaryDirectory() as tmp:
+        link = os.path.join(tmp, 'rig_tty')
+        emulator = start_process(link, '--seed', 0,
+                                 *(('--priority', priority + 10) if priority else ()))
+        try:
+            params = rig_parameters(signal_name='sine', duration=seconds, driver=dict(
+                _DRIVER_SETTINGS, **{'serial.port': link,
+                                     'realtime.priority': priority + 2 if priority else 0}))
+            result = run_rig(params, namespace='/hw_' + uuid.uuid4().hex[:12],
+                             domain_id=unique_domain_id(), timeout=seconds + 60.0,
+                             on_started=lambda nodes: _time_controller(
+                                 nodes['absmc_controller'], steps))
+        finally:
+            emulator.terminate()
+            emulator.wait(timeout=10.0)
+    return result['stats'], result, steps
+
+
+def _run_processes(seconds, priority):
+    steps = []
     with tempfile.TemporaryDirectory() as tmp:
         link, stats_file = os.path.join(tmp, 'rig_tty'), os.path.join(tmp, 'stats.json')
         emulator = start_process(link, '--seed', 0,
@@ -103,17 +143,20 @@ def _run(seconds, priority):
             with RosHarness(executor_kind='events') as ros:
                 ros.add(ReferenceGenerator(context=ros.context, namespace=ns, parameter_overrides=[
                     Parameter('signal', value='sine'), Parameter('duration', value=seconds)]))
-                ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+                controller = ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+                _time_controller(controller, steps)
                 evaluator = ros.add(RmseEvaluator(
                     context=ros.context, namespace=ns, parameter_overrides=[
                         Parameter('window_start', value=min(5.0, seconds / 2)),
                         Parameter('window_end', value=float(seconds))]))
+                settings = [arg for name, value in _DRIVER_SETTINGS.items()
+                            for arg in ('-p', f'{name}:={value}')]
                 driver = subprocess.Popen(
                     [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
                      '-r', f'__ns:={ns}',
                      '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                      '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
-                     '-p', 'serial.timeout:=0.02', '-p', 'io.max_consecutive_errors:=10',
+                     *settings,
                      '-p', f'realtime.priority:={priority + 2 if priority else 0}',
                      '-p', f'stats_file:={stats_file}',
                      '--disable-rosout-logs'],
@@ -132,50 +175,82 @@ def _run(seconds, priority):
                 driver.kill()
             emulator.terminate()
             emulator.wait(timeout=10.0)
-    return stats, result
+    return stats, result, steps
 
 
-_FIGURES = (  # (name, stats key or None for the RMSE, unit, target)
+_FIGURES = (  # (name, stats key, or 'rmse' / 'step_pNN' for the bench's own, unit, target)
     ('rt_latency_p99_ms', 'latency_p99_ms', 'ms', '<= 2'),
     ('rt_jitter_p99_ms', 'jitter_p99_ms', 'ms', '<= 1'),
     ('rt_latency_p50_ms', 'latency_p50_ms', 'ms', None),
     ('rt_latency_max_ms', 'latency_max_ms', 'ms', None),
+    # The latency's parts, each over the run (the p99s of parts do not add up to the
+    # latency's p99): board read, conversion and publish, away (hops to the reference
+    # generator and the controller, the controller's step, the hop back), command write.
+    ('rt_read_p50_ms', 'read_p50_ms', 'ms', None),
+    ('rt_read_p99_ms', 'read_p99_ms', 'ms', None),
+    ('rt_publish_p99_ms', 'publish_p99_ms', 'ms', None),
+    ('rt_away_p50_ms', 'away_p50_ms', 'ms', None),
+    ('rt_away_p99_ms', 'away_p99_ms', 'ms', None),
+    ('rt_controller_step_p50_ms', 'step_p50', 'ms', None),
+    ('rt_controller_step_p99_ms', 'step_p99', 'ms', None),
+    ('rt_command_write_p50_ms', 'write_p50_ms', 'ms', None),
     ('rt_command_write_p99_ms', 'write_p99_ms', 'ms', None),
     ('rt_jitter_p50_ms', 'jitter_p50_ms', 'ms', None),
     ('rt_jitter_max_ms', 'jitter_max_ms', 'ms', None),
     ('rt_overruns', 'overruns', 'deadlines missed', 0),
     ('rt_io_errors', 'io_errors', 'transactions', 0),
     ('rt_command_timeouts', 'command_timeouts', 'events', 0),
-    ('rt_sine_rmse_mm', None, 'mm', None),
+    ('rt_sine_rmse_mm', 'rmse', 'mm', None),
 )
 
 
-def report(outcomes, suffix='', seconds=60.0):
+def _value(outcome, key):
+    stats, result, steps = outcome
+    if key == 'rmse':
+        return result['rmse_mm']
+    if key.startswith('step_p'):
+        return percentile(steps, int(key[len('step_p'):])) * 1e-6
+    return stats[key]
+
+
+def report(outcomes, suffix='', seconds=60.0, configuration=''):
     """One line per figure: the median over the runs, and each run's value."""
     for name, key, unit, target in _FIGURES:
-        values = [result['rmse_mm'] if key is None else stats[key]
-                  for stats, result in outcomes]
-        extra = {'runs': f'{len(values)} x {seconds:g} s',
+        values = [_value(outcome, key) for outcome in outcomes]
+        extra = {'configuration': configuration, 'runs': f'{len(values)} x {seconds:g} s',
                  'per_run': [round(v, 3) if isinstance(v, float) else v for v in values]}
         if key in ('latency_p99_ms', 'jitter_p99_ms'):
             extra['samples_per_run'] = outcomes[0][0][key.split('_')[0] + '_samples']
-        if key is None:
-            extra['faults'] = [stats['fault_reason'] for stats, _ in outcomes]
+        if key == 'rmse':
+            extra['faults'] = [stats['fault_reason'] for stats, _, _ in outcomes]
         emit(name + suffix, statistics.median(values), unit, target, **extra)
 
 
+#: (suffix, mode, SCHED_FIFO priority of the controller side; 0 = normal scheduling). The
+#: unsuffixed figures are the configuration the README recommends for a rig.
+CONFIGURATIONS = (
+    ('', 'composed', 50),
+    ('_composed_normal', 'composed', 0),
+    ('_processes', 'processes', 50),
+    ('_processes_normal', 'processes', 0),
+)
+
+
 def main():
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 45.0
     runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     started = time.monotonic()
-    report([run(seconds)[0] for _ in range(runs)], suffix='_normal', seconds=seconds)
-    outcomes = []
-    for _ in range(runs):
-        outcome, fifo = run(seconds, priority=50)
-        outcomes.append(outcome)
-    if not fifo:
-        print('# SCHED_FIFO refused here: these runs used normal scheduling too', flush=True)
-    report(outcomes, seconds=seconds)
+    for suffix, mode, priority in CONFIGURATIONS:
+        outcomes, fifo = [], priority == 0
+        for _ in range(runs):
+            outcome, fifo = run(seconds, priority=priority, mode=mode)
+            outcomes.append(outcome)
+        label = f"{mode}, {'SCHED_FIFO' if priority else 'normal scheduling'}"
+        if priority and not fifo:
+            print(f'# SCHED_FIFO refused here: the {mode} runs used normal scheduling',
+                  flush=True)
+            label = f'{mode}, normal scheduling (SCHED_FIFO refused)'
+        report(outcomes, suffix=suffix, seconds=seconds, configuration=label)
     print(f'# bench_rt: {time.monotonic() - started:.0f} s', file=sys.stderr)
 
 

@@ -27,6 +27,7 @@ setup(
     entry_points={
         'console_scripts': [
             'run_experiment = pneumatic_servo_bringup.experiment:main',
+            'run_rig = pneumatic_servo_bringup.rig:main',
             'record = pneumatic_servo_bringup.recorder:main',
             'analyze = pneumatic_servo_bringup.analyze:main',
             'replay = pneumatic_servo_bringup.replay:main',

@@ -20,7 +20,15 @@ as it arrives (in the subscription callback), clipped to ``[valve.u_min, valve.u
 - period jitter, |t_k - t_(k-1) - period|, where t_k is the instant the sample is requested;
 - overruns: deadlines missed entirely (the loop woke or finished more than a period late;
   those samples are skipped, never sent late);
-- latency: from t_k to the end of writing the command stamped with sample k's stamp.
+- latency: from t_k to the end of writing the command stamped with sample k's stamp; the
+  whole-run statistics (``stats``, ``stats_file``) split it into read (t_k to the board's
+  reply), publish (conversion and encoding), away (measurement published to the command
+  received: the reference generator's and the controller's hops and the controller's step)
+  and write (command received to the board's acknowledgement).
+
+The driver is a plain node: ``pneumatic_servo_bringup.rig`` composes it with the controller,
+reference generator and evaluator on one executor in one process (the recommended way on a
+rig: the loop's two hops are then in-process), and ``main`` runs it as its own process.
 
 With ``start.subscribers`` > 0 the first sample waits until the graph is matched (as the
 simulator's lockstep start does), so that a run's first samples are not lost to discovery.
@@ -222,11 +230,17 @@ class RigDriver(Node):
         self._stale = True
         self._last_command_ns = None
         self._routine = None
-        self._sample_times = collections.OrderedDict()  # stamp_ns -> monotonic ns of sample
+        self._sample_times = collections.OrderedDict()  # stamp_ns -> (t_k, published) ns
         self._win_jitter, self._win_latency = [], []
         self.jitter_ns = collections.deque(maxlen=_STATS_WINDOW)
         self.latency_ns = collections.deque(maxlen=_STATS_WINDOW)
         self.write_ns = collections.deque(maxlen=_STATS_WINDOW)  # command arrival -> written
+        # The latency's parts: t_k -> board's reply to R (read), reply -> measurement
+        # published (publish), published -> command for it received (away: the hops to the
+        # reference generator and controller, the controller's step and the hop back).
+        self.read_ns = collections.deque(maxlen=_STATS_WINDOW)
+        self.publish_ns = collections.deque(maxlen=_STATS_WINDOW)
+        self.away_ns = collections.deque(maxlen=_STATS_WINDOW)
         self._valve_lock = threading.RLock()
         self._stop = threading.Event()
         self._closed = False
@@ -316,12 +330,14 @@ class RigDriver(Node):
                 self._io_error(exc)
                 return
             self._stale = False
-        sampled = self._sample_times.get(msg.stamp_ns)
-        if sampled is not None:
+        times = self._sample_times.get(msg.stamp_ns)
+        if times is not None:
             written = time.monotonic_ns()
+            sampled, published = times
             self._win_latency.append(written - sampled)
             self.latency_ns.append(written - sampled)
             self.write_ns.append(written - received)
+            self.away_ns.append(received - published)
 
     # -- sampling thread --------------------------------------------------------------------
     def _run(self):
@@ -399,6 +415,7 @@ class RigDriver(Node):
         except BackendError as exc:
             self._io_error(exc)
             return
+        read = time.monotonic_ns()
         self._consecutive_errors = 0
         calibration = self._calibration
         y = calibration.to_metres(volts)
@@ -413,10 +430,16 @@ class RigDriver(Node):
             else:
                 self._check_command_timeout(t_ns)
         stamp_ns = self.get_clock().now().nanoseconds
-        self._sample_times[stamp_ns] = t_ns
+        data = self._meas_codec.encode(stamp_ns, position=y, sequence=self.k)
+        # Entered before publishing: in one process the command may come back before
+        # publish() returns. The publish instant is taken as the encode's end.
+        published = time.monotonic_ns()
+        self._sample_times[stamp_ns] = (t_ns, published)
         while len(self._sample_times) > 64:
             self._sample_times.popitem(last=False)
-        self._meas_pub.publish(self._meas_codec.encode(stamp_ns, position=y, sequence=self.k))
+        self._meas_pub.publish(data)
+        self.read_ns.append(read - t_ns)
+        self.publish_ns.append(published - read)
         self.k += 1
         if self.total_steps is not None and self.k >= self.total_steps:
             self._finish()
@@ -571,6 +594,7 @@ class RigDriver(Node):
     def stats(self):
         """Whole-run figures (milliseconds) for reports and the bench."""
         jitter, latency, write = list(self.jitter_ns), list(self.latency_ns), list(self.write_ns)
+        parts = {name: list(getattr(self, name + '_ns')) for name in ('read', 'publish', 'away')}
         return {
             'samples': self.k, 'overruns': self.overruns, 'commands': self.commands,
             'command_timeouts': self.command_timeouts, 'io_errors': self.comm_errors,
@@ -584,6 +608,8 @@ class RigDriver(Node):
             'latency_max_ms': max(latency, default=math.nan) * 1e-6,
             'write_p50_ms': percentile(write, 50) * 1e-6,
             'write_p99_ms': percentile(write, 99) * 1e-6,
+            **{f'{name}_p{q}_ms': percentile(values, q) * 1e-6
+               for name, values in parts.items() for q in (50, 99)},
         }
 
     # -- shutdown ---------------------------------------------------------------------------

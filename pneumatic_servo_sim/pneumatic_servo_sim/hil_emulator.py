@@ -7,9 +7,13 @@ One process plays the microcontroller board of ``docs/serial_protocol.md`` on th
 end of a pseudo-terminal pair; the driver opens the slave end (its path is printed, and
 ``--link`` makes a symlink to it) as it would open the board's USB serial port. Behind the
 protocol the nonlinear rig simulator (``plant_factory.make_plant``) runs in real time: each
-time a frame arrives, and at least every 10 ms, the plant is integrated from the last
-instant to ``time.monotonic()`` with the valve voltage held, in steps of at most 1 ms, so
-a command acts on the plant within the time it takes to arrive. The potentiometer is the
+time a frame arrives, and whenever the line has been idle for ``idle_period`` (the process:
+``--idle-period``, default 1 ms), the plant is integrated from the last instant to
+``time.monotonic()`` with the valve voltage held, in steps of at most 1 ms, so a command
+acts on the plant within the time it takes to arrive. Keeping the plant integrated while
+the line is idle keeps that work out of the replies: a real board answers ``R`` at once,
+whereas integrating the 10 ms since the previous sample on the ``R`` took 0.2 ms (median)
+and up to several ms on a loaded host, which the driver's latency would count. The potentiometer is the
 plant's position sensor (its noise and 12-bit quantisation) seen through a linear
 characteristic, ``V = pot_offset + pot_direction * pot_gain * y``.
 
@@ -297,6 +301,9 @@ def main(argv=None):
     parser.add_argument('--pot-offset', type=float, default=0.0, help='V at y = 0')
     parser.add_argument('--pot-gain', type=float, default=10.0 / 0.45, help='V/m')
     parser.add_argument('--pot-reversed', action='store_true')
+    parser.add_argument('--idle-period', type=float, default=0.001,
+                        help='s: integrate the plant at least this often while the line is '
+                        'idle, so that replies do not wait for it')
     parser.add_argument('--priority', type=int, default=0,
                         help='SCHED_FIFO priority of this process (0: normal scheduling); a '
                         'board is its own hardware, unaffected by the host\'s load')
@@ -309,7 +316,7 @@ def main(argv=None):
     board = make_board(args.seed, args.initial_position, args.model, args.pot_offset,
                        args.pot_gain, -1 if args.pot_reversed else 1)
     board.resync()
-    emulator = HilEmulator(board, link=args.link)
+    emulator = HilEmulator(board, link=args.link, idle_period=args.idle_period)
     emulator.start()
 
     def stop(*_):

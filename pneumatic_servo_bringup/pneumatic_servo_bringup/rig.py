@@ -1,0 +1,254 @@
+"""The rig's closed loop composed in one process: driver, reference, controller, evaluator.
+
+    python -m pneumatic_servo_bringup.rig --port /dev/ttyACM0 --signal sine --duration 60
+    python -m pneumatic_servo_bringup.rig --port /tmp/rig_tty --params-file rig.yaml \\
+        --priority 50 --output run.json
+
+``rig_driver``, ``reference_generator``, ``absmc_controller`` and ``rmse_evaluator`` run on
+one events executor in this process, as a ROS 2 component container would hold them; their
+topics and parameters are those of the separate processes (``ros2 run pneumatic_servo_sim
+rig_driver`` and the others, still supported), so other processes (a recorder,
+``ros2 topic echo``) see the same graph. What changes is the loop's two hops, driver ->
+reference generator / controller -> driver: in-process deliveries instead of DDS between
+processes (``bench/bench_rt.py`` measures both ways).
+
+Parameters: the node-keyed tree of the preset (``--preset``), then ``--params-file`` (e.g.
+``config/default.yaml``, which has a ``rig_driver:`` block), then the run's own settings
+(``--port``, ``--signal``, ``--duration``, ``--driver-param name=value``). Every node runs on
+the wall clock (``use_sim_time`` false).
+
+Threads: the driver's sampling thread (``realtime.priority``) and the executor thread, which
+runs the controller's step and writes the command from the driver's subscription callback.
+With ``--priority N`` this process runs under SCHED_FIFO at N and the sampling thread at
+N + 1 (unless ``realtime.priority`` is given); SCHED_FIFO needs CAP_SYS_NICE.
+
+Safety is the driver's (command timeout, soft limits, fault latching): SIGINT/SIGTERM shut
+the context down, the sampling thread stops and centres the valve, and the driver's
+``close`` centres it again; an exception anywhere in the graph ends the run the same way
+(``close`` in a ``finally``), then propagates. Exit code 0 when the run ended without a
+fault (its duration over, or stopped by a signal), 1 otherwise.
+"""
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+
+import yaml
+
+from pneumatic_servo_bringup import config as run_config
+from pneumatic_servo_bringup.experiment import node_overrides
+
+RIG_NODES = ('reference_generator', 'absmc_controller', 'rmse_evaluator', 'rig_driver')
+_REFERENCE_HORIZON = 3600.0  # s: the reference's feasibility check for a run with no end
+
+
+def rig_parameters(*, preset='default', params_file=None, signal_name='sine', duration=60.0,
+                   driver=None, window_start=5.0):
+    """Node-keyed parameter tree of the composed rig graph (see the module docstring)."""
+    params = run_config.preset_parameters(preset)
+    if params_file is not None:
+        with open(params_file) as f:
+            loaded = yaml.safe_load(f) or {}
+        if not isinstance(loaded, dict):
+            raise ValueError(f'{params_file}: expected a node-keyed mapping of '
+                             'ros__parameters')
+        params = run_config.merge(params, loaded)
+    duration = float(duration)
+    run = {name: {'use_sim_time': False} for name in RIG_NODES}
+    run['reference_generator'].update(
+        signal=signal_name, duration=duration if duration > 0 else _REFERENCE_HORIZON)
+    run['rmse_evaluator'].update(
+        window_start=float(min(window_start, duration / 2) if duration > 0 else window_start),
+        window_end=duration if duration > 0 else 1e6)
+    # The first sample waits for the three listeners of measurement, all in this process.
+    run['rig_driver'].update(duration=duration, exit_when_done=True)
+    run['rig_driver'].setdefault('start', {})['subscribers'] = 3
+    params = run_config.merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
+    if driver:
+        tree = params['rig_driver']['ros__parameters']
+        for name, value in driver.items():  # dotted names into the nested tree
+            *parents, leaf = name.split('.')
+            node = tree
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+    return params
+
+
+def _set_fifo(priority):
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER,
+                              os.sched_param(priority))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
+            handle_signals=False, hooks=(), timeout=None, on_started=None):
+    """Run the composed rig graph until the driver's run is over or the context shuts down.
+
+    Returns the evaluator's figures with the driver's statistics (``stats``) and
+    ``controller_steps``, ``controller_fault``, ``stopped_by_signal``, ``fifo``.
+    ``hooks``: [(sample k, fn(nodes))], each called from the spinning thread once the driver
+    has taken sample k (tests use it). ``on_started(nodes)`` is called once the graph is
+    built. ``handle_signals`` (main thread only): SIGINT/SIGTERM end the run cleanly.
+    ``timeout``: longest wall time, s (then the run is stopped, valve centred, and
+    ``TimeoutError`` raised).
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import ExternalShutdownException
+
+    from pneumatic_servo_control.controller_node import AbsmcControllerNode
+    from pneumatic_servo_control.evaluator_node import RmseEvaluator
+    from pneumatic_servo_control.reference_node import ReferenceGenerator
+    from pneumatic_servo_control.ros_util import make_executor, spin_until_done
+    from pneumatic_servo_sim.hardware_node import RigDriver
+
+    params = run_config.merge(params, {})
+    driver_tree = params['rig_driver']['ros__parameters']
+    if priority > 0 and not driver_tree.get('realtime', {}).get('priority'):
+        driver_tree.setdefault('realtime', {})['priority'] = min(99, priority + 1)
+    fifo = priority > 0 and _set_fifo(priority)
+    context = Context()
+    init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
+    if domain_id is not None:
+        init_kwargs['domain_id'] = int(domain_id)
+    rclpy.init(**init_kwargs)
+    stopped = []
+    previous_handlers = {}
+    if handle_signals:
+        def stop(signum, _frame):
+            stopped.append(signum)
+            rclpy.try_shutdown(context=context)  # the driver's sampling thread centres
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous_handlers[signum] = signal.signal(signum, stop)
+    classes = {'reference_generator': ReferenceGenerator,
+               'absmc_controller': AbsmcControllerNode, 'rmse_evaluator': RmseEvaluator,
+               'rig_driver': RigDriver}
+    extra = {} if namespace is None else {'namespace': namespace}
+    nodes = {}
+    try:
+        # The driver last: its sampling thread starts in its constructor.
+        for name in RIG_NODES:
+            nodes[name] = classes[name](context=context,
+                                        parameter_overrides=node_overrides(params, name),
+                                        **extra)
+        driver, evaluator = nodes['rig_driver'], nodes['rmse_evaluator']
+        executor = make_executor(context, kind=executor_kind)
+        for node in nodes.values():
+            executor.add_node(node)
+        if on_started is not None:
+            on_started(nodes)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        pending = sorted(hooks, key=lambda hook: hook[0])
+        try:
+            while pending and not driver.done and context.ok():
+                if deadline is not None and time.monotonic() > deadline:
+                    break
+                executor.spin_once(timeout_sec=0.01)
+                while pending and driver.k >= pending[0][0]:
+                    pending.pop(0)[1](nodes)
+            if not driver.done and context.ok():
+                spin_until_done(executor, driver.done_future, context=context,
+                                timeout=None if deadline is None
+                                else max(0.0, deadline - time.monotonic()))
+        except ExternalShutdownException:
+            if not stopped:
+                raise
+        if not driver.done and not stopped and context.ok():
+            raise TimeoutError(f'the rig run did not finish within {timeout:g} s '
+                               f'(sample {driver.k})')
+        controller_fault = nodes['absmc_controller'].fault_reason  # before the loop went quiet
+        # The last sample's reference may still be on its way to the evaluator.
+        settle = time.monotonic() + 0.5
+        while context.ok() and evaluator.samples < driver.k and time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.01)
+        driver.close()  # stop sampling, centre the valve, write stats_file
+        evaluator.close()  # result_file, if set
+        result = dict(evaluator.result())
+        result['stats'] = driver.stats()
+        result['controller_steps'] = nodes['absmc_controller'].steps
+        result['controller_fault'] = controller_fault
+        result['stopped_by_signal'] = bool(stopped)
+        result['fifo'] = fifo
+        return result
+    finally:
+        driver = nodes.get('rig_driver')
+        if driver is not None:
+            driver.close()  # idempotent; centres the valve on an exception too
+        for node in reversed(list(nodes.values())):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for signum, handler in previous_handlers.items():
+            signal.signal(signum, handler)
+        if fifo:
+            _set_fifo(0)
+
+
+def _parse_value(text):
+    value = yaml.safe_load(text)
+    return value if isinstance(value, (bool, int, float, str)) else text
+
+
+def main(argv=None):
+    """Command line entry point (installed as ``run_rig``)."""
+    parser = argparse.ArgumentParser(prog='run_rig', description=__doc__.split('\n\n')[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--port', default=None, help='serial port of the I/O board '
+                        '(serial.port; default: the parameter file\'s or /dev/ttyACM0)')
+    parser.add_argument('--backend', default=None, choices=('serial', 'iio'))
+    parser.add_argument('--signal', default='sine', choices=('sine', 's_curve', 'multi_sine'))
+    parser.add_argument('--duration', type=float, default=60.0,
+                        help='s; 0 runs until SIGINT/SIGTERM')
+    parser.add_argument('--preset', default='default', help='controller gain preset')
+    parser.add_argument('--params-file', default=None,
+                        help='node-keyed params YAML applied on top of the preset')
+    parser.add_argument('--driver-param', action='append', default=[], metavar='NAME=VALUE',
+                        help='a rig_driver parameter (repeatable), e.g. serial.timeout=0.02')
+    parser.add_argument('--priority', type=int, default=0,
+                        help='SCHED_FIFO priority of this process (sampling thread + 1); '
+                        '0: normal scheduling')
+    parser.add_argument('--namespace', default=None)
+    parser.add_argument('--domain-id', type=int, default=None)
+    parser.add_argument('--output', default=None, help='write the figures here as JSON')
+    args = parser.parse_args(argv)
+
+    driver = {}
+    for item in args.driver_param:
+        name, sep, value = item.partition('=')
+        if not sep:
+            parser.error(f'--driver-param {item!r}: expected NAME=VALUE')
+        driver[name.strip()] = _parse_value(value.strip())
+    if args.port is not None:
+        driver['serial.port'] = args.port
+    if args.backend is not None:
+        driver['backend'] = args.backend
+    try:
+        params = rig_parameters(preset=args.preset, params_file=args.params_file,
+                                signal_name=args.signal, duration=args.duration,
+                                driver=driver)
+        result = run_rig(params, namespace=args.namespace, domain_id=args.domain_id,
+                         priority=args.priority, handle_signals=True)
+    except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
+        print(f'run_rig: {exc}', file=sys.stderr)
+        return 1
+    stats = result['stats']
+    print(f"run_rig: {stats['samples']} samples, RMSE {result['rmse_mm']:.3f} mm, latency "
+          f"p50/p99 {stats['latency_p50_ms']:.2f}/{stats['latency_p99_ms']:.2f} ms, jitter "
+          f"p99 {stats['jitter_p99_ms']:.2f} ms, {stats['overruns']} overruns, "
+          f"{stats['io_errors']} I/O errors"
+          + (f", fault: {stats['fault_reason']}" if stats['fault_reason'] else '')
+          + (' (stopped by a signal)' if result['stopped_by_signal'] else ''), flush=True)
+    if args.output:
+        with open(args.output, 'w') as f:
+            json.dump(result, f, indent=2, default=str)
+    return 1 if (stats['fault_reason'] or result['controller_fault']) else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""The composed rig graph (``pneumatic_servo_bringup.rig``) on the HIL emulator, in real time.
+
+``rig_driver``, reference generator, ABSMC controller and evaluator on one events executor in
+one process, as ``run_rig`` runs them on the rig. Pass/fail is behaviour (tracking, no
+faults, the valve centred at the end, after an exception and after SIGTERM) with generous
+liveness bounds; the timing figures are measured by bench/bench_rt.py.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+pytest.importorskip('serial')
+
+from pneumatic_servo_bringup.rig import rig_parameters, run_rig  # noqa: E402
+from pneumatic_servo_control.testing import unique_domain_id  # noqa: E402
+from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board, start_process  # noqa: E402
+
+RUN_S = 4.0
+CENTRE = 5.0
+
+
+def _namespace():
+    """A namespace of its own: another graph on this host may have drawn the same domain id."""
+    return '/rig_' + uuid.uuid4().hex[:12]
+
+
+def test_composed_rig_tracks_in_real_time_on_the_emulated_rig(tmp_path):
+    link = tmp_path / 'rig_tty'
+    emulator = start_process(link, '--seed', 5)  # the board: a process of its own
+    nodes = {}
+    try:
+        # A generous I/O timeout: a loaded two-core machine.
+        params = rig_parameters(signal_name='sine', duration=RUN_S, window_start=1.5,
+                                driver={'serial.port': str(link), 'serial.timeout': 0.05})
+        started = time.monotonic()
+        result = run_rig(params, namespace=_namespace(), domain_id=unique_domain_id(),
+                         timeout=RUN_S + 30.0, on_started=nodes.update)
+        wall = time.monotonic() - started
+    finally:
+        emulator.terminate()
+        emulator.wait(timeout=10.0)
+    stats = result['stats']
+    assert not stats['fault_reason'] and not result['controller_fault'], result
+    assert not result['stopped_by_signal']
+    assert stats['samples'] == round(RUN_S / 0.01)
+    assert wall < 3 * RUN_S + 20.0  # liveness only
+    assert stats['latency_samples'] > 0.9 * stats['samples']  # the controller answered them
+    assert result['controller_steps'] > 0.9 * stats['samples']
+    assert result['window_samples'] > 200
+    # Liveness bound: it fails a loop that does not control (the sine's amplitude is 167 mm).
+    assert result['rmse_mm'] < 10.0, result
+    assert nodes['rig_driver'].valve_volts == pytest.approx(CENTRE)  # centred at the end
+
+
+def _board():
+    # The board's own watchdog off: only the driver can have centred the valve.
+    return make_board(seed=3)
+
+
+def _commanded(board):
+    return any(abs(volts - CENTRE) > 1e-6 for _, volts in board.history)
+
+
+def test_an_exception_in_the_composed_graph_centres_the_valve():
+    board = _board()
+    with HilEmulator(board) as emulator:
+        params = rig_parameters(signal_name='sine', duration=0.0, driver={
+            'serial.port': emulator.port, 'serial.timeout': 0.1,
+            'serial.board_watchdog': 0.0})
+
+        def fail(nodes):
+            raise RuntimeError('injected failure in the graph')
+
+        with pytest.raises(RuntimeError, match='injected failure'):
+            run_rig(params, namespace=_namespace(), domain_id=unique_domain_id(),
+                    hooks=[(150, fail)], timeout=60.0)
+        assert _commanded(board)  # the loop was running: the valve had left its centre
+        assert board.valve_volts == pytest.approx(CENTRE)
+        assert board.history[-1][1] == pytest.approx(CENTRE)
+        assert board.watchdog_trips == 0
+
+
+def test_sigterm_stops_the_composed_rig_with_the_valve_centred(tmp_path):
+    board = _board()
+    output = tmp_path / 'run.json'
+    with HilEmulator(board) as emulator:
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'pneumatic_servo_bringup.rig', '--port', emulator.port,
+             '--duration', '0', '--namespace', _namespace(),
+             '--driver-param', 'serial.timeout=0.1', '--driver-param',
+             'serial.board_watchdog=0', '--output', str(output)],
+            env=dict(os.environ, ROS_DOMAIN_ID=str(unique_domain_id())),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 60.0
+            # Running closed loop: the valve has been commanded away from its centre, for a
+            # while (well past the start-up).
+            while time.monotonic() < deadline and proc.poll() is None:
+                if _commanded(board) and board.frames > 200:
+                    break
+                time.sleep(0.05)
+            assert proc.poll() is None, proc.communicate()
+            assert _commanded(board)
+            proc.send_signal(signal.SIGTERM)
+            out, err = proc.communicate(timeout=30.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        assert proc.returncode == 0, (out, err)
+        assert 'stopped by a signal' in out, out
+        assert board.valve_volts == pytest.approx(CENTRE)
+        assert board.history[-1][1] == pytest.approx(CENTRE)
+        assert board.watchdog_trips == 0
+    assert output.exists()
