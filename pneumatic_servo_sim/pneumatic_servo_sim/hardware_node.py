@@ -14,7 +14,10 @@ Each sample is read, converted to metres (``calibration.*``), checked against th
 limits and published stamped with the ROS clock. A command is written to the valve as soon
 as it arrives (in the subscription callback), clipped to ``[valve.u_min, valve.u_max]``, as
 ``valve.centre + (voltage - 5 V)``: the controller's command is relative to the nominal
-5 V centre and ``valve.centre`` is the rig's measured null. Measured and published on
+5 V centre and ``valve.centre`` is the rig's measured null. The serial backend does not
+wait for the board's acknowledgement of a command: it is checked before the next request
+(the next sample's read), and a missing or refused one counts as an I/O error then; valve
+centring always waits for its acknowledgement. Measured and published on
 ``diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics.period``:
 
 - period jitter, |t_k - t_(k-1) - period|, where t_k is the instant the sample is requested;
@@ -24,7 +27,7 @@ as it arrives (in the subscription callback), clipped to ``[valve.u_min, valve.u
   whole-run statistics (``stats``, ``stats_file``) split it into read (t_k to the board's
   reply), publish (conversion and encoding), away (measurement published to the command
   received: the reference generator's and the controller's hops and the controller's step)
-  and write (command received to the board's acknowledgement).
+  and write (command received to the command frame written to the device).
 
 The driver is a plain node: ``pneumatic_servo_bringup.rig`` composes it with the controller,
 reference generator and evaluator on one executor in one process (the recommended way on a
@@ -325,7 +328,8 @@ class RigDriver(Node):
                 return
             try:
                 self._write_valve(self.centre + (msg.voltage - VALVE_CENTRE))
-                self._consecutive_errors = 0
+                if self.backend.write_confirmed:  # else it counts once acknowledged
+                    self._consecutive_errors = 0
             except BackendError as exc:
                 self._io_error(exc)
                 return
@@ -417,6 +421,9 @@ class RigDriver(Node):
             return
         read = time.monotonic_ns()
         self._consecutive_errors = 0
+        write_error = self.backend.take_write_error()  # of a pipelined command write
+        if write_error is not None:
+            self._io_error(write_error)
         calibration = self._calibration
         y = calibration.to_metres(volts)
         self.position = y

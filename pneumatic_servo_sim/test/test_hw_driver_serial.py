@@ -131,6 +131,24 @@ def test_lost_link_latches_a_fault_and_centres_the_valve(make_rig):
     assert rig.board.valve_volts == 5.0
 
 
+def test_refused_command_writes_count_as_io_errors(make_rig):
+    # The command path does not wait for the board's acknowledgement; a refusal must still
+    # be seen (at the next request) and counted.
+    rig = make_rig()
+    reply = rig.board._reply
+
+    def refuse_writes(line, now):
+        frame = proto.decode(line)
+        if frame.type == proto.WRITE:
+            return proto.encode(proto.ERROR, frame.fields[0], proto.ERR_RANGE)
+        return reply(line, now)
+
+    rig.board._reply = refuse_writes
+    rig.command(5.5, seconds=0.3)
+    assert rig.driver.comm_errors >= 5
+    assert rig.board.valve_volts == 5.0  # never applied
+
+
 def test_board_watchdog_centres_the_valve_when_the_driver_stops_talking(make_rig):
     rig = make_rig(**{'serial.board_watchdog': 0.05})
     rig.command(5.4)

@@ -161,3 +161,48 @@ def test_board_refuses_requests_before_the_handshake():
     reply = board.handle(proto.encode(proto.WRITE, 1, 8_000_000), now=board._t)
     assert proto.decode(reply) == proto.Frame(proto.ERROR, (1, proto.ERR_NO_HELLO))
     assert board.valve_volts == 5.0
+
+
+# -- pipelined command writes (the driver's command path) -----------------------------------
+
+def test_pipelined_write_returns_at_once_and_the_next_request_checks_its_ack(board):
+    backend = _backend(board, pipelined_writes=True)
+    try:
+        assert not backend.write_confirmed
+        assert backend.write_valve_volts(5.25) == pytest.approx(5.25)  # what was sent
+        assert backend.read_position_volts() > 0.0  # collects the A first, then R
+        assert backend.applied_volts == pytest.approx(5.25)
+        assert board.valve_volts == pytest.approx(5.25)
+        assert backend.take_write_error() is None
+        assert backend.write_valve_volts(5.5) == pytest.approx(5.5)
+        assert backend.safe() == pytest.approx(5.0)  # centring waits for its own ack
+        assert board.valve_volts == 5.0 and backend.take_write_error() is None
+    finally:
+        backend.close()
+
+
+def test_a_refused_pipelined_write_is_reported_once(board):
+    backend = _backend(board, pipelined_writes=True)
+    try:
+        backend.write_valve_volts(10.5)  # the board refuses it (RANGE)
+        assert backend.read_position_volts() > 0.0  # the read itself is fine
+        error = backend.take_write_error()
+        assert isinstance(error, BackendError) and 'error 4' in str(error)
+        assert backend.take_write_error() is None
+        assert board.valve_volts == 5.0  # nothing applied
+    finally:
+        backend.close()
+
+
+def test_a_lost_pipelined_ack_is_reported_and_the_link_recovers(board):
+    backend = _backend(board, pipelined_writes=True, timeout=0.02)
+    try:
+        board.silent = True
+        backend.write_valve_volts(5.3)
+        time.sleep(0.05)
+        board.silent = False
+        assert backend.read_position_volts() > 0.0
+        assert 'no reply to W' in str(backend.take_write_error())
+        assert board.valve_volts == pytest.approx(5.3)  # heard and obeyed, answer lost
+    finally:
+        backend.close()

@@ -26,6 +26,9 @@ class Backend(abc.ABC):
     """
 
     name = 'backend'
+    #: False when write_valve_volts returns before the device confirmed the write (its
+    #: failure then comes from take_write_error).
+    write_confirmed = True
 
     def __init__(self, centre=5.0):
         self.centre = float(centre)
@@ -41,6 +44,10 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def write_valve_volts(self, volts):
         """Apply ``volts`` (absolute) to the valve; return the voltage actually applied, V."""
+
+    def take_write_error(self):
+        """A failure of an unconfirmed write found since the last call (BackendError or None)."""
+        return None
 
     def safe(self):
         """Put the valve at its centre (closed): the safe state of a closed-centre valve."""
@@ -74,5 +81,8 @@ def make_backend(values):
         return SerialBackend(
             port=values['serial.port'], baudrate=values['serial.baudrate'],
             timeout=values['serial.timeout'], board_watchdog=values['serial.board_watchdog'],
-            centre=centre)
+            centre=centre,
+            # The command path does not wait for the board's acknowledgement (collected
+            # before the next request; docs/serial_protocol.md, "Timing on the driver side").
+            pipelined_writes=True)
     raise ValueError(f'backend {kind!r} is unknown; valid backends: ' + ', '.join(BACKENDS))
