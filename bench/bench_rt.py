@@ -1,21 +1,34 @@
 """Real-time closed loop on the HIL emulator: sample-to-command latency and sampling jitter.
 
-Three processes, as on the rig: ``hil_emulator`` (the nonlinear rig behind the serial
-protocol on a pty), ``rig_driver`` (serial backend, 10 ms sampling thread), and this one,
-which runs the reference generator, the ABSMC controller (default preset) and the RMSE
-evaluator on the events executor. Sine reference, 60 s, ``use_sim_time`` false.
+``hil_emulator`` (the nonlinear rig behind the serial protocol on a pty, its own process,
+as the board is its own hardware) and the rig's four nodes: ``rig_driver`` (serial backend,
+10 ms sampling thread), the reference generator, the ABSMC controller (default preset) and
+the RMSE evaluator, in one of two layouts:
+
+- composed (``pneumatic_servo_bringup.rig.run_rig``, the way the README recommends for a
+  rig): the four nodes on one events executor in this process;
+- processes: ``rig_driver`` as its own process, the other three on the events executor in
+  this process (the two DDS hops of the loop then cross processes).
+
+Sine reference, 45 s per run, ``use_sim_time`` false.
 
 Figures (JSON lines), from the driver's own measurements over the whole run:
 
 - ``rt_latency_p99_ms``: 99th percentile of the time from the instant sample k is
   requested from the board to the end of writing the command stamped with sample k's
-  stamp to the board (it includes both serial transactions, the DDS hops driver ->
-  reference generator -> controller -> driver, and the controller's step); target <= 2.
+  stamp to the board (the ``R`` transaction, the hops driver -> reference generator ->
+  controller -> driver, the controller's step, and writing the ``W`` frame; the board's
+  acknowledgement is checked before the next request, not waited for); target <= 2.
 - ``rt_jitter_p99_ms``: 99th percentile of |t_k - t_(k-1) - 10 ms| over consecutive
   sampling instants; target <= 1.
-- also p50 and max of both, the p99 of the driver's own share of the latency (command
-  arrival to written: ``rt_command_write_p99_ms``), the overrun count (deadlines missed
-  entirely), I/O errors, command timeouts, and the tracking RMSE over [5, 60) s.
+- the latency's parts (p50 and p99 over the run): ``rt_read_*`` (t_k to the board's ``P``),
+  ``rt_publish_p99_ms`` (conversion, encoding), ``rt_away_*`` (measurement published to the
+  command received by the driver: both hops and all of the controller side),
+  ``rt_controller_step_*`` (measured here, around the controller's step: pairing the
+  samples, the law, publishing the command), ``rt_command_write_*`` (command arrival to the
+  ``W`` frame written);
+- also p50 and max of both, the overrun count (deadlines missed entirely), I/O errors,
+  command timeouts, and the tracking RMSE over [5, 45) s.
 
 Driver settings: a 20 ms serial timeout and 10 failed transactions in a row before a
 fault, instead of 8 ms and 3: on this shared two-core virtual machine a process is now and
@@ -23,17 +36,23 @@ then not scheduled for tens of milliseconds (seen with every process under SCHED
 i.e. outside this bench's control), and with the defaults that latched a fault in about
 one 10 s run in three. The I/O errors are reported.
 
-By default one 60 s run per configuration (about 6000 samples, so a p99 rests on about 60
-samples), not a median of several runs, to keep the bench short on a shared machine.
-Two configurations:
+By default one 45 s run per configuration (about 4500 samples, so a p99 rests on about 45
+samples), not a median of several runs, to keep the bench short (about 3.5 min) on a shared
+machine; with several runs the configurations are interleaved run by run, so that a change
+of the machine's load does not fall on one of them only. Four configurations, each layout under two schedulings:
 
-- ``*_normal``: every process under normal scheduling (SCHED_OTHER);
-- unsuffixed (the figures the targets are for): the way a rig runs its loop, under
-  SCHED_FIFO (as ``chrt -f`` starts processes): the controller side (this process) at 50,
-  the driver process at 51 and its sampling thread at 52 (``realtime.priority``), and the
-  emulator at 60, since it stands for a separate microcontroller that the host's load does
-  not delay. Needs CAP_SYS_NICE; without it the run falls back to normal scheduling and
-  says so.
+- unsuffixed (the figures the targets are for): composed, under SCHED_FIFO as a rig runs
+  its loop (``run_rig --priority 50``): the process at 50, the sampling thread at 52
+  (``realtime.priority``), and the emulator at 60, since it stands for a separate
+  microcontroller that the host's load does not delay;
+- ``*_composed_normal``: composed, every process under normal scheduling (SCHED_OTHER);
+- ``*_processes``: processes under SCHED_FIFO (as ``chrt -f`` starts them): the controller
+  side (this process) at 50, the driver process at 51 and its sampling thread at 52, the
+  emulator at 60;
+- ``*_processes_normal``: processes under normal scheduling.
+
+SCHED_FIFO needs CAP_SYS_NICE; without it those runs fall back to normal scheduling and
+say so.
 
 Run: ``python bench/bench_rt.py [seconds] [runs]`` with the workspace environment (make bench
 runs one of each); with ``runs`` > 1 each line is the median over the runs, with each
@@ -240,17 +259,23 @@ def main():
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 45.0
     runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     started = time.monotonic()
-    for suffix, mode, priority in CONFIGURATIONS:
-        outcomes, fifo = [], priority == 0
-        for _ in range(runs):
+    # Interleaved (run 1 of every configuration, then run 2, ...): the load of a shared
+    # machine drifts over minutes, and it should not fall on one configuration only.
+    outcomes = {suffix: [] for suffix, _, _ in CONFIGURATIONS}
+    refused = set()
+    for _ in range(runs):
+        for suffix, mode, priority in CONFIGURATIONS:
             outcome, fifo = run(seconds, priority=priority, mode=mode)
-            outcomes.append(outcome)
+            outcomes[suffix].append(outcome)
+            if priority and not fifo:
+                refused.add(suffix)
+    for suffix, mode, priority in CONFIGURATIONS:
         label = f"{mode}, {'SCHED_FIFO' if priority else 'normal scheduling'}"
-        if priority and not fifo:
+        if suffix in refused:
             print(f'# SCHED_FIFO refused here: the {mode} runs used normal scheduling',
                   flush=True)
             label = f'{mode}, normal scheduling (SCHED_FIFO refused)'
-        report(outcomes, suffix=suffix, seconds=seconds, configuration=label)
+        report(outcomes[suffix], suffix=suffix, seconds=seconds, configuration=label)
     print(f'# bench_rt: {time.monotonic() - started:.0f} s', file=sys.stderr)
 
 

@@ -20,7 +20,11 @@ the wall clock (``use_sim_time`` false).
 Threads: the driver's sampling thread (``realtime.priority``) and the executor thread, which
 runs the controller's step and writes the command from the driver's subscription callback.
 With ``--priority N`` this process runs under SCHED_FIFO at N and the sampling thread at
-N + 1 (unless ``realtime.priority`` is given); SCHED_FIFO needs CAP_SYS_NICE.
+N + 1 (unless ``realtime.priority`` is given); SCHED_FIFO needs CAP_SYS_NICE. The two
+threads share the interpreter lock, and a thread that wants it waits up to the switch
+interval (Python's default 5 ms) for the other to let go: ``--switch-interval`` (default
+0.2 ms) bounds that wait during the run (measured in ``bench/bench_rt.py``: latency p99
+2.2 and 2.0 ms against 3.4 and 2.7 ms with the default, two runs side by side).
 
 Safety is the driver's (command timeout, soft limits, fault latching): SIGINT/SIGTERM shut
 the context down, the sampling thread stops and centres the valve, and the driver's
@@ -68,8 +72,13 @@ def rig_parameters(*, preset='default', params_file=None, signal_name='sine', du
     run['rig_driver'].setdefault('start', {})['subscribers'] = 3
     params = run_config.merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
     if driver:
+        from pneumatic_servo_sim.hardware_node import DRIVER_PARAMETERS
+        types = {spec.name: spec.type for spec in DRIVER_PARAMETERS}
         tree = params['rig_driver']['ros__parameters']
         for name, value in driver.items():  # dotted names into the nested tree
+            if types.get(name) == 'double' and isinstance(value, int) \
+                    and not isinstance(value, bool):
+                value = float(value)  # '--driver-param serial.board_watchdog=0'
             *parents, leaf = name.split('.')
             node = tree
             for part in parents:
@@ -87,8 +96,12 @@ def _set_fifo(priority):
         return False
 
 
+DEFAULT_SWITCH_INTERVAL = 2e-4  # s, sys.setswitchinterval during a run (module docstring)
+
+
 def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
-            handle_signals=False, hooks=(), timeout=None, on_started=None):
+            handle_signals=False, hooks=(), timeout=None, on_started=None,
+            switch_interval=DEFAULT_SWITCH_INTERVAL):
     """Run the composed rig graph until the driver's run is over or the context shuts down.
 
     Returns the evaluator's figures with the driver's statistics (``stats``) and
@@ -97,7 +110,8 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     has taken sample k (tests use it). ``on_started(nodes)`` is called once the graph is
     built. ``handle_signals`` (main thread only): SIGINT/SIGTERM end the run cleanly.
     ``timeout``: longest wall time, s (then the run is stopped, valve centred, and
-    ``TimeoutError`` raised).
+    ``TimeoutError`` raised). ``switch_interval``: the interpreter's thread switch interval
+    during the run, s (None: left as it is); restored afterwards.
     """
     import rclpy
     from rclpy.context import Context
@@ -114,6 +128,9 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     if priority > 0 and not driver_tree.get('realtime', {}).get('priority'):
         driver_tree.setdefault('realtime', {})['priority'] = min(99, priority + 1)
     fifo = priority > 0 and _set_fifo(priority)
+    previous_switch = sys.getswitchinterval()
+    if switch_interval is not None:
+        sys.setswitchinterval(switch_interval)
     context = Context()
     init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
     if domain_id is not None:
@@ -157,8 +174,11 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
                 spin_until_done(executor, driver.done_future, context=context,
                                 timeout=None if deadline is None
                                 else max(0.0, deadline - time.monotonic()))
-        except ExternalShutdownException:
-            if not stopped:
+        except Exception as exc:  # noqa: B902
+            # After SIGINT/SIGTERM shut the context down, a callback already queued may still
+            # run and fail to publish on the closed context: that is the stop, not an error.
+            if not (stopped and (isinstance(exc, ExternalShutdownException)
+                                 or not context.ok())):
                 raise
         if not driver.done and not stopped and context.ok():
             raise TimeoutError(f'the rig run did not finish within {timeout:g} s '
@@ -188,6 +208,7 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
             signal.signal(signum, handler)
         if fifo:
             _set_fifo(0)
+        sys.setswitchinterval(previous_switch)
 
 
 def _parse_value(text):
@@ -213,6 +234,9 @@ def main(argv=None):
     parser.add_argument('--priority', type=int, default=0,
                         help='SCHED_FIFO priority of this process (sampling thread + 1); '
                         '0: normal scheduling')
+    parser.add_argument('--switch-interval', type=float, default=DEFAULT_SWITCH_INTERVAL,
+                        help='s: Python thread switch interval during the run (bounds how '
+                        'long the sampling thread can wait for the interpreter lock)')
     parser.add_argument('--namespace', default=None)
     parser.add_argument('--domain-id', type=int, default=None)
     parser.add_argument('--output', default=None, help='write the figures here as JSON')
@@ -233,7 +257,8 @@ def main(argv=None):
                                 signal_name=args.signal, duration=args.duration,
                                 driver=driver)
         result = run_rig(params, namespace=args.namespace, domain_id=args.domain_id,
-                         priority=args.priority, handle_signals=True)
+                         priority=args.priority, handle_signals=True,
+                         switch_interval=args.switch_interval)
     except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
         print(f'run_rig: {exc}', file=sys.stderr)
         return 1

@@ -484,6 +484,10 @@ class RigDriver(Node):
             with self._valve_lock:
                 self._routine = None
                 self._stale = True  # the controller's commands resume with the next one
+                try:
+                    self._centre_valve()  # acknowledged, unlike the routine's own writes
+                except BackendError as exc:
+                    self._io_error(exc)
             result = routine.result
             cal = result.calibration
             outcome = self.set_parameters([

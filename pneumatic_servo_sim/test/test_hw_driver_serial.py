@@ -64,6 +64,9 @@ class Rig:
             cmd.header.stamp = self.meas[-1].header.stamp
             self.pub.publish(cmd)
             self.ros.spin_for(0.01)
+        # The driver does not wait for the board's acknowledgement of a command: give the
+        # board's thread a moment to have applied the last one before the test looks.
+        time.sleep(0.02)
 
     def call(self, service):
         client = self.node.create_client(Trigger, f'rig_driver/{service}')
