@@ -1,21 +1,34 @@
 """Real-time closed loop on the HIL emulator: sample-to-command latency and sampling jitter.
 
-Three processes, as on the rig: ``hil_emulator`` (the nonlinear rig behind the serial
-protocol on a pty), ``rig_driver`` (serial backend, 10 ms sampling thread), and this one,
-which runs the reference generator, the ABSMC controller (default preset) and the RMSE
-evaluator on the events executor. Sine reference, 60 s, ``use_sim_time`` false.
+``hil_emulator`` (the nonlinear rig behind the serial protocol on a pty, its own process,
+as the board is its own hardware) and the rig's four nodes: ``rig_driver`` (serial backend,
+10 ms sampling thread), the reference generator, the ABSMC controller (default preset) and
+the RMSE evaluator, in one of two layouts:
+
+- composed (``pneumatic_servo_bringup.rig.run_rig``, the way the README recommends for a
+  rig): the four nodes on one events executor in this process;
+- processes: ``rig_driver`` as its own process, the other three on the events executor in
+  this process (the two DDS hops of the loop then cross processes).
+
+Sine reference, 45 s per run, ``use_sim_time`` false.
 
 Figures (JSON lines), from the driver's own measurements over the whole run:
 
 - ``rt_latency_p99_ms``: 99th percentile of the time from the instant sample k is
   requested from the board to the end of writing the command stamped with sample k's
-  stamp to the board (it includes both serial transactions, the DDS hops driver ->
-  reference generator -> controller -> driver, and the controller's step); target <= 2.
+  stamp to the board (the ``R`` transaction, the hops driver -> reference generator ->
+  controller -> driver, the controller's step, and writing the ``W`` frame; the board's
+  acknowledgement is checked before the next request, not waited for); target <= 2.
 - ``rt_jitter_p99_ms``: 99th percentile of |t_k - t_(k-1) - 10 ms| over consecutive
   sampling instants; target <= 1.
-- also p50 and max of both, the p99 of the driver's own share of the latency (command
-  arrival to written: ``rt_command_write_p99_ms``), the overrun count (deadlines missed
-  entirely), I/O errors, command timeouts, and the tracking RMSE over [5, 60) s.
+- the latency's parts (p50 and p99 over the run): ``rt_read_*`` (t_k to the board's ``P``),
+  ``rt_publish_p99_ms`` (conversion, encoding), ``rt_away_*`` (measurement published to the
+  command received by the driver: both hops and all of the controller side),
+  ``rt_controller_step_*`` (measured here, around the controller's step: pairing the
+  samples, the law, publishing the command), ``rt_command_write_*`` (command arrival to the
+  ``W`` frame written);
+- also p50 and max of both, the overrun count (deadlines missed entirely), I/O errors,
+  command timeouts, and the tracking RMSE over [5, 45) s.
 
 Driver settings: a 20 ms serial timeout and 10 failed transactions in a row before a
 fault, instead of 8 ms and 3: on this shared two-core virtual machine a process is now and
@@ -23,17 +36,23 @@ then not scheduled for tens of milliseconds (seen with every process under SCHED
 i.e. outside this bench's control), and with the defaults that latched a fault in about
 one 10 s run in three. The I/O errors are reported.
 
-By default one 60 s run per configuration (about 6000 samples, so a p99 rests on about 60
-samples), not a median of several runs, to keep the bench short on a shared machine.
-Two configurations:
+By default one 45 s run per configuration (about 4500 samples, so a p99 rests on about 45
+samples), not a median of several runs, to keep the bench short (about 3.5 min) on a shared
+machine; with several runs the configurations are interleaved run by run, so that a change
+of the machine's load does not fall on one of them only. Four configurations, each layout under two schedulings:
 
-- ``*_normal``: every process under normal scheduling (SCHED_OTHER);
-- unsuffixed (the figures the targets are for): the way a rig runs its loop, under
-  SCHED_FIFO (as ``chrt -f`` starts processes): the controller side (this process) at 50,
-  the driver process at 51 and its sampling thread at 52 (``realtime.priority``), and the
-  emulator at 60, since it stands for a separate microcontroller that the host's load does
-  not delay. Needs CAP_SYS_NICE; without it the run falls back to normal scheduling and
-  says so.
+- unsuffixed (the figures the targets are for): composed, under SCHED_FIFO as a rig runs
+  its loop (``run_rig --priority 50``): the process at 50, the sampling thread at 52
+  (``realtime.priority``), and the emulator at 60, since it stands for a separate
+  microcontroller that the host's load does not delay;
+- ``*_composed_normal``: composed, every process under normal scheduling (SCHED_OTHER);
+- ``*_processes``: processes under SCHED_FIFO (as ``chrt -f`` starts them): the controller
+  side (this process) at 50, the driver process at 51 and its sampling thread at 52, the
+  emulator at 60;
+- ``*_processes_normal``: processes under normal scheduling.
+
+SCHED_FIFO needs CAP_SYS_NICE; without it those runs fall back to normal scheduling and
+say so.
 
 Run: ``python bench/bench_rt.py [seconds] [runs]`` with the workspace environment (make bench
 runs one of each); with ``runs`` > 1 each line is the median over the runs, with each
@@ -54,7 +73,8 @@ from rclpy.parameter import Parameter
 from pneumatic_servo_control.controller_node import AbsmcControllerNode
 from pneumatic_servo_control.evaluator_node import RmseEvaluator
 from pneumatic_servo_control.reference_node import ReferenceGenerator
-from pneumatic_servo_control.testing import RosHarness
+from pneumatic_servo_control.testing import RosHarness, unique_domain_id
+from pneumatic_servo_sim.hardware_node import percentile
 from pneumatic_servo_sim.hil_emulator import start_process
 
 
@@ -77,21 +97,60 @@ def set_scheduling(priority):
         return False
 
 
-def run(seconds, priority=0):
-    """One closed-loop run; return (driver stats, evaluator result).
+def _time_controller(controller, out):
+    """Record how long each of the controller's steps takes (pairing to command published)."""
+    step = controller._try_step
 
-    With ``priority`` > 0 everything runs under SCHED_FIFO: this process (controller side)
-    at ``priority``, the driver at ``priority + 1`` (its sampling thread + 2), the emulator
-    at ``priority + 10`` (see the module docstring).
+    def timed(stamp_ns):
+        began = time.monotonic_ns()
+        steps = controller.steps
+        step(stamp_ns)
+        if controller.steps != steps:  # a step ran (not just half of a pair arriving)
+            out.append(time.monotonic_ns() - began)
+    controller._try_step = timed
+
+
+def run(seconds, priority=0, mode='composed'):
+    """One closed-loop run; return ((driver stats, evaluator result, step times), fifo).
+
+    With ``priority`` > 0 everything runs under SCHED_FIFO: the controller side at
+    ``priority``, the driver process at ``priority + 1`` (processes mode), the sampling thread
+    at ``priority + 2``, the emulator at ``priority + 10`` (see the module docstring).
     """
     fifo = set_scheduling(priority) and priority > 0
     try:
-        return _run(seconds, priority if fifo else 0), fifo
+        runner = _run_composed if mode == 'composed' else _run_processes
+        return runner(seconds, priority if fifo else 0), fifo
     finally:
         set_scheduling(0)
 
 
-def _run(seconds, priority):
+_DRIVER_SETTINGS = {'serial.timeout': 0.02, 'io.max_consecutive_errors': 10}
+
+
+def _run_composed(seconds, priority):
+    from pneumatic_servo_bringup.rig import rig_parameters, run_rig
+    steps = []
+    with tempfile.TemporaryDirectory() as tmp:
+        link = os.path.join(tmp, 'rig_tty')
+        emulator = start_process(link, '--seed', 0,
+                                 *(('--priority', priority + 10) if priority else ()))
+        try:
+            params = rig_parameters(signal_name='sine', duration=seconds, driver=dict(
+                _DRIVER_SETTINGS, **{'serial.port': link,
+                                     'realtime.priority': priority + 2 if priority else 0}))
+            result = run_rig(params, namespace='/hw_' + uuid.uuid4().hex[:12],
+                             domain_id=unique_domain_id(), timeout=seconds + 60.0,
+                             on_started=lambda nodes: _time_controller(
+                                 nodes['absmc_controller'], steps))
+        finally:
+            emulator.terminate()
+            emulator.wait(timeout=10.0)
+    return result['stats'], result, steps
+
+
+def _run_processes(seconds, priority):
+    steps = []
     with tempfile.TemporaryDirectory() as tmp:
         link, stats_file = os.path.join(tmp, 'rig_tty'), os.path.join(tmp, 'stats.json')
         emulator = start_process(link, '--seed', 0,
@@ -103,17 +162,20 @@ def _run(seconds, priority):
             with RosHarness(executor_kind='events') as ros:
                 ros.add(ReferenceGenerator(context=ros.context, namespace=ns, parameter_overrides=[
                     Parameter('signal', value='sine'), Parameter('duration', value=seconds)]))
-                ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+                controller = ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
+                _time_controller(controller, steps)
                 evaluator = ros.add(RmseEvaluator(
                     context=ros.context, namespace=ns, parameter_overrides=[
                         Parameter('window_start', value=min(5.0, seconds / 2)),
                         Parameter('window_end', value=float(seconds))]))
+                settings = [arg for name, value in _DRIVER_SETTINGS.items()
+                            for arg in ('-p', f'{name}:={value}')]
                 driver = subprocess.Popen(
                     [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
                      '-r', f'__ns:={ns}',
                      '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                      '-p', f'duration:={float(seconds)}', '-p', 'start.subscribers:=3',
-                     '-p', 'serial.timeout:=0.02', '-p', 'io.max_consecutive_errors:=10',
+                     *settings,
                      '-p', f'realtime.priority:={priority + 2 if priority else 0}',
                      '-p', f'stats_file:={stats_file}',
                      '--disable-rosout-logs'],
@@ -132,50 +194,88 @@ def _run(seconds, priority):
                 driver.kill()
             emulator.terminate()
             emulator.wait(timeout=10.0)
-    return stats, result
+    return stats, result, steps
 
 
-_FIGURES = (  # (name, stats key or None for the RMSE, unit, target)
+_FIGURES = (  # (name, stats key, or 'rmse' / 'step_pNN' for the bench's own, unit, target)
     ('rt_latency_p99_ms', 'latency_p99_ms', 'ms', '<= 2'),
     ('rt_jitter_p99_ms', 'jitter_p99_ms', 'ms', '<= 1'),
     ('rt_latency_p50_ms', 'latency_p50_ms', 'ms', None),
     ('rt_latency_max_ms', 'latency_max_ms', 'ms', None),
+    # The latency's parts, each over the run (the p99s of parts do not add up to the
+    # latency's p99): board read, conversion and publish, away (hops to the reference
+    # generator and the controller, the controller's step, the hop back), command write.
+    ('rt_read_p50_ms', 'read_p50_ms', 'ms', None),
+    ('rt_read_p99_ms', 'read_p99_ms', 'ms', None),
+    ('rt_publish_p99_ms', 'publish_p99_ms', 'ms', None),
+    ('rt_away_p50_ms', 'away_p50_ms', 'ms', None),
+    ('rt_away_p99_ms', 'away_p99_ms', 'ms', None),
+    ('rt_controller_step_p50_ms', 'step_p50', 'ms', None),
+    ('rt_controller_step_p99_ms', 'step_p99', 'ms', None),
+    ('rt_command_write_p50_ms', 'write_p50_ms', 'ms', None),
     ('rt_command_write_p99_ms', 'write_p99_ms', 'ms', None),
     ('rt_jitter_p50_ms', 'jitter_p50_ms', 'ms', None),
     ('rt_jitter_max_ms', 'jitter_max_ms', 'ms', None),
     ('rt_overruns', 'overruns', 'deadlines missed', 0),
     ('rt_io_errors', 'io_errors', 'transactions', 0),
     ('rt_command_timeouts', 'command_timeouts', 'events', 0),
-    ('rt_sine_rmse_mm', None, 'mm', None),
+    ('rt_sine_rmse_mm', 'rmse', 'mm', None),
 )
 
 
-def report(outcomes, suffix='', seconds=60.0):
+def _value(outcome, key):
+    stats, result, steps = outcome
+    if key == 'rmse':
+        return result['rmse_mm']
+    if key.startswith('step_p'):
+        return percentile(steps, int(key[len('step_p'):])) * 1e-6
+    return stats[key]
+
+
+def report(outcomes, suffix='', seconds=60.0, configuration=''):
     """One line per figure: the median over the runs, and each run's value."""
     for name, key, unit, target in _FIGURES:
-        values = [result['rmse_mm'] if key is None else stats[key]
-                  for stats, result in outcomes]
-        extra = {'runs': f'{len(values)} x {seconds:g} s',
+        values = [_value(outcome, key) for outcome in outcomes]
+        extra = {'configuration': configuration, 'runs': f'{len(values)} x {seconds:g} s',
                  'per_run': [round(v, 3) if isinstance(v, float) else v for v in values]}
         if key in ('latency_p99_ms', 'jitter_p99_ms'):
             extra['samples_per_run'] = outcomes[0][0][key.split('_')[0] + '_samples']
-        if key is None:
-            extra['faults'] = [stats['fault_reason'] for stats, _ in outcomes]
+        if key == 'rmse':
+            extra['faults'] = [stats['fault_reason'] for stats, _, _ in outcomes]
         emit(name + suffix, statistics.median(values), unit, target, **extra)
 
 
+#: (suffix, mode, SCHED_FIFO priority of the controller side; 0 = normal scheduling). The
+#: unsuffixed figures are the configuration the README recommends for a rig.
+CONFIGURATIONS = (
+    ('', 'composed', 50),
+    ('_composed_normal', 'composed', 0),
+    ('_processes', 'processes', 50),
+    ('_processes_normal', 'processes', 0),
+)
+
+
 def main():
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 45.0
     runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     started = time.monotonic()
-    report([run(seconds)[0] for _ in range(runs)], suffix='_normal', seconds=seconds)
-    outcomes = []
+    # Interleaved (run 1 of every configuration, then run 2, ...): the load of a shared
+    # machine drifts over minutes, and it should not fall on one configuration only.
+    outcomes = {suffix: [] for suffix, _, _ in CONFIGURATIONS}
+    refused = set()
     for _ in range(runs):
-        outcome, fifo = run(seconds, priority=50)
-        outcomes.append(outcome)
-    if not fifo:
-        print('# SCHED_FIFO refused here: these runs used normal scheduling too', flush=True)
-    report(outcomes, seconds=seconds)
+        for suffix, mode, priority in CONFIGURATIONS:
+            outcome, fifo = run(seconds, priority=priority, mode=mode)
+            outcomes[suffix].append(outcome)
+            if priority and not fifo:
+                refused.add(suffix)
+    for suffix, mode, priority in CONFIGURATIONS:
+        label = f"{mode}, {'SCHED_FIFO' if priority else 'normal scheduling'}"
+        if suffix in refused:
+            print(f'# SCHED_FIFO refused here: the {mode} runs used normal scheduling',
+                  flush=True)
+            label = f'{mode}, normal scheduling (SCHED_FIFO refused)'
+        report(outcomes[suffix], suffix=suffix, seconds=seconds, configuration=label)
     print(f'# bench_rt: {time.monotonic() - started:.0f} s', file=sys.stderr)
 
 

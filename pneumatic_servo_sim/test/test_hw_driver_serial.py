@@ -64,6 +64,9 @@ class Rig:
             cmd.header.stamp = self.meas[-1].header.stamp
             self.pub.publish(cmd)
             self.ros.spin_for(0.01)
+        # The driver does not wait for the board's acknowledgement of a command: give the
+        # board's thread a moment to have applied the last one before the test looks.
+        time.sleep(0.02)
 
     def call(self, service):
         client = self.node.create_client(Trigger, f'rig_driver/{service}')
@@ -129,6 +132,24 @@ def test_lost_link_latches_a_fault_and_centres_the_valve(make_rig):
     assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=3.0)
     assert 'I/O errors in a row' in rig.driver.fault_reason
     assert rig.board.valve_volts == 5.0
+
+
+def test_refused_command_writes_count_as_io_errors(make_rig):
+    # The command path does not wait for the board's acknowledgement; a refusal must still
+    # be seen (at the next request) and counted.
+    rig = make_rig()
+    reply = rig.board._reply
+
+    def refuse_writes(line, now):
+        frame = proto.decode(line)
+        if frame.type == proto.WRITE:
+            return proto.encode(proto.ERROR, frame.fields[0], proto.ERR_RANGE)
+        return reply(line, now)
+
+    rig.board._reply = refuse_writes
+    rig.command(5.5, seconds=0.3)
+    assert rig.driver.comm_errors >= 5
+    assert rig.board.valve_volts == 5.0  # never applied
 
 
 def test_board_watchdog_centres_the_valve_when_the_driver_stops_talking(make_rig):
