@@ -162,6 +162,7 @@ def run_node(node_class, args=None, executor_kind='events'):
     """Own the process: init, spin one node until SIGINT/SIGTERM, then clean up (Jazzy idiom)."""
     rclpy.init(args=args)
     node = None
+    executor = None
     exit_code = 0
     # SIGTERM (as sent by process managers) ends the spin like SIGINT does.
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
@@ -178,6 +179,13 @@ def run_node(node_class, args=None, executor_kind='events'):
         print(f'{node_class.__name__}: {exc}', file=sys.stderr)
         exit_code = 1
     finally:
+        if executor is not None:
+            # Stop the executor's own threads (the events executor has a timer thread)
+            # before the node goes: left to interpreter exit, a process could hang there.
+            try:
+                executor.shutdown(timeout_sec=2.0)
+            except Exception as exc:  # noqa: BLE001 - shutting down anyway
+                print(f'{node_class.__name__}: executor shutdown: {exc}', file=sys.stderr)
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
