@@ -10,7 +10,7 @@ the RMSE evaluator, in one of two layouts:
 - processes: ``rig_driver`` as its own process, the other three on the events executor in
   this process (the two DDS hops of the loop then cross processes).
 
-Sine reference, 45 s per run, ``use_sim_time`` false.
+Sine reference, 60 s per run (as the issue asks), ``use_sim_time`` false.
 
 Figures (JSON lines), from the driver's own measurements over the whole run:
 
@@ -28,7 +28,7 @@ Figures (JSON lines), from the driver's own measurements over the whole run:
   samples, the law, publishing the command), ``rt_command_write_*`` (command arrival to the
   ``W`` frame written);
 - also p50 and max of both, the overrun count (deadlines missed entirely), I/O errors,
-  command timeouts, and the tracking RMSE over [5, 45) s.
+  command timeouts, and the tracking RMSE over [5, 60) s.
 
 Driver settings: a 20 ms serial timeout and 10 failed transactions in a row before a
 fault, instead of 8 ms and 3: on this shared two-core virtual machine a process is now and
@@ -36,8 +36,8 @@ then not scheduled for tens of milliseconds (seen with every process under SCHED
 i.e. outside this bench's control), and with the defaults that latched a fault in about
 one 10 s run in three. The I/O errors are reported.
 
-By default one 45 s run per configuration (about 4500 samples, so a p99 rests on about 45
-samples), not a median of several runs, to keep the bench short (about 3.5 min) on a shared
+By default one 60 s run per configuration (about 6000 samples, so a p99 rests on about 60
+samples), not a median of several runs, to keep the bench short (about 4.5 min) on a shared
 machine; with several runs the configurations are interleaved run by run, so that a change
 of the machine's load does not fall on one of them only. Four configurations, each layout under two schedulings:
 
@@ -256,7 +256,7 @@ CONFIGURATIONS = (
 
 
 def main():
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 45.0
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
     runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     started = time.monotonic()
     # Interleaved (run 1 of every configuration, then run 2, ...): the load of a shared
