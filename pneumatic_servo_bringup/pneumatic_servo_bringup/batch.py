@@ -104,31 +104,20 @@ def plant_values(job):
             else float(job.initial_position)}
 
 
-def _rig(values):
-    from pneumatic_servo_sim.core.rig_parameters import default_parameters, sample_parameters
-    from pneumatic_servo_sim.plant_factory import PLANT_DEFAULTS
-    v = dict(PLANT_DEFAULTS)
-    v.update(values)
-    rig = default_parameters(position_noise_std=v['sensor.noise_std'],
-                             position_adc_bits=v['sensor.adc_bits'])
-    if v['rig.randomise']:
-        rig = sample_parameters(np.random.default_rng([int(v['seed']), 1]), base=rig)
-    return rig
-
-
 def run_chunk(jobs, keep_traces=True):
     """Run ``jobs`` in this process on one :class:`BatchPlant`; return RunResults in order."""
     from pneumatic_servo_control.core.controller import VALVE_CENTRE
     from pneumatic_servo_control.core.metrics import rmse
     from pneumatic_servo_control.core.parameters import build_controller
     from pneumatic_servo_sim.core.batch import BatchPlant
+    from pneumatic_servo_sim.plant_factory import make_rig_parameters
 
     jobs = list(jobs)
     if not jobs:
         return []
     n = len(jobs)
     plants = [plant_values(j) for j in jobs]
-    batch = BatchPlant([_rig(p) for p in plants], [p['seed'] for p in plants],
+    batch = BatchPlant([make_rig_parameters(p) for p in plants], [p['seed'] for p in plants],
                        positions=[p['initial_position'] for p in plants])
     controllers = [build_controller(j.values) for j in jobs]
     references = {}

@@ -55,8 +55,6 @@ def method_values(method, preset='tuned'):
     from pneumatic_servo_control.core.parameters import preset_values
     values = preset_values(preset)
     values['controller.type'] = method
-    if method == 'nguyen14':
-        values['nguyen14.acceleration_source'] = 'pressure'
     return values
 
 
@@ -74,11 +72,8 @@ def graph_parameters(method, signal, trial, preset='tuned', duration=20.0):
     from pneumatic_servo_bringup import config as run_config
     job = cell_job(method, signal, trial, preset, duration)
     plant = plant_values(job)
-    controller = {'controller': {'type': method}}
-    if method == 'nguyen14':
-        controller['nguyen14'] = {'acceleration_source': 'pressure'}
     overrides = {
-        'absmc_controller': {'ros__parameters': controller},
+        'absmc_controller': {'ros__parameters': {'controller': {'type': method}}},
         'plant_simulator': {'ros__parameters': {
             'model': 'nonlinear', 'rig': {'randomise': True},
             'initial_position': plant['initial_position'],

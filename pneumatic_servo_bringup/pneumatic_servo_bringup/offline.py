@@ -116,7 +116,7 @@ def run_closed_loop(controller, plant, reference, duration, dt=0.01, t_window=(5
     b_hat = np.empty(steps)
     tau_hat = np.empty((steps, 3))
     dt_ns = int(round(dt * 1e9))
-    uses_pressures = getattr(controller, 'uses_pressures', False)
+    uses_pressures = controller.uses_pressures
     if uses_pressures and not hasattr(plant, 'measure_pressures'):
         raise ValueError(f'controller {controller.name!r} needs chamber pressures, which the '
                          f'{getattr(plant, "name", type(plant).__name__)!r} plant does not '

@@ -43,6 +43,28 @@ PLANT_PARAMETERS = (
 PLANT_DEFAULTS = {spec.name: spec.default for spec in PLANT_PARAMETERS}
 
 
+def make_rig_parameters(values=None):
+    """The nonlinear rig's RigParameters that a (possibly partial) parameter set describes.
+
+    The one place that turns ``sensor.*``, ``rig.*`` and ``seed`` into a rig: the plant
+    node, the offline loop and the batch runner of the comparison study all build it here.
+    """
+    import numpy as np
+
+    from pneumatic_servo_sim.core.rig_parameters import default_parameters, sample_parameters
+    v = dict(PLANT_DEFAULTS)
+    v.update(values or {})
+    overrides = {'position_noise_std': v['sensor.noise_std'],
+                 'position_adc_bits': v['sensor.adc_bits']}
+    if v['rig.moving_mass'] > 0.0:
+        overrides['moving_mass'] = v['rig.moving_mass']
+    rig = default_parameters(**overrides)
+    if v['rig.randomise']:
+        # A separate stream from the sensor's, so randomising does not shift the noise.
+        rig = sample_parameters(np.random.default_rng([int(v['seed']), 1]), base=rig)
+    return rig
+
+
 def make_plant(values=None):
     """Build the plant described by a (possibly partial) parameter set."""
     v = dict(PLANT_DEFAULTS)
@@ -61,18 +83,7 @@ def make_plant(values=None):
                             g=v['linear.g'], sensor=sensor)
     else:
         # Imported here: the nonlinear model compiles its inner loop (numba) on first use.
-        import numpy as np
-
         from pneumatic_servo_sim.core.plant import NonlinearPlant
-        from pneumatic_servo_sim.core.rig_parameters import default_parameters, sample_parameters
-        overrides = {'position_noise_std': v['sensor.noise_std'],
-                     'position_adc_bits': v['sensor.adc_bits']}
-        if v['rig.moving_mass'] > 0.0:
-            overrides['moving_mass'] = v['rig.moving_mass']
-        rig = default_parameters(**overrides)
-        if v['rig.randomise']:
-            # A separate stream from the sensor's, so randomising does not shift the noise.
-            rig = sample_parameters(np.random.default_rng([seed, 1]), base=rig)
-        plant = NonlinearPlant(rig, seed=seed)
+        plant = NonlinearPlant(make_rig_parameters(v), seed=seed)
     plant.reset(v['initial_position'])
     return plant

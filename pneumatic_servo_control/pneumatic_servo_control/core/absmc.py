@@ -204,7 +204,8 @@ class LawConfig:
     """One immutable snapshot of what the law runs with; swapped as a whole.
 
     Attributes:
-        gains: an :class:`AbsmcGains` satisfying Theorem 1.
+        gains: an :class:`AbsmcGains` satisfying Theorem 1 (a baseline law's
+            ``BaselineGains``).
         options: an :class:`AdaptationOptions`.
         blend_steps: bumpless transfer length N, steps (0 = a change applies at once).
             After a change the applied command starts from what the previous snapshot
@@ -219,7 +220,108 @@ class LawConfig:
     blend_steps: int = 0
 
 
-class AbsmcLaw:
+class BumplessTransfer:
+    """The blend from one parameter snapshot to the next, shared by every law.
+
+    A step asks :meth:`replaced` whether the snapshot changed since the last step; if so it
+    evaluates the previous snapshot from the same estimates and hands that command to
+    :meth:`command_from`; :meth:`settle` then blends its own clipped command: the applied
+    command starts from the previous snapshot's and joins the new one linearly over
+    ``blend_steps`` steps, adding at most (u_max - u_min) / N V to any step's change.
+    """
+
+    def __init__(self, clip):
+        self._clip = clip
+        self.stepped = None  # the snapshot the last step ran with
+        self._offset = 0.0   # applied minus new-law command, V, decaying to 0
+        self.left = 0        # steps of the blend still to go
+        self._n = 0
+
+    def replaced(self, config):
+        """The snapshot the last step ran with if ``config`` replaces it, else None."""
+        previous = self.stepped
+        return previous if previous is not None and config is not previous else None
+
+    def _remaining(self):
+        if self.left <= 0:
+            return 0.0
+        return self._offset * self.left / self._n
+
+    def command_from(self, u_old):
+        """What the previous snapshot would apply now, given its unclipped command, V."""
+        return self._clip(self._clip(u_old) + self._remaining())
+
+    def settle(self, config, changed, u_from, u_law):
+        """Record this step's snapshot; return the applied command for ``u_law``, V.
+
+        ``u_from`` is :meth:`command_from` of the previous snapshot (None: no blend).
+        """
+        if changed:
+            self.stepped = config
+            if u_from is not None:
+                self._offset = u_from - u_law
+                self.left = self._n = config.blend_steps
+            else:
+                self._offset, self.left = 0.0, 0
+        elif self.stepped is None:
+            self.stepped = config
+        if self.left > 0:
+            u = self._clip(u_law + self._remaining())
+            self.left -= 1
+            return u
+        return u_law
+
+
+class SnapshotLaw:
+    """What every control law shares: checked model and limits, one snapshot, the blend.
+
+    Subclasses keep their immutable snapshot (gains, options, blend_steps) in
+    ``self._config`` and swap it as a whole.
+    """
+
+    name = ''
+    uses_pressures = False
+
+    def _init_model_and_limits(self, a1, a2, a3, g, u_min, u_max):
+        for key, value in {'a1': a1, 'a2': a2, 'a3': a3, 'g': g,
+                           'u_min': u_min, 'u_max': u_max}.items():
+            if not math.isfinite(value):
+                raise ValueError(f'{key} = {value!r} must be finite')
+        if not g > 0.0:
+            raise ValueError(f'g = {g!r} m s^-3 V^-1 must be > 0 (Assumption 1: sign of b)')
+        if not u_min < 0.0 < u_max:
+            raise ValueError(f'saturation limits must satisfy u_min < 0 < u_max V, got '
+                             f'u_min = {u_min!r}, u_max = {u_max!r}')
+        self.u_min = float(u_min)
+        self.u_max = float(u_max)
+        self.nominal = {'a1': float(a1), 'a2': float(a2), 'a3': float(a3), 'g': float(g)}
+        self._transfer = BumplessTransfer(self._clip)
+
+    @property
+    def config(self):
+        """The snapshot the next step runs with."""
+        return self._config
+
+    @property
+    def gains(self):
+        """Gains of the current snapshot."""
+        return self._config.gains
+
+    @property
+    def options(self):
+        """Adaptation options of the current snapshot."""
+        return self._config.options
+
+    @property
+    def blending(self):
+        """Steps left of a bumpless transfer in progress (0 = none)."""
+        return self._transfer.left
+
+    def _clip(self, u):
+        return min(max(u, self.u_min), self.u_max)
+
+
+class AbsmcLaw(SnapshotLaw):
     """Adaptive backstepping sliding-mode controller (paper §3, eqs. 3-17).
 
     Plant model (eq. 2), only x1 = y measured; x2, x3 come from an estimator::
@@ -271,37 +373,21 @@ class AbsmcLaw:
     """
 
     name = 'absmc'
-    uses_pressures = False
 
     def __init__(self, gains, options=None, *, a1=0.0, a2=-1217.0, a3=-30.0, g=1458.0,
                  u_min=DEFAULT_U_MIN, u_max=DEFAULT_U_MAX):
         violations = theorem1_violations(gains)
         if violations:
             raise GainError('gains rejected: ' + '; '.join(violations))
-        for key, value in {'a1': a1, 'a2': a2, 'a3': a3, 'g': g,
-                           'u_min': u_min, 'u_max': u_max}.items():
-            if not math.isfinite(value):
-                raise ValueError(f'{key} = {value!r} must be finite')
-        if not g > 0.0:
-            raise ValueError(f'g = {g!r} m s^-3 V^-1 must be > 0 (Assumption 1: sign of b)')
-        if not u_min < 0.0 < u_max:
-            raise ValueError(f'saturation limits must satisfy u_min < 0 < u_max V, got '
-                             f'u_min = {u_min!r}, u_max = {u_max!r}')
+        self._init_model_and_limits(a1, a2, a3, g, u_min, u_max)
         options = options if options is not None else AdaptationOptions()
         self._check_initial_estimate(options, 1.0 / g)
-        self.u_min = float(u_min)
-        self.u_max = float(u_max)
-        self.nominal = {'a1': float(a1), 'a2': float(a2), 'a3': float(a3), 'g': float(g)}
         b0 = 1.0 / float(g)
         self._b_hat0 = b0
         self._tau_hat0 = (b0 * float(a1), b0 * float(a2), b0 * float(a3))
         # Every step reads this one reference once, so a step never mixes two parameter
         # sets, whichever thread swaps it (see configure()).
         self._config = LawConfig(gains, options)
-        self._stepped_config = None  # the snapshot the last step ran with
-        self._blend_offset = 0.0     # applied minus new-law command, V, decaying to 0
-        self._blend_left = 0
-        self._blend_n = 0
         self.reset_estimates()
 
     @staticmethod
@@ -309,21 +395,6 @@ class AbsmcLaw:
         if options.projection and not options.b_min <= b_hat0 <= options.b_max:
             raise ValueError(f'initial b_hat = 1/g = {b_hat0:.6g} V s^3/m is outside the '
                              f'projection bounds [{options.b_min:.6g}, {options.b_max:.6g}]')
-
-    @property
-    def config(self):
-        """The :class:`LawConfig` the next step runs with."""
-        return self._config
-
-    @property
-    def gains(self):
-        """Gains of the current snapshot."""
-        return self._config.gains
-
-    @property
-    def options(self):
-        """Adaptation options of the current snapshot."""
-        return self._config.options
 
     @property
     def tau_hat(self):
@@ -334,11 +405,6 @@ class AbsmcLaw:
     def b_hat(self):
         """Current estimate of b, V s^3/m."""
         return self._b_hat
-
-    @property
-    def blending(self):
-        """Steps left of a bumpless transfer in progress (0 = none)."""
-        return self._blend_left
 
     def reset_estimates(self):
         """Return tau_hat and b_hat to their initial values."""
@@ -420,15 +486,6 @@ class AbsmcLaw:
         u_unsat = -b_hat * w - tau1 * x1 - tau2 * x2 - tau3 * x3 - c3 * s - c4 * sgn_s
         return z1, z2, z3, s, alpha1, alpha1_dot, alpha2, alpha2_dot, w, u_unsat
 
-    def _blend_remaining(self):
-        """Offset of the applied command from the new law's at this step of the blend, V."""
-        if self._blend_left <= 0:
-            return 0.0
-        return self._blend_offset * self._blend_left / self._blend_n
-
-    def _clip(self, u):
-        return min(max(u, self.u_min), self.u_max)
-
     def step(self, x, ref, dt):
         """Compute the command for state ``x`` and reference ``ref``, then adapt over ``dt``.
 
@@ -459,15 +516,15 @@ class AbsmcLaw:
             raise ValueError(f'dt = {dt!r} s must be finite and > 0')
         config = self._config  # read once: this whole step runs on one snapshot
         gains, opts = config.gains, config.options
-        previous = self._stepped_config
-        changed = previous is not None and config is not previous
+        previous = self._transfer.replaced(config)
+        changed = previous is not None
         u_from = None
         if changed and config.blend_steps > 0:
             # What the previous snapshot would have applied now, from the same estimates.
             old = self._evaluate(previous.gains, x1, x2, x3, ym, dym, ddym, dddym,
                                  self._tau_hat, self._b_hat)
             if math.isfinite(old[-1]):
-                u_from = self._clip(self._clip(old[-1]) + self._blend_remaining())
+                u_from = self._transfer.command_from(old[-1])
         if changed:
             self._project(opts)
         tau1, tau2, tau3 = self._tau_hat
@@ -481,19 +538,7 @@ class AbsmcLaw:
                              f'{tau3!r}))')
         u_law = self._clip(u_unsat)
         saturated = u_law != u_unsat
-        if changed:
-            self._stepped_config = config
-            if u_from is not None:
-                self._blend_offset = u_from - u_law
-                self._blend_left = self._blend_n = config.blend_steps
-            else:
-                self._blend_offset, self._blend_left = 0.0, 0
-        elif previous is None:
-            self._stepped_config = config
-        u = u_law
-        if self._blend_left > 0:
-            u = self._clip(u_law + self._blend_remaining())
-            self._blend_left -= 1
+        u = self._transfer.settle(config, changed, u_from, u_law)
 
         adapted = opts.enabled and not (opts.freeze_on_saturation and saturated)
         if adapted:

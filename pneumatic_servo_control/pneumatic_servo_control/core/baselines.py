@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from .absmc import AdaptationOptions, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError, LawOutput
+from .absmc import (AdaptationOptions, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError, LawConfig,
+                    LawOutput, SnapshotLaw)
 
 _NAN = math.nan
 
@@ -62,14 +63,7 @@ class BaselineGains:
         return hashlib.sha256(text.encode('ascii')).hexdigest()[:12]
 
 
-@dataclasses.dataclass(frozen=True)
-class _Snapshot:
-    gains: BaselineGains
-    options: AdaptationOptions
-    blend_steps: int = 0
-
-
-class BaselineLaw:
+class BaselineLaw(SnapshotLaw):
     """Common machinery: snapshots, saturation, bumpless transfer, Euler adaptation.
 
     Subclasses define ``name``, ``GAINS`` (gain names in order), ``_initial()`` and
@@ -77,32 +71,15 @@ class BaselineLaw:
     estimates) and ``_rates()`` (the adaptive laws; ``None`` for a fixed law).
     """
 
-    name = ''
     GAINS = ()
-    uses_pressures = False
 
     def __init__(self, gains, options=None, *, a1=0.0, a2=-1217.0, a3=-30.0, g=1458.0,
                  u_min=DEFAULT_U_MIN, u_max=DEFAULT_U_MAX, **structure):
-        for key, value in {'a1': a1, 'a2': a2, 'a3': a3, 'g': g,
-                           'u_min': u_min, 'u_max': u_max}.items():
-            if not math.isfinite(value):
-                raise ValueError(f'{key} = {value!r} must be finite')
-        if not g > 0.0:
-            raise ValueError(f'g = {g!r} m s^-3 V^-1 must be > 0 (the sign of the input gain '
-                             'is known)')
-        if not u_min < 0.0 < u_max:
-            raise ValueError(f'saturation limits must satisfy u_min < 0 < u_max V, got '
-                             f'u_min = {u_min!r}, u_max = {u_max!r}')
-        self.u_min, self.u_max = float(u_min), float(u_max)
-        self.nominal = {'a1': float(a1), 'a2': float(a2), 'a3': float(a3), 'g': float(g)}
+        self._init_model_and_limits(a1, a2, a3, g, u_min, u_max)
         self.structure = dict(structure)
         options = options if options is not None else AdaptationOptions()
         gains = self._checked(gains)
-        self._config = _Snapshot(gains, options)
-        self._stepped_config = None
-        self._blend_offset = 0.0
-        self._blend_left = 0
-        self._blend_n = 0
+        self._config = LawConfig(gains, options)
         self._theta0, self._rho0 = self._initial()
         self.reset_estimates()
 
@@ -127,21 +104,6 @@ class BaselineLaw:
 
     # -- the same surface as AbsmcLaw ------------------------------------------------------
     @property
-    def config(self):
-        """The snapshot the next step runs with."""
-        return self._config
-
-    @property
-    def gains(self):
-        """Gains of the current snapshot (a :class:`BaselineGains`)."""
-        return self._config.gains
-
-    @property
-    def options(self):
-        """Adaptation options of the current snapshot."""
-        return self._config.options
-
-    @property
     def tau_hat(self):
         """The law's three reported estimates (see :data:`ESTIMATE_MEANINGS`)."""
         return np.array(self._theta)
@@ -150,11 +112,6 @@ class BaselineLaw:
     def b_hat(self):
         """The law's input-gain estimate, reported as b = 1/g, V s^3/m."""
         return self._b_report(self._rho)
-
-    @property
-    def blending(self):
-        """Steps left of a bumpless transfer in progress (0 = none)."""
-        return self._blend_left
 
     def reset_estimates(self):
         """Return the estimates to their initial values."""
@@ -166,7 +123,7 @@ class BaselineLaw:
         gains = self._checked(gains)
         if int(blend_steps) != blend_steps or blend_steps < 0:
             raise ValueError(f'blend_steps = {blend_steps!r} must be an integer >= 0')
-        self._config = _Snapshot(gains, options, int(blend_steps))
+        self._config = LawConfig(gains, options, int(blend_steps))
 
     def set_gains(self, gains):
         """Apply a new gain set with the current options."""
@@ -196,14 +153,6 @@ class BaselineLaw:
         return rho
 
     # -- one step --------------------------------------------------------------------------
-    def _clip(self, u):
-        return min(max(u, self.u_min), self.u_max)
-
-    def _blend_remaining(self):
-        if self._blend_left <= 0:
-            return 0.0
-        return self._blend_offset * self._blend_left / self._blend_n
-
     def step(self, x, ref, dt, pressures=None):
         """Compute the command for the estimated state ``x`` and ``ref``, then adapt.
 
@@ -237,13 +186,13 @@ class BaselineLaw:
             pressures = (float(pressures[0]), float(pressures[1]))
         config = self._config
         gains, opts = config.gains, config.options
-        previous = self._stepped_config
-        changed = previous is not None and config is not previous
+        previous = self._transfer.replaced(config)
+        changed = previous is not None
         u_from = None
         if changed and config.blend_steps > 0:
             old = self._evaluate(previous.gains, x, r, self._theta, self._rho, pressures)
             if math.isfinite(old[0]):
-                u_from = self._clip(self._clip(old[0]) + self._blend_remaining())
+                u_from = self._transfer.command_from(old[0])
         if changed:
             self._rho = self._project_rho(self._rho, opts)
         theta, rho = tuple(self._theta), self._rho
@@ -254,19 +203,7 @@ class BaselineLaw:
                              f'estimates have diverged (theta = {theta!r}, rho = {rho!r})')
         u_law = self._clip(u_unsat)
         saturated = u_law != u_unsat
-        if changed:
-            self._stepped_config = config
-            if u_from is not None:
-                self._blend_offset = u_from - u_law
-                self._blend_left = self._blend_n = config.blend_steps
-            else:
-                self._blend_offset, self._blend_left = 0.0, 0
-        elif previous is None:
-            self._stepped_config = config
-        u = u_law
-        if self._blend_left > 0:
-            u = self._clip(u_law + self._blend_remaining())
-            self._blend_left -= 1
+        u = self._transfer.settle(config, changed, u_from, u_law)
 
         adapted = False
         if opts.enabled and not (opts.freeze_on_saturation and saturated):

@@ -53,6 +53,8 @@ class OutputFeedbackController:
     def __init__(self, law, estimator):
         self.law = law
         self.estimator = estimator
+        #: True when the law needs the measured chamber pressures at every step.
+        self.uses_pressures = law.uses_pressures
         self._u_previous = 0.0
         self._fingerprint = law.gains.fingerprint()
         self._fingerprint_of = law.gains
@@ -76,14 +78,9 @@ class OutputFeedbackController:
         return self._fingerprint
 
     @property
-    def uses_pressures(self):
-        """True when the law needs the measured chamber pressures at every step."""
-        return getattr(self.law, 'uses_pressures', False)
-
-    @property
     def name(self):
         """Controller type: 'absmc' or the baseline's name."""
-        return getattr(self.law, 'name', 'absmc')
+        return self.law.name
 
     def step(self, y_measured, ref, dt, pressures=None):
         """Run one control period for the measurement ``y_measured`` (m) and ``ref``.
