@@ -175,9 +175,14 @@ def run_node(node_class, args=None, executor_kind='events'):
         spin_until_done(executor, getattr(node, 'done_future', None))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as exc:  # a start-up refusal: report it plainly, exit non-zero
-        print(f'{node_class.__name__}: {exc}', file=sys.stderr)
-        exit_code = 1
+    except Exception as exc:
+        if node is not None and not rclpy.ok():
+            # A signal shut the context down while a callback was running, and it failed
+            # on the closed context: that is the stop, not an error.
+            pass
+        else:  # a start-up refusal or a failure while running: report it, exit non-zero
+            print(f'{node_class.__name__}: {exc}', file=sys.stderr)
+            exit_code = 1
     finally:
         if executor is not None:
             # Stop the executor's own threads (the events executor has a timer thread)

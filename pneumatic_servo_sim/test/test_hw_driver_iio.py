@@ -217,7 +217,7 @@ def test_signal_centres_the_valve_before_the_process_exits(tmp_path, sig):
                 return read_fake_raw(dac) == code(6.5)
             assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
             proc.send_signal(sig)
-            assert proc.wait(timeout=10.0) == 0
+            assert proc.wait(timeout=10.0) == 0, proc.stderr.read().decode()
         finally:
             if proc.poll() is None:
                 proc.kill()

@@ -241,7 +241,7 @@ def test_signal_centres_the_valve_before_the_process_exits(sig):
                 return board.valve_volts == pytest.approx(5.3)
             assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
             proc.send_signal(sig)
-            assert proc.wait(timeout=10.0) == 0
+            assert proc.wait(timeout=10.0) == 0, proc.stderr.read().decode()
         finally:
             if proc.poll() is None:
                 proc.kill()
