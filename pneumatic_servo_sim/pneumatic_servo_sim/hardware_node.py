@@ -40,7 +40,9 @@ Safety: the valve goes to its centre and stays there
 
 - while no command has arrived for ``command_timeout`` (released by the next command);
 - on a latched fault: position outside ``[limits.position_min, limits.position_max]``,
-  ``io.max_consecutive_errors`` I/O failures in a row, a failed calibration, or an
+  ``io.max_consecutive_errors`` I/O failures in a row (reads and valve writes counted
+  apart, so a board that answers reads but refuses writes latches too), a failed
+  calibration, or an
   exception in the sampling thread. Only ``~/reset_fault`` clears it (refused while the
   position is still outside the soft limits);
 - at shutdown, SIGINT/SIGTERM included (the sampling thread centres it as it stops, and
@@ -229,7 +231,11 @@ class RigDriver(Node):
         self.position = math.nan
         self.calibration_result = None
         self.calibration_error = ''
-        self._consecutive_errors = 0
+        self._consecutive_errors = 0  # failed reads in a row
+        # Failed valve writes in a row, counted apart from the reads: a board that answers
+        # every read but refuses every write must still latch a fault.
+        self._consecutive_write_errors = 0
+        self._acknowledged = 0  # backend.writes_acknowledged when last looked at
         self._stale = True
         self._last_command_ns = None
         self._routine = None
@@ -308,6 +314,7 @@ class RigDriver(Node):
                 self._centre_valve()
             except BackendError as exc:
                 reason += f' (and centring the valve failed: {exc})'
+                self.fault_reason = reason  # diagnostics must say the valve may not be centred
         self.get_logger().error(f'fault latched, valve to centre: {reason}')
 
     def _io_error(self, exc):
@@ -315,6 +322,13 @@ class RigDriver(Node):
         self._consecutive_errors += 1
         if self._consecutive_errors >= self.max_errors:
             self.latch_fault(f'{self._consecutive_errors} I/O errors in a row, last: {exc}')
+
+    def _write_error(self, exc):
+        self.comm_errors += 1
+        self._consecutive_write_errors += 1
+        if self._consecutive_write_errors >= self.max_errors:
+            self.latch_fault(f'{self._consecutive_write_errors} I/O errors in a row writing '
+                             f'the valve, last: {exc}')
 
     # -- commands ---------------------------------------------------------------------------
     def _on_command(self, raw):
@@ -329,9 +343,9 @@ class RigDriver(Node):
             try:
                 self._write_valve(self.centre + (msg.voltage - VALVE_CENTRE))
                 if self.backend.write_confirmed:  # else it counts once acknowledged
-                    self._consecutive_errors = 0
+                    self._consecutive_write_errors = 0
             except BackendError as exc:
-                self._io_error(exc)
+                self._write_error(exc)
                 return
             self._stale = False
         times = self._sample_times.get(msg.stamp_ns)
@@ -423,7 +437,10 @@ class RigDriver(Node):
         self._consecutive_errors = 0
         write_error = self.backend.take_write_error()  # of a pipelined command write
         if write_error is not None:
-            self._io_error(write_error)
+            self._write_error(write_error)
+        elif self.backend.writes_acknowledged != self._acknowledged:
+            self._acknowledged = self.backend.writes_acknowledged
+            self._consecutive_write_errors = 0
         calibration = self._calibration
         y = calibration.to_metres(volts)
         self.position = y
@@ -463,7 +480,7 @@ class RigDriver(Node):
             try:
                 self._centre_valve()
             except BackendError as exc:
-                self._io_error(exc)
+                self._write_error(exc)
         self.get_logger().warning(
             f'no valve command for {self.command_timeout_ns * 1e-9:g} s: valve to its centre '
             'until commands come again')
@@ -478,7 +495,7 @@ class RigDriver(Node):
         try:
             self._write_valve(valve)
         except BackendError as exc:
-            self._io_error(exc)
+            self._write_error(exc)
             return
         if routine.done:
             with self._valve_lock:
@@ -487,7 +504,7 @@ class RigDriver(Node):
                 try:
                     self._centre_valve()  # acknowledged, unlike the routine's own writes
                 except BackendError as exc:
-                    self._io_error(exc)
+                    self._write_error(exc)
             result = routine.result
             cal = result.calibration
             outcome = self.set_parameters([
@@ -533,7 +550,7 @@ class RigDriver(Node):
                                     f'limits [{lo:g}, {hi:g}] m; fault kept: {self.fault_reason}')
                 return response
             cleared, self.fault_reason = self.fault_reason, ''
-            self._consecutive_errors = 0
+            self._consecutive_errors = self._consecutive_write_errors = 0
             self._stale = True  # the valve stays centred until the next command
         response.success, response.message = True, f'fault cleared: {cleared}'
         self.get_logger().warning(response.message)

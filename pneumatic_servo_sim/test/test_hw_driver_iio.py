@@ -145,6 +145,23 @@ def test_repeated_io_errors_latch_a_fault(rig):
     assert rig.valve_code() == CENTRE_CODE and rig.driver.comm_errors >= 3
 
 
+def test_a_dac_refusing_writes_latches_a_fault_while_reads_still_work(rig):
+    rig.command(5.5)
+    assert rig.valve_code() == code(5.5)
+    # The DAC's attribute can no longer be written (a real one answers EIO), the ADC reads.
+    backend = rig.driver.backend
+    writable, backend._dac_fd = backend._dac_fd, os.open(rig.dac, os.O_RDONLY)
+    try:
+        rig.command(5.3, seconds=0.3)
+    finally:
+        os.close(backend._dac_fd)
+        backend._dac_fd = writable
+    assert 'writing the valve' in rig.driver.fault_reason
+    assert 'centring the valve failed' in rig.driver.fault_reason  # said, not hidden
+    n = len(rig.meas)
+    assert rig.ros.spin_until(lambda: len(rig.meas) > n + 2)  # still sampling, and saying so
+
+
 def test_exception_in_the_sampling_thread_centres_the_valve(rig):
     rig.command(5.5)
 

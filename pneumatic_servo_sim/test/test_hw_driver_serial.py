@@ -147,9 +147,32 @@ def test_refused_command_writes_count_as_io_errors(make_rig):
         return reply(line, now)
 
     rig.board._reply = refuse_writes
-    rig.command(5.5, seconds=0.3)
-    assert rig.driver.comm_errors >= 5
+    rig.command(5.5, seconds=0.3, until=lambda: rig.driver.fault_reason)
+    assert rig.driver.comm_errors >= 3
     assert rig.board.valve_volts == 5.0  # never applied
+    # Every read is answered, yet the refused writes alone latch the fault.
+    assert 'writing the valve' in rig.driver.fault_reason
+    assert rig.driver.position == pytest.approx(0.225, abs=2e-3)
+
+
+def test_occasional_refused_writes_do_not_latch(make_rig):
+    # Refusals with acknowledged writes between them are counted, not a fault.
+    rig = make_rig()
+    reply = rig.board._reply
+    writes = []
+
+    def refuse_every_other_write(line, now):
+        frame = proto.decode(line)
+        if frame.type == proto.WRITE:
+            writes.append(frame)
+            if len(writes) % 2:
+                return proto.encode(proto.ERROR, frame.fields[0], proto.ERR_RANGE)
+        return reply(line, now)
+
+    rig.board._reply = refuse_every_other_write
+    rig.command(5.3, seconds=0.4)
+    assert len(writes) >= 10 and rig.driver.comm_errors >= 4
+    assert not rig.driver.fault_reason
 
 
 def test_board_watchdog_centres_the_valve_when_the_driver_stops_talking(make_rig):

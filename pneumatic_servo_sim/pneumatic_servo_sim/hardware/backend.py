@@ -29,6 +29,9 @@ class Backend(abc.ABC):
     #: False when write_valve_volts returns before the device confirmed the write (its
     #: failure then comes from take_write_error).
     write_confirmed = True
+    #: Unconfirmed writes the device has acknowledged so far (counted by backends whose
+    #: write_confirmed is False; the driver resets its write-failure count on progress).
+    writes_acknowledged = 0
 
     def __init__(self, centre=5.0):
         self.centre = float(centre)

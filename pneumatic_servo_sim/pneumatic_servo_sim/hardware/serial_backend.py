@@ -55,6 +55,7 @@ class SerialBackend(Backend):
         self.applied_volts = None  # last valve voltage the board acknowledged
         self._unacked = None  # (seq, monotonic send time) of a W not yet acknowledged
         self._write_error = None
+        self.writes_acknowledged = 0
 
     # -- connection -------------------------------------------------------------------------
     def open(self):
@@ -167,6 +168,7 @@ class SerialBackend(Backend):
             self._write_error = exc
         else:
             self.applied_volts = proto.uv_to_volts(fields[0])
+            self.writes_acknowledged += 1
 
     def _await_reply(self, request, seq, reply_type, deadline):
         while True:
