@@ -28,7 +28,13 @@ Figures (JSON lines), from the driver's own measurements over the whole run:
   samples, the law, publishing the command), ``rt_command_write_*`` (command arrival to the
   ``W`` frame written);
 - also p50 and max of both, the overrun count (deadlines missed entirely), I/O errors,
-  command timeouts, and the tracking RMSE over [5, 60) s.
+  command timeouts, and the tracking RMSE over [5, 60) s;
+- the host-stall probe's figures: a process of its own at SCHED_FIFO 90 wakes every 2 ms
+  during each run and notes every gap between its wake-ups; ``rt_host_stalls`` counts gaps
+  of 10 ms or more (long enough to cost the loop a period whatever it does),
+  ``rt_host_stall_max_ms`` is the longest, and ``rt_overruns_unexplained`` counts the
+  overruns that no such gap overlaps (from the deadline before the missed one to the late
+  wake-up): those are the loop's own, the rest are the machine's.
 
 Driver settings: a 20 ms serial timeout and 10 failed transactions in a row before a
 fault, instead of 8 ms and 3: on this shared two-core virtual machine a process is now and
@@ -36,10 +42,12 @@ then not scheduled for tens of milliseconds (seen with every process under SCHED
 i.e. outside this bench's control), and with the defaults that latched a fault in about
 one 10 s run in three. The I/O errors are reported.
 
-By default one 60 s run per configuration (about 6000 samples, so a p99 rests on about 60
-samples), not a median of several runs, to keep the bench short (about 4.5 min) on a shared
-machine; with several runs the configurations are interleaved run by run, so that a change
-of the machine's load does not fall on one of them only. Four configurations, each layout under two schedulings:
+By default three 60 s runs of the recommended configuration (about 6000 samples each, so
+one run's p99 rests on about 60 samples; its figures are the median of the three) and one
+run of each other configuration, about 6.5 min in all. The runs are interleaved (run 1 of
+every configuration, then the further runs of the recommended one), so that a change of the
+machine's load does not fall on one configuration only. Four configurations, each layout
+under two schedulings:
 
 - unsuffixed (the figures the targets are for): composed, under SCHED_FIFO as a rig runs
   its loop (``run_rig --priority 50``): the process at 50, the sampling thread at 52
@@ -54,9 +62,10 @@ of the machine's load does not fall on one of them only. Four configurations, ea
 SCHED_FIFO needs CAP_SYS_NICE; without it those runs fall back to normal scheduling and
 say so.
 
-Run: ``python bench/bench_rt.py [seconds] [runs]`` with the workspace environment (make bench
-runs one of each); with ``runs`` > 1 each line is the median over the runs, with each
-run's value in ``per_run``.
+Run: ``python bench/bench_rt.py [seconds] [runs] [other_runs]`` with the workspace
+environment (defaults 60, 3, 1: ``runs`` of the recommended configuration, ``other_runs`` of
+each other one); each line is the median over its configuration's runs, with each run's
+value in ``per_run``.
 """
 
 import json
@@ -83,6 +92,53 @@ def emit(name, value, unit, target=None, **extra):
             'unit': unit, 'target': target}
     line.update(extra)
     print(json.dumps(line), flush=True)
+
+
+#: The host-stall probe: a process of its own at SCHED_FIFO 90 (normal scheduling where that
+#: is refused) that sleeps 2 ms at a time and prints every gap longer than 5 ms between two
+#: wake-ups as "start end" (time.monotonic, s). At that priority nothing of the loop's
+#: delays it: a long gap is the virtual machine or the kernel not running it.
+_PROBE = '''
+import os, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(90))
+except (OSError, AttributeError):
+    pass
+print('ready', flush=True)
+previous = time.monotonic()
+while True:
+    time.sleep(0.002)
+    now = time.monotonic()
+    if now - previous > 0.005:
+        print(f'{previous:.6f} {now:.6f}', flush=True)
+    previous = now
+'''
+
+
+class HostStallProbe:
+    """Runs the probe during a run; ``stalls``: its (start, end) gaps, s, once stopped."""
+
+    def __enter__(self):
+        self._proc = subprocess.Popen([sys.executable, '-c', _PROBE], stdout=subprocess.PIPE,
+                                      text=True)
+        self._proc.stdout.readline()  # 'ready'
+        self.stalls = []
+        return self
+
+    def __exit__(self, *exc):
+        self._proc.kill()
+        out, _ = self._proc.communicate()
+        self.stalls = [tuple(map(float, line.split())) for line in out.splitlines() if line]
+        return False
+
+
+def stall_figures(stats, stalls, long_stall=0.01):
+    """(host stalls >= long_stall, longest stall ms, overruns with no such stall in their span)."""
+    long_ones = [(a, b) for a, b in stalls if b - a >= long_stall]
+    unexplained = sum(missed for lo, hi, missed in stats.get('overrun_spans', [])
+                      if not any(a < hi and b > lo for a, b in long_ones))
+    longest = max((b - a for a, b in stalls), default=0.0) * 1e3
+    return len(long_ones), longest, unexplained
 
 
 def set_scheduling(priority):
@@ -120,7 +176,12 @@ def run(seconds, priority=0, mode='composed'):
     fifo = set_scheduling(priority) and priority > 0
     try:
         runner = _run_composed if mode == 'composed' else _run_processes
-        return runner(seconds, priority if fifo else 0), fifo
+        with HostStallProbe() as probe:
+            stats, result, steps = runner(seconds, priority if fifo else 0)
+        stats = dict(stats)
+        stats['host_stalls'], stats['host_stall_max_ms'], stats['overruns_unexplained'] = \
+            stall_figures(stats, probe.stalls)
+        return (stats, result, steps), fifo
     finally:
         set_scheduling(0)
 
@@ -217,6 +278,12 @@ _FIGURES = (  # (name, stats key, or 'rmse' / 'step_pNN' for the bench's own, un
     ('rt_jitter_p50_ms', 'jitter_p50_ms', 'ms', None),
     ('rt_jitter_max_ms', 'jitter_max_ms', 'ms', None),
     ('rt_overruns', 'overruns', 'deadlines missed', 0),
+    # The host-stall probe's view of the same run: gaps of 10 ms or more in which the probe
+    # (SCHED_FIFO 90, its own process) did not run, the longest gap, and the overruns with
+    # no such gap between their previous deadline and the late wake-up (the loop's own).
+    ('rt_host_stalls', 'host_stalls', 'gaps >= 10 ms', None),
+    ('rt_host_stall_max_ms', 'host_stall_max_ms', 'ms', None),
+    ('rt_overruns_unexplained', 'overruns_unexplained', 'deadlines missed', 0),
     ('rt_io_errors', 'io_errors', 'transactions', 0),
     ('rt_command_timeouts', 'command_timeouts', 'events', 0),
     ('rt_sine_rmse_mm', 'rmse', 'mm', None),
@@ -257,15 +324,20 @@ CONFIGURATIONS = (
 
 def main():
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
-    runs = int(sys.argv[2]) if len(sys.argv) > 2 else 1
+    runs = int(sys.argv[2]) if len(sys.argv) > 2 else 3
+    other_runs = int(sys.argv[3]) if len(sys.argv) > 3 else 1
     started = time.monotonic()
     # Interleaved (run 1 of every configuration, then run 2, ...): the load of a shared
     # machine drifts over minutes, and it should not fall on one configuration only.
     outcomes = {suffix: [] for suffix, _, _ in CONFIGURATIONS}
     refused = set()
-    for _ in range(runs):
+    for i in range(max(runs, other_runs)):
         for suffix, mode, priority in CONFIGURATIONS:
+            if i >= (runs if suffix == '' else other_runs):
+                continue
             outcome, fifo = run(seconds, priority=priority, mode=mode)
+            print(f'# bench_rt: run {i + 1}, {mode}, priority {priority}: latency p99 '
+                  f"{outcome[0]['latency_p99_ms']:.3f} ms", file=sys.stderr, flush=True)
             outcomes[suffix].append(outcome)
             if priority and not fifo:
                 refused.add(suffix)

@@ -149,7 +149,8 @@ DRIVER_PARAMETERS = (
                'itself after this long without a valid frame (sent at the handshake)',
                0.0, 10.0),
     structural('io.max_consecutive_errors', 'integer', 3, '', 'I/O failures in a row '
-               'that latch a fault (single ones are counted and the sample skipped)', 1, 1000),
+               'that latch a fault (single ones are counted and the sample skipped; reads '
+               'and valve writes are counted apart)', 1, 1000),
     structural('diagnostics.period', 'double', 1.0, 's', 'Publishing period of diagnostics',
                0.05, 60.0),
     structural('realtime.priority', 'integer', 0, '', 'SCHED_FIFO priority of the sampling '
@@ -222,6 +223,10 @@ class RigDriver(Node):
         # Counters and state shared by the sampling thread and the executor's callbacks.
         self.k = 0
         self.overruns = 0
+        # (previous deadline, woke up, deadlines missed) of the latest overruns, times on
+        # time.monotonic in s: a bench holds them against an independent probe, to tell a
+        # stalled host from a slow loop.
+        self.overrun_spans = collections.deque(maxlen=100)
         self.command_timeouts = 0
         self.commands = 0
         self.comm_errors = 0
@@ -415,6 +420,8 @@ class RigDriver(Node):
             if late >= period:  # whole periods lost: skip them, never send samples late
                 missed = late // period
                 self.overruns += missed
+                # From the previous deadline: whatever delayed this one happened since then.
+                self.overrun_spans.append(((deadline - period) * 1e-9, now * 1e-9, missed))
                 deadline += missed * period
                 previous = None  # the period across a skip is not a sampling period
             if previous is not None:
@@ -624,7 +631,9 @@ class RigDriver(Node):
         jitter, latency, write = list(self.jitter_ns), list(self.latency_ns), list(self.write_ns)
         parts = {name: list(getattr(self, name + '_ns')) for name in ('read', 'publish', 'away')}
         return {
-            'samples': self.k, 'overruns': self.overruns, 'commands': self.commands,
+            'samples': self.k, 'overruns': self.overruns,
+            'overrun_spans': [list(span) for span in self.overrun_spans],
+            'commands': self.commands,
             'command_timeouts': self.command_timeouts, 'io_errors': self.comm_errors,
             'faults': self.faults, 'fault_reason': self.fault_reason,
             'jitter_samples': len(jitter), 'latency_samples': len(latency),
