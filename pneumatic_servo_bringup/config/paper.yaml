@@ -183,6 +183,13 @@ rig_driver:
       baudrate: 921600
       timeout: 0.008
       board_watchdog: 0.1
+    daqmx:
+      ai_channel: Dev1/ai0
+      ao_channel: Dev1/ao0
+      terminal_config: RSE
+      ai_min: 0.0
+      ai_max: 10.0
+      timeout: 0.005
     io:
       max_consecutive_errors: 3
     diagnostics:

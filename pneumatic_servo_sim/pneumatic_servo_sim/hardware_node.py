@@ -5,8 +5,10 @@ evaluator cannot tell the two apart: it publishes ``measurement`` (Measurement) 
 the ``valve_command`` (ValveCommand) it receives; swapping simulation for hardware is
 starting ``rig_driver`` instead of ``plant_simulator``. The I/O goes through a backend
 chosen by the read-only ``backend`` parameter (``hardware/backend.py``): ``iio`` (Linux IIO
-ADC/DAC through sysfs) or ``serial`` (the microcontroller I/O board of
-``docs/serial_protocol.md``; ``hil_emulator`` plays that board with the simulator behind it).
+ADC/DAC through sysfs), ``serial`` (the microcontroller I/O board of
+``docs/serial_protocol.md``; ``hil_emulator`` plays that board with the simulator behind it)
+or ``nidaqmx`` (an NI-DAQmx device, ``hardware/daqmx.py``; optional, needs NI's package and
+driver).
 
 Timing (real time only; ``use_sim_time`` stays false): a dedicated thread samples every
 ``period`` on the steady clock, sleeping until absolute deadlines (``time.monotonic_ns``).
@@ -79,6 +81,7 @@ from pneumatic_servo_control.fast_cdr import get_codec
 from pneumatic_servo_control.ros_parameters import DeclaredParameters
 from pneumatic_servo_control.ros_util import loop_qos, run_node
 from pneumatic_servo_sim.hardware.backend import BackendError, BACKENDS, make_backend
+from pneumatic_servo_sim.hardware.daqmx import TERMINAL_CONFIGURATIONS
 from pneumatic_servo_sim.hardware.calibration import (CalibrationError, CalibrationRoutine,
                                                       PositionCalibration)
 
@@ -91,7 +94,8 @@ def _live(name, type_, default, unit, description, lo=None, hi=None):
 #: Parameters of the rig driver, described once (descriptors, validation, docs).
 DRIVER_PARAMETERS = (
     structural('backend', 'string', 'serial', '', "I/O backend: 'iio' (Linux IIO ADC/DAC via "
-               "sysfs) or 'serial' (microcontroller I/O board, docs/serial_protocol.md)",
+               "sysfs), 'serial' (microcontroller I/O board, docs/serial_protocol.md) or "
+               "'nidaqmx' (NI-DAQmx device; needs NI's nidaqmx package and driver)",
                choices=BACKENDS),
     structural('period', 'double', 0.01, 's', 'Sampling period on the steady clock', 1e-3, 1.0),
     structural('duration', 'double', 0.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
@@ -148,6 +152,18 @@ DRIVER_PARAMETERS = (
     structural('serial.board_watchdog', 'double', 0.1, 's', "The board centres the valve by "
                'itself after this long without a valid frame (sent at the handshake)',
                0.0, 10.0),
+    structural('daqmx.ai_channel', 'string', 'Dev1/ai0', '', 'NI-DAQmx physical channel of '
+               'the potentiometer'),
+    structural('daqmx.ao_channel', 'string', 'Dev1/ao0', '', 'NI-DAQmx physical channel of '
+               'the valve (its range is set to [valve.u_min, valve.u_max])'),
+    structural('daqmx.terminal_config', 'string', 'RSE', '', 'Input terminal configuration',
+               choices=TERMINAL_CONFIGURATIONS),
+    structural('daqmx.ai_min', 'double', 0.0, 'V', 'Lowest potentiometer voltage expected '
+               '(input range)', -10.0, 10.0),
+    structural('daqmx.ai_max', 'double', 10.0, 'V', 'Highest potentiometer voltage expected '
+               '(input range)', -10.0, 10.0),
+    structural('daqmx.timeout', 'double', 0.005, 's', 'Longest wait of one NI-DAQmx read or '
+               'write before it counts as failed', 1e-4, 1.0),
     structural('io.max_consecutive_errors', 'integer', 3, '', 'I/O failures in a row '
                'that latch a fault (single ones are counted and the sample skipped; reads '
                'and valve writes are counted apart)', 1, 1000),
@@ -185,6 +201,9 @@ def validate_driver_parameters(values):
     if not values['command_timeout'] > values['period']:
         problems.append(f"command_timeout {values['command_timeout']:g} s must exceed the "
                         f"period {values['period']:g} s")
+    if not values['daqmx.ai_min'] < values['daqmx.ai_max']:
+        problems.append(f"daqmx input range needs ai_min < ai_max, got "
+                        f"{values['daqmx.ai_min']:g} >= {values['daqmx.ai_max']:g} V")
     for name in ('iio.adc_gain', 'iio.dac_gain'):
         if values[name] == 0.0:
             problems.append(f'{name} must be non-zero')

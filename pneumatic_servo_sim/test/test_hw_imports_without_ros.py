@@ -16,6 +16,7 @@ for name in ('rclpy', 'rclpy.node', 'rosidl_runtime_py', 'pneumatic_servo_msgs')
     sys.modules[name] = None  # any import of these now raises ImportError
 import pneumatic_servo_sim.hardware.backend
 import pneumatic_servo_sim.hardware.calibration
+import pneumatic_servo_sim.hardware.daqmx
 import pneumatic_servo_sim.hardware.iio
 import pneumatic_servo_sim.hardware.serial_backend
 import pneumatic_servo_sim.hardware.serial_protocol

@@ -65,7 +65,7 @@ class Backend(abc.ABC):
         return self.name
 
 
-BACKENDS = ('iio', 'serial')
+BACKENDS = ('iio', 'serial', 'nidaqmx')
 
 
 def make_backend(values):
@@ -88,4 +88,11 @@ def make_backend(values):
             # The command path does not wait for the board's acknowledgement (collected
             # before the next request; docs/serial_protocol.md, "Timing on the driver side").
             pipelined_writes=True)
+    if kind == 'nidaqmx':
+        from .daqmx import DaqmxBackend
+        return DaqmxBackend(
+            ai_channel=values['daqmx.ai_channel'], ao_channel=values['daqmx.ao_channel'],
+            terminal_config=values['daqmx.terminal_config'], ai_min=values['daqmx.ai_min'],
+            ai_max=values['daqmx.ai_max'], ao_min=values['valve.u_min'],
+            ao_max=values['valve.u_max'], timeout=values['daqmx.timeout'], centre=centre)
     raise ValueError(f'backend {kind!r} is unknown; valid backends: ' + ', '.join(BACKENDS))
