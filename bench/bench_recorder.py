@@ -3,9 +3,11 @@
 One JSON line per figure:
 - recorder_overhead_pct: slow-down of the composed lockstep real-time factor (sine, 20 s)
   with the recorder on all experiment topics, as the runner records (in-process taps on the
-  nodes' publishers, /parameter_events by subscription), 100 * (1 - median RTF on / median
-  RTF off); runs of every variant alternate in this process, so all see the same machine
-  state;
+  nodes' publishers, /parameter_events by subscription): the median over the iterations of
+  100 * (1 - RTF on / RTF off), both runs of the same iteration. Each iteration runs every
+  variant once, in an order rotated from one iteration to the next, in this process, so
+  that the variants compared see the same machine state; ``runs`` lists each iteration's
+  figure (in the line's unit);
 - recorder_overhead_pct_always_published_topics: the same recording only the topics the
   loop publishes anyway (measurement, reference, valve_command, /clock), to separate the
   recorder's own cost from that of the messages the nodes only build for a subscriber
@@ -16,12 +18,13 @@ One JSON line per figure:
 - recorder_overhead_pct_subscriptions: the composed recorder through DDS subscriptions
   only (no taps), as before the taps;
 - recorder_overhead_pct_cpu: the first figure from the CPU time of the loop's thread per
-  step instead of the wall time (100 * (1 - median CPU off / median CPU on)), which the other
-  load on a shared machine disturbs less;
+  step instead of the wall time (median of 100 * (1 - CPU off / CPU on) per iteration),
+  which the other load on a shared machine disturbs less;
 - recorder_overhead_pct_recorder_process: the recorder in its own process (as
   ``ros2 bag record`` runs), the loop composed in this one: the loop then pays only the
   extra publications, the deliveries run on another core;
-- lockstep_rtf_recording / lockstep_rtf_not_recording: the medians behind the first line;
+- lockstep_rtf_recording / lockstep_rtf_not_recording: the real-time factors behind the
+  first line (medians; each run's in ``runs``);
 - analyze_msgs_per_s: messages per second through analyze.RunData + summarize
   (read, decode, pair, RMSE) on a recorded 20 s run.
 """
@@ -84,37 +87,49 @@ def rtf_recorder_process(tmp, i):
     return result['sim_time_s'] / result['wall_s']
 
 
+def _overhead(values, reference):
+    """Per-iteration slow-down, %: 100 * (1 - value_i / reference_i), side by side."""
+    return [100 * (1 - v / r) for v, r in zip(values, reference)]
+
+
 def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 7
     with tempfile.TemporaryDirectory() as tmp:
         rtf(tmp, 'warm', 0, True)  # imports, compiled kernels, DDS start-up
-        off, on, subset, built, dds, process = [], [], [], [], [], []
         cpu_off, cpu_on = [], []
-        for i in range(runs):
-            off.append(rtf(tmp, 'off', i, False, cpu=cpu_off))
-            on.append(rtf(tmp, 'on', i, True, cpu=cpu_on))
-            subset.append(rtf(tmp, 'sub', i, True, ALWAYS_PUBLISHED))
+        variants = {
+            'off': lambda i: rtf(tmp, 'off', i, False, cpu=cpu_off),
+            'on': lambda i: rtf(tmp, 'on', i, True, cpu=cpu_on),
+            'sub': lambda i: rtf(tmp, 'sub', i, True, ALWAYS_PUBLISHED),
             # (a hook for step 0 runs at the first turn of the executor)
-            built.append(rtf(tmp, 'built', i, False, hooks=[(0, _listened_to)]))
-            dds.append(rtf(tmp, 'dds', i, True, tap=False))
-            process.append(rtf_recorder_process(tmp, i))
-        m_off, m_on, m_sub, m_built, m_dds, m_proc = (
-            statistics.median(v) for v in (off, on, subset, built, dds, process))
-        emit('recorder_overhead_pct', 100 * (1 - m_on / m_off), '%', 10)
-        emit('recorder_overhead_pct_cpu',
-             100 * (1 - statistics.median(cpu_off) / statistics.median(cpu_on)), '%', None)
+            'built': lambda i: rtf(tmp, 'built', i, False, hooks=[(0, _listened_to)]),
+            'dds': lambda i: rtf(tmp, 'dds', i, True, tap=False),
+            'process': lambda i: rtf_recorder_process(tmp, i),
+        }
+        names = list(variants)
+        rtfs = {name: [] for name in names}
+        for i in range(runs):
+            # One run of every variant per iteration, the order rotated from one iteration
+            # to the next, so that no variant always follows the same one.
+            for name in names[i % len(names):] + names[:i % len(names)]:
+                rtfs[name].append(variants[name](i))
+        off = rtfs['off']
+        for name, key, target in (
+                ('recorder_overhead_pct', 'on', 10),
+                ('recorder_overhead_pct_always_published_topics', 'sub', None),
+                ('recorder_overhead_pct_analysis_messages_unrecorded', 'built', None),
+                ('recorder_overhead_pct_subscriptions', 'dds', None),
+                ('recorder_overhead_pct_recorder_process', 'process', None)):
+            pct = _overhead(rtfs[key], off)
+            emit(name, statistics.median(pct), '%', target, pct)
+        cpu_pct = [100 * (1 - c_off / c_on) for c_off, c_on in zip(cpu_off, cpu_on)]
+        emit('recorder_overhead_pct_cpu', statistics.median(cpu_pct), '%', None, cpu_pct)
         emit('loop_cpu_us_per_step_recording', statistics.median(cpu_on), 'us', None, cpu_on)
         emit('loop_cpu_us_per_step_not_recording', statistics.median(cpu_off), 'us', None,
              cpu_off)
-        emit('recorder_overhead_pct_always_published_topics', 100 * (1 - m_sub / m_off), '%',
-             None, subset)
-        emit('recorder_overhead_pct_analysis_messages_unrecorded',
-             100 * (1 - m_built / m_off), '%', None, built)
-        emit('recorder_overhead_pct_subscriptions', 100 * (1 - m_dds / m_off), '%', None, dds)
-        emit('recorder_overhead_pct_recorder_process', 100 * (1 - m_proc / m_off), '%', 10,
-             process)
-        emit('lockstep_rtf_recording', m_on, 'x real time', None, on)
-        emit('lockstep_rtf_not_recording', m_off, 'x real time', None, off)
+        emit('lockstep_rtf_recording', statistics.median(rtfs['on']), 'x real time', None,
+             rtfs['on'])
+        emit('lockstep_rtf_not_recording', statistics.median(off), 'x real time', None, off)
         rates = []
         for _ in range(3):
             start = time.perf_counter()
