@@ -44,9 +44,9 @@ Safety: the valve goes to its centre and stays there
 - on a latched fault: position outside ``[limits.position_min, limits.position_max]``,
   ``io.max_consecutive_errors`` I/O failures in a row (reads and valve writes counted
   apart, so a board that answers reads but refuses writes latches too), a failed
-  calibration, or an
-  exception in the sampling thread. Only ``~/reset_fault`` clears it (refused while the
-  position is still outside the soft limits);
+  calibration, or an exception in the sampling thread. Only ``~/reset_fault`` clears it
+  (refused while the position is still outside the soft limits). When centring the valve
+  fails as well, the fault's reason says so;
 - at shutdown, SIGINT/SIGTERM included (the sampling thread centres it as it stops, and
   ``close`` again); the serial board's own watchdog covers a host that dies without
   running either (SIGKILL, power, cable).
