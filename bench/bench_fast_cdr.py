@@ -33,7 +33,7 @@ if importlib.util.find_spec('pneumatic_servo_control') is None or \
 from pneumatic_servo_msgs.msg import ControllerState, Measurement  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
-from pneumatic_servo_control.fast_cdr import FlatCodec  # noqa: E402
+from pneumatic_servo_control.ros.cdr import FlatCodec  # noqa: E402
 
 STAMP_NS = 12_340_000_000
 MEASUREMENT = {'position': 0.2314, 'sequence': 1234}

@@ -22,7 +22,7 @@ from pneumatic_servo_bringup.experiment import run_signal
 from pneumatic_servo_bringup.offline import run_closed_loop
 from pneumatic_servo_control.core.parameters import build_controller, preset_values
 from pneumatic_servo_control.core.references import make_reference
-from pneumatic_servo_control.testing import unique_domain_id
+from pneumatic_servo_control.ros.testing import unique_domain_id
 from pneumatic_servo_sim.plant_factory import make_plant
 
 NO_SIM_TIME = {node: {'ros__parameters': {'use_sim_time': False}}

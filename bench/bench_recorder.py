@@ -42,7 +42,7 @@ from pneumatic_servo_bringup import analyze
 from pneumatic_servo_bringup.config import experiment_parameters
 from pneumatic_servo_bringup.experiment import gate_on_recorder
 from pneumatic_servo_bringup.recorder import run_composed_recorded
-from pneumatic_servo_control.testing import unique_domain_id
+from pneumatic_servo_control.ros.testing import unique_domain_id
 
 ALWAYS_PUBLISHED = ['measurement', 'reference', 'valve_command', '/clock']
 ANALYSIS_ONLY = ('controller_state', 'tracking_error', 'plant_state')

@@ -82,7 +82,7 @@ from rclpy.parameter import Parameter
 from pneumatic_servo_control.controller_node import AbsmcControllerNode
 from pneumatic_servo_control.evaluator_node import RmseEvaluator
 from pneumatic_servo_control.reference_node import ReferenceGenerator
-from pneumatic_servo_control.testing import RosHarness, unique_domain_id
+from pneumatic_servo_control.ros.testing import RosHarness, unique_domain_id
 from pneumatic_servo_sim.hardware_node import percentile
 from pneumatic_servo_sim.hil_emulator import start_process
 

@@ -9,9 +9,10 @@ from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup.experiment import main as experiment_main, run_signal
 from pneumatic_servo_bringup.offline import run_closed_loop
 from pneumatic_servo_control.core.parameters import build_controller, PRESETS
-from pneumatic_servo_control.reference_node import reference_from_values
-from pneumatic_servo_control.testing import unique_domain_id
-from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
+from pneumatic_servo_control.core.references import reference_from_values
+from pneumatic_servo_control.ros.testing import unique_domain_id
+from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
+from pneumatic_servo_sim.plant_factory import make_plant
 
 PLANT_NAMES = {spec.name for spec in PLANT_PARAMETERS}
 

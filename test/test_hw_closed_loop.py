@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
 from pneumatic_servo_control.evaluator_node import RmseEvaluator  # noqa: E402
 from pneumatic_servo_control.reference_node import ReferenceGenerator  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.hil_emulator import start_process  # noqa: E402
 
 RUN_S = 4.0

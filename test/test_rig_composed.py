@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip('serial')
 
 from pneumatic_servo_bringup.rig import rig_parameters, run_rig  # noqa: E402
-from pneumatic_servo_control.testing import unique_domain_id  # noqa: E402
+from pneumatic_servo_control.ros.testing import unique_domain_id  # noqa: E402
 from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board, start_process  # noqa: E402
 
 RUN_S = 4.0

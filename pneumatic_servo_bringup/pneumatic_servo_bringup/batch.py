@@ -106,7 +106,7 @@ def plant_values(job):
 
 def run_chunk(jobs, keep_traces=True):
     """Run ``jobs`` in this process on one :class:`BatchPlant`; return RunResults in order."""
-    from pneumatic_servo_control.core.controller import VALVE_CENTRE
+    from pneumatic_servo_sim.core.valve import COMMAND_CENTRE
     from pneumatic_servo_control.core.metrics import rmse
     from pneumatic_servo_control.core.parameters import build_controller
     from pneumatic_servo_sim.core.batch import BatchPlant
@@ -172,7 +172,7 @@ def run_chunk(jobs, keep_traces=True):
                 faults[i] = f't = {t[k]:.2f} s: {exc}'
                 commands[i] = 0.0
                 continue
-            u = (VALVE_CENTRE + out.u) - VALVE_CENTRE
+            u = (COMMAND_CENTRE + out.u) - COMMAND_CENTRE
             commands[i] = u
             u_log[i, k] = u
             s_log[i, k] = out.s

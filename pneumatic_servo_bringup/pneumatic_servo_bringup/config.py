@@ -11,27 +11,23 @@ modules import rclpy, so this module does too, lazily.
 """
 
 import argparse
-import copy
 import pathlib
 import sys
 
 import yaml
 
+from pneumatic_servo_control.core.references import reference_from_values
+from pneumatic_servo_control.schema import tree as tree_util
+from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
+from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
+from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
+from pneumatic_servo_control.schema.reference import REFERENCE_PARAMETERS
+from pneumatic_servo_control.schema.simulator import SIMULATOR_PARAMETERS
+
 HEADER = ('# Generated from the parameter schemas by\n'
           '#   python -m pneumatic_servo_bringup.config --write pneumatic_servo_bringup/config\n'
           '# Do not edit by hand (a test compares). Units: SI (m, s, V); see the README '
           'parameter table.\n')
-
-
-def _nest(flat):
-    tree = {}
-    for name, value in flat.items():
-        node = tree
-        *parents, leaf = name.split('.')
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return tree
 
 
 def _defaults(specs, values=None):
@@ -44,11 +40,6 @@ def schemas():
     """Parameter specs per node name."""
     from pneumatic_servo_control.controller_node import PRESET_PARAMETER
     from pneumatic_servo_control.core.parameters import CONTROLLER_PARAMETERS
-    from pneumatic_servo_control.evaluator_node import EVALUATOR_PARAMETERS
-    from pneumatic_servo_control.reference_node import REFERENCE_PARAMETERS
-    from pneumatic_servo_sim.hardware_node import DRIVER_PARAMETERS
-    from pneumatic_servo_sim.plant_factory import PLANT_PARAMETERS
-    from pneumatic_servo_sim.plant_node import SIMULATOR_PARAMETERS
     return {
         'reference_generator': REFERENCE_PARAMETERS,
         'absmc_controller': (PRESET_PARAMETER,) + tuple(CONTROLLER_PARAMETERS),
@@ -73,33 +64,19 @@ def preset_parameters(preset='default'):
         flat = _defaults(specs, values)
         # The plant side keeps the wall clock: the simulator owns /clock, the rig has none.
         flat = {'use_sim_time': node not in ('plant_simulator', 'rig_driver'), **flat}
-        tree[node] = {'ros__parameters': _nest(flat)}
+        tree[node] = {'ros__parameters': tree_util.nest(flat)}
     return tree
 
 
-def merge(base, extra):
-    """Deep-merge the node-keyed tree `extra` into a copy of `base`."""
-    out = copy.deepcopy(base)
-    for key, value in (extra or {}).items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
+merge = tree_util.merge
 
 
 def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
                           config_file=None, overrides=None, result_file='', stats_file=''):
     """Complete parameter tree of one lockstep run of `signal`."""
-    from pneumatic_servo_control.reference_node import reference_from_values
     params = preset_parameters(preset)
     if config_file is not None:
-        with open(config_file) as f:
-            loaded = yaml.safe_load(f) or {}
-        if not isinstance(loaded, dict):
-            raise ValueError(f'{config_file}: expected a node-keyed mapping of '
-                             'ros__parameters')
-        params = merge(params, loaded)
+        params = merge(params, tree_util.load(config_file))
     run = {
         'reference_generator': {'signal': signal, 'duration': float(duration)},
         'plant_simulator': {'seed': int(seed), 'duration': float(duration),
@@ -121,19 +98,9 @@ def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
     return params
 
 
-def flatten_into(prefix, tree, out):
-    for key, value in tree.items():
-        name = f'{prefix}.{key}' if prefix else key
-        if isinstance(value, dict):
-            flatten_into(name, value, out)
-        else:
-            out[name] = value
-
-
 def node_values(params, node_name):
     """Complete flat values of one node's schema from a node-keyed tree (defaults filled in)."""
-    flat = {}
-    flatten_into('', params.get(node_name, {}).get('ros__parameters', {}), flat)
+    flat = tree_util.node_parameters(params, node_name)
     specs = schemas()[node_name]
     return {spec.name: flat.get(spec.name, spec.default) for spec in specs}
 
@@ -168,8 +135,7 @@ def markdown_table():
                 bounds = ''
             runtime = 'read-only' if spec.read_only else 'live'
             shown = f'{default:g}' if isinstance(default, float) else f'{default}'
-            text = spec.description.removesuffix(f', {spec.unit}') if spec.unit else \
-                spec.description
+            text = spec.description
             lines.append(f'| `{spec.name}` | {spec.type} | {shown} | {spec.unit} | {bounds} '
                          f'| {runtime} | {text} |')
         lines.append('')

@@ -30,6 +30,7 @@ import time
 import yaml
 
 from pneumatic_servo_bringup import config as run_config
+from pneumatic_servo_control.schema import tree as tree_util
 
 NODE_EXECUTABLES = {
     'reference_generator': ('pneumatic_servo_control', 'reference_generator'),
@@ -43,9 +44,7 @@ SIGNALS = ('sine', 's_curve', 'multi_sine')
 def node_overrides(params, node_name):
     """Return the rclpy `Parameter` overrides of one node from a node-keyed tree."""
     from rclpy.parameter import Parameter
-    tree = params.get(node_name, {}).get('ros__parameters', {})
-    flat = {}
-    run_config.flatten_into('', tree, flat)
+    flat = tree_util.node_parameters(params, node_name)
     return [Parameter(name, value=value) for name, value in flat.items()]
 
 
@@ -84,7 +83,7 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
     import rclpy
     from rclpy.context import Context
 
-    from pneumatic_servo_control.ros_util import make_executor, share_sim_time, spin_until_done
+    from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
     topics = (recorder_kwargs or {}).get('topics')
     if bag_dir is not None and (topics is None or any(
             t.strip('/') == 'measurement' for t in topics)):

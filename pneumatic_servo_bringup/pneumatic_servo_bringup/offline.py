@@ -21,8 +21,12 @@ exactly the same draws.
 import dataclasses
 
 import numpy as np
-from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.metrics import rmse, RunningRmse
+from pneumatic_servo_sim.core.valve import COMMAND_CENTRE as CENTRE
+
+# The graph sends the command as CENTRE + u (ValveCommand.CENTRE, the same 5 V as the
+# simulated valve's centre: a test checks) and the plant side subtracts it again; the
+# offline loop rounds the command the same way, so that both agree bit for bit.
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,7 +143,7 @@ def run_closed_loop(controller, plant, reference, duration, dt=0.01, t_window=(5
         x_hat[k] = out.x_hat
         b_hat[k] = out.b_hat
         tau_hat[k] = out.tau_hat
-        plant.step((VALVE_CENTRE + out.u) - VALVE_CENTRE, dt)
+        plant.step((CENTRE + out.u) - CENTRE, dt)
     error = measured - ref
     window = RunningRmse(*t_window)
     if any(window.in_window(t_k) for t_k in t.tolist()):

@@ -71,8 +71,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, String
 
-from pneumatic_servo_control.ros_util import (fq_node_name, MATCH_REPORT_TOPIC, READY_TOPIC,
-                                              ready_qos)
+from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos, READY_TOPIC
+from pneumatic_servo_control.ros.stamps import fq_node_name
 
 #: The experiment's topics and their types (relative names resolve in the node's namespace).
 EXPERIMENT_TOPICS = {
@@ -265,7 +265,7 @@ class BagRecorder(Node):
         ``confirm_publishers``, also the other side: matching is per side, and a writer in
         another process can match this reader later than this reader matched it (seen
         here: more than a second later, the first 30 steps of a run lost); so every node
-        publishing a recorded topic must also report (``ros_util.MatchReporter``) that its
+        publishing a recorded topic must also report (``ros.runner.MatchReporter``) that its
         publisher has matched this node. ``/parameter_events`` is left out of that (every
         node publishes it, mostly at start-up, and not every node reports).
         """
@@ -647,7 +647,7 @@ def main(argv=None):
     """Record until SIGINT/SIGTERM, take what is still queued, then close the bag."""
     from rclpy.signals import SignalHandlerOptions
 
-    from pneumatic_servo_control.ros_util import make_executor
+    from pneumatic_servo_control.ros.runner import make_executor
     args_in = sys.argv[1:] if argv is None else list(argv)
     ros_args = []
     if '--ros-args' in args_in:

@@ -105,7 +105,7 @@ def main(argv=None):
     """Command line entry point (installed as `replay`)."""
     from rclpy.executors import ExternalShutdownException
 
-    from pneumatic_servo_control.ros_util import make_executor, spin_until_done
+    from pneumatic_servo_control.ros.runner import make_executor, spin_until_done
     args_in = sys.argv[1:] if argv is None else list(argv)
     ros_args = []
     if '--ros-args' in args_in:

@@ -72,7 +72,7 @@ def rig_parameters(*, preset='default', params_file=None, signal_name='sine', du
     run['rig_driver'].setdefault('start', {})['subscribers'] = 3
     params = run_config.merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
     if driver:
-        from pneumatic_servo_sim.hardware_node import DRIVER_PARAMETERS
+        from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
         types = {spec.name: spec.type for spec in DRIVER_PARAMETERS}
         tree = params['rig_driver']['ros__parameters']
         for name, value in driver.items():  # dotted names into the nested tree
@@ -120,7 +120,7 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     from pneumatic_servo_control.controller_node import AbsmcControllerNode
     from pneumatic_servo_control.evaluator_node import RmseEvaluator
     from pneumatic_servo_control.reference_node import ReferenceGenerator
-    from pneumatic_servo_control.ros_util import make_executor, spin_until_done
+    from pneumatic_servo_control.ros.runner import make_executor, spin_until_done
     from pneumatic_servo_sim.hardware_node import RigDriver
 
     params = run_config.merge(params, {})

@@ -14,7 +14,7 @@ from pneumatic_servo_bringup.bag_reader import BagError, open_bag  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
 from pneumatic_servo_bringup.recorder import (project_typestore,  # noqa: E402
                                               run_composed_recorded)
-from pneumatic_servo_control.testing import unique_domain_id  # noqa: E402
+from pneumatic_servo_control.ros.testing import unique_domain_id  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -144,7 +144,7 @@ def _write_bag(path, topics):
 def test_missing_topic_is_named_and_the_rest_is_read(tmp_path):
     from pneumatic_servo_msgs.msg import Measurement
 
-    from pneumatic_servo_control.fast_cdr import get_codec
+    from pneumatic_servo_control.ros.cdr import get_codec
     codec = get_codec(Measurement)
     msgs = [(k * 10_000_000, codec.encode(k * 10_000_000, position=0.2, sequence=k))
             for k in range(50)]

@@ -12,7 +12,7 @@ from pneumatic_servo_bringup.offline import run_closed_loop
 from pneumatic_servo_control.core.parameters import (build_controller, preset_values,
                                                      validate_controller_parameters)
 from pneumatic_servo_control.core.tuned_presets import TUNED, TUNED_SMOOTH
-from pneumatic_servo_control.testing import unique_domain_id
+from pneumatic_servo_control.ros.testing import unique_domain_id
 from pneumatic_servo_sim.plant_factory import make_plant
 
 

@@ -16,7 +16,7 @@ pytest.importorskip('mcap')
 from pneumatic_servo_bringup.bag_reader import open_bag  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
 from pneumatic_servo_bringup.recorder import run_composed_recorded  # noqa: E402
-from pneumatic_servo_control.testing import unique_domain_id  # noqa: E402
+from pneumatic_servo_control.ros.testing import unique_domain_id  # noqa: E402
 
 LOOP_TOPICS = ('/measurement', '/reference', '/valve_command', '/controller_state',
                '/tracking_error', '/plant_state', '/clock')
@@ -208,7 +208,7 @@ def _run_loop_until(params, domain_id, stop, probe, recorder):
     from rclpy.context import Context
 
     from pneumatic_servo_bringup.experiment import _make_nodes
-    from pneumatic_servo_control.ros_util import make_executor, share_sim_time
+    from pneumatic_servo_control.ros.runner import make_executor, share_sim_time
     context = Context()
     rclpy.init(context=context, domain_id=domain_id,
                args=['--ros-args', '--disable-rosout-logs'])
@@ -324,7 +324,7 @@ def test_topic_of_unknown_type_is_discovered_and_recorded(tmp_path):
     from std_msgs.msg import String
 
     from pneumatic_servo_bringup.recorder import BagRecorder
-    from pneumatic_servo_control.testing import RosHarness
+    from pneumatic_servo_control.ros.testing import RosHarness
     bag = tmp_path / 'chatter'
     with RosHarness() as ros:
         talker = ros.node('talker')

@@ -38,18 +38,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from pneumatic_servo_control.core.controller import VALVE_CENTRE
 from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLER_PARAMETERS,
                                                      gains_from_values, live_gains_from_values,
                                                      live_preset_values,
-                                                     options_from_values, PRESETS, structural,
+                                                     options_from_values, PRESETS,
                                                      validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
-from pneumatic_servo_control.fast_cdr import get_codec
-from pneumatic_servo_control.ros_parameters import DeclaredParameters, describe
-from pneumatic_servo_control.ros_util import loop_qos, run_node
+from pneumatic_servo_control.ros.cdr import get_codec
+from pneumatic_servo_control.ros.parameters import DeclaredParameters, describe
+from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.schema.spec import read_only
 
-PRESET_PARAMETER = structural(
+PRESET_PARAMETER = read_only(
     'preset', 'string', 'default', '', 'Gain preset giving the defaults of every other '
     'parameter; values from a params file still override it (switch at runtime: '
     'gain_preset)', choices=tuple(sorted(PRESETS)))
@@ -133,7 +134,7 @@ class AbsmcControllerNode(Node):
         self._internals = (nan, nan, nan, nan, nan, nan, nan, (nan, nan, nan), nan, nan, '')
         self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', loop_qos())
         self._state_pub = self.create_publisher(ControllerState, 'controller_state', loop_qos())
-        # Raw (serialized) messages on the loop topics: see fast_cdr for why.
+        # Raw (serialized) messages on the loop topics: see ros.cdr for why.
         self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
                                  raw=True)
         self.create_subscription(Reference, 'reference', self._on_reference, loop_qos(),
@@ -213,7 +214,7 @@ class AbsmcControllerNode(Node):
             # Stamped as the last answer: a lockstep plant takes it as that (already
             # applied) sample's and waits; a realtime plant applies the latest command.
             stamp_ns = self._last_stamp_ns or 0
-            cmd = self._cmd_codec.encode(stamp_ns, voltage=VALVE_CENTRE, u=0.0,
+            cmd = self._cmd_codec.encode(stamp_ns, voltage=ValveCommand.CENTRE, u=0.0,
                                          saturated=False, fault=True)
             self._last_command = cmd
         self._cmd_pub.publish(cmd)
@@ -282,7 +283,7 @@ class AbsmcControllerNode(Node):
                 self._latch(f'control step failed: {exc}')
         u = 0.0 if out is None else float(out.u)
         saturated = out is not None and bool(out.saturated)
-        cmd = self._cmd_codec.encode(stamp_ns, voltage=VALVE_CENTRE + u, u=u,
+        cmd = self._cmd_codec.encode(stamp_ns, voltage=ValveCommand.CENTRE + u, u=u,
                                      saturated=saturated, fault=bool(self.fault_reason))
         self._last_stamp_ns = stamp_ns
         self._last_command = cmd

@@ -16,19 +16,11 @@ from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
 from rclpy.node import Node
 
 from pneumatic_servo_control.core.metrics import RunningRmse
-from pneumatic_servo_control.core.parameters import structural
-from pneumatic_servo_control.fast_cdr import get_codec
-from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, run_node
-
-EVALUATOR_PARAMETERS = (
-    structural('window_start', 'double', 5.0, 's', 'Start of the RMSE window (eq. 31 N1), '
-               'inclusive', 0.0, 1e6),
-    structural('window_end', 'double', 20.0, 's', 'End of the RMSE window (eq. 31 N2), '
-               'exclusive', 0.0, 1e6),
-    structural('result_file', 'string', '', '', 'Where to write the final figures as JSON at '
-               'shutdown (empty: nowhere)'),
-)
+from pneumatic_servo_control.ros.cdr import get_codec
+from pneumatic_servo_control.ros.parameters import DeclaredParameters
+from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
 
 
 class RmseEvaluator(Node):
@@ -54,7 +46,7 @@ class RmseEvaluator(Node):
         self._last_stamp_ns = -1
         self._error_codec = get_codec(TrackingError)
         self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
-        # Raw (serialized) messages on the loop topics: see fast_cdr for why.
+        # Raw (serialized) messages on the loop topics: see ros.cdr for why.
         self._meas_codec = get_codec(Measurement)
         self._ref_codec = get_codec(Reference)
         self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),

@@ -14,8 +14,9 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
 from pneumatic_servo_control.core.parameters import CONTROLLER_PARAMETERS  # noqa: E402
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 GAINS = [s.name for s in CONTROLLER_PARAMETERS if s.name.startswith('gains.')]
 

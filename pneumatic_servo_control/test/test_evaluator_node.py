@@ -13,8 +13,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from pneumatic_servo_control.core.metrics import rmse  # noqa: E402
 from pneumatic_servo_control.evaluator_node import RmseEvaluator  # noqa: E402
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 
 def test_running_rmse_matches_the_batch_metric(tmp_path):

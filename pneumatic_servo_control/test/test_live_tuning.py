@@ -18,8 +18,9 @@ from std_srvs.srv import Trigger  # noqa: E402
 from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
 from pneumatic_servo_control.core.parameters import (LIVE_LAW_PARAMETERS,  # noqa: E402
                                                      preset_values)
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 PERIOD_NS = 10_000_000
 

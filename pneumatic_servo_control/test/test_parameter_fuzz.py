@@ -30,8 +30,8 @@ from pneumatic_servo_control.core.absmc import theorem1_violations  # noqa: E402
 from pneumatic_servo_control.core.parameters import (CONTROLLER_PARAMETERS,  # noqa: E402
                                                      gains_from_values, LIVE_LAW_PARAMETERS,
                                                      options_from_values, preset_values)
-from pneumatic_servo_control.ros_util import loop_qos  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 DEFAULT = preset_values('default')
 SPECS = {s.name: s for s in CONTROLLER_PARAMETERS}

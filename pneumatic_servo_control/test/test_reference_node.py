@@ -13,8 +13,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from pneumatic_servo_control.core.references import (InfeasibleReferenceError,  # noqa: E402
                                                      SineReference)
 from pneumatic_servo_control.reference_node import ReferenceGenerator  # noqa: E402
-from pneumatic_servo_control.ros_util import loop_qos, ns_to_stamp  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 
 def test_reference_follows_measurement_stamps():

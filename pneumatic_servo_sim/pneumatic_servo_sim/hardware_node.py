@@ -75,107 +75,19 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from pneumatic_servo_control.core.controller import VALVE_CENTRE
-from pneumatic_servo_control.core.parameters import ParamSpec, structural
-from pneumatic_servo_control.fast_cdr import get_codec
-from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, run_node
-from pneumatic_servo_sim.hardware.backend import BackendError, BACKENDS, make_backend
-from pneumatic_servo_sim.hardware.daqmx import TERMINAL_CONFIGURATIONS
+from pneumatic_servo_control.ros.cdr import get_codec
+from pneumatic_servo_control.ros.parameters import DeclaredParameters
+from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.schema.driver import BACKENDS, DRIVER_PARAMETERS
+from pneumatic_servo_control.schema.spec import defaults
+from pneumatic_servo_sim.hardware.backend import BackendError
+from pneumatic_servo_sim.hardware.factory import make_backend
 from pneumatic_servo_sim.hardware.calibration import (CalibrationError, CalibrationRoutine,
                                                       PositionCalibration)
 
 
-def _live(name, type_, default, unit, description, lo=None, hi=None):
-    return ParamSpec(name=name, type=type_, default=default, unit=unit,
-                     description=description, min=lo, max=hi)
-
-
-#: Parameters of the rig driver, described once (descriptors, validation, docs).
-DRIVER_PARAMETERS = (
-    structural('backend', 'string', 'serial', '', "I/O backend: 'iio' (Linux IIO ADC/DAC via "
-               "sysfs), 'serial' (microcontroller I/O board, docs/serial_protocol.md) or "
-               "'nidaqmx' (NI-DAQmx device; needs NI's nidaqmx package and driver)",
-               choices=BACKENDS),
-    structural('period', 'double', 0.01, 's', 'Sampling period on the steady clock', 1e-3, 1.0),
-    structural('duration', 'double', 0.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
-    structural('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
-    structural('start.subscribers', 'integer', 0, '', 'Before the first sample, wait until this '
-               'many subscribers of measurement and a publisher of valve_command are matched '
-               '(0: start at once); the valve stays centred meanwhile', 0, 100),
-    structural('start.timeout', 'double', 30.0, 's', 'Longest wait for them (then start '
-               'anyway, with a warning)', 0.0, 3600.0),
-    structural('command_timeout', 'double', 0.05, 's', 'With no command for this long the '
-               'valve goes to its centre (until the next command)', 1e-3, 10.0),
-    structural('valve.centre', 'double', 5.0, 'V', "Valve voltage of the closed centre (the "
-               "rig's null; the MPYE's nominal is 5 V)", 0.0, 10.0),
-    structural('valve.u_min', 'double', 0.0, 'V', 'Lowest valve voltage ever written', 0.0,
-               10.0),
-    structural('valve.u_max', 'double', 10.0, 'V', 'Highest valve voltage ever written', 0.0,
-               10.0),
-    _live('calibration.offset', 'double', 0.0, 'V', 'Potentiometer voltage at y = 0 (the '
-          'A-end stop)', -100.0, 100.0),
-    _live('calibration.scale', 'double', 0.045, 'm/V', 'Carriage metres per potentiometer '
-          'volt (> 0; the sign is calibration.direction)', 1e-6, 100.0),
-    _live('calibration.direction', 'integer', 1, '', '+1 when the voltage rises towards the '
-          'B-end, -1 when the potentiometer is wired the other way', -1, 1),
-    _live('limits.position_min', 'double', 0.005, 'm', 'Soft limit: a position below it '
-          'centres the valve and latches a fault', -1.0, 1.0),
-    _live('limits.position_max', 'double', 0.445, 'm', 'Soft limit: a position above it '
-          'centres the valve and latches a fault', -1.0, 1.0),
-    structural('calibration.stroke', 'double', 0.45, 'm', 'Distance between the end stops '
-               '(DGPL-25-450: 0.45 m)', 0.01, 10.0),
-    structural('calibration.drive', 'double', 0.3, 'V', 'Valve voltage from the centre that '
-               'moves the carriage to the stops during calibration', 0.01, 5.0),
-    structural('calibration.still_band', 'double', 0.01, 'V', 'The carriage is at rest when '
-               'the potentiometer stays within this band ...', 1e-5, 1.0),
-    structural('calibration.still_time', 'double', 0.3, 's', '... for this long', 0.02, 10.0),
-    structural('calibration.phase_timeout', 'double', 10.0, 's', 'Each end must be reached '
-               'within this time, or calibration fails (a fault latches)', 0.1, 600.0),
-    structural('iio.root', 'string', '/sys/bus/iio/devices', '', 'IIO sysfs root (tests point '
-               'it at a fake tree)'),
-    structural('iio.adc_device', 'string', 'iio:device0', '', 'IIO device of the '
-               'potentiometer ADC'),
-    structural('iio.adc_channel', 'integer', 0, '', 'ADC channel: in_voltageN_raw', 0, 255),
-    structural('iio.adc_gain', 'double', 1.0, '', 'Potentiometer volts per ADC-input volt '
-               '(divider in front of the ADC)', -1e3, 1e3),
-    structural('iio.dac_device', 'string', 'iio:device1', '', 'IIO device of the valve DAC'),
-    structural('iio.dac_channel', 'integer', 0, '', 'DAC channel: out_voltageN_raw', 0, 255),
-    structural('iio.dac_gain', 'double', 1.0, '', 'Valve volts per DAC-output volt '
-               '(amplifier in front of the valve)', -1e3, 1e3),
-    structural('serial.port', 'string', '/dev/ttyACM0', '', 'Serial device of the I/O board '
-               '(or the hil_emulator pty)'),
-    structural('serial.baudrate', 'integer', 921600, 'bit/s', 'Line speed (ignored by USB CDC '
-               'and pseudo-terminals)', 1200, 20000000),
-    structural('serial.timeout', 'double', 0.008, 's', 'Wait this long for a reply before the '
-               'transaction counts as failed', 1e-4, 1.0),
-    structural('serial.board_watchdog', 'double', 0.1, 's', "The board centres the valve by "
-               'itself after this long without a valid frame (sent at the handshake)',
-               0.0, 10.0),
-    structural('daqmx.ai_channel', 'string', 'Dev1/ai0', '', 'NI-DAQmx physical channel of '
-               'the potentiometer'),
-    structural('daqmx.ao_channel', 'string', 'Dev1/ao0', '', 'NI-DAQmx physical channel of '
-               'the valve (its range is set to [valve.u_min, valve.u_max])'),
-    structural('daqmx.terminal_config', 'string', 'RSE', '', 'Input terminal configuration',
-               choices=TERMINAL_CONFIGURATIONS),
-    structural('daqmx.ai_min', 'double', 0.0, 'V', 'Lowest potentiometer voltage expected '
-               '(input range)', -10.0, 10.0),
-    structural('daqmx.ai_max', 'double', 10.0, 'V', 'Highest potentiometer voltage expected '
-               '(input range)', -10.0, 10.0),
-    structural('daqmx.timeout', 'double', 0.005, 's', 'Longest wait of one NI-DAQmx read or '
-               'write before it counts as failed', 1e-4, 1.0),
-    structural('io.max_consecutive_errors', 'integer', 3, '', 'I/O failures in a row '
-               'that latch a fault (single ones are counted and the sample skipped; reads '
-               'and valve writes are counted apart)', 1, 1000),
-    structural('diagnostics.period', 'double', 1.0, 's', 'Publishing period of diagnostics',
-               0.05, 60.0),
-    structural('realtime.priority', 'integer', 0, '', 'SCHED_FIFO priority of the sampling '
-               'thread; 0 keeps normal scheduling (SCHED_FIFO needs CAP_SYS_NICE)', 0, 99),
-    structural('stats_file', 'string', '', '', 'Where to write the run statistics as JSON at '
-               'shutdown (empty: nowhere)'),
-)
-
-DRIVER_DEFAULTS = {spec.name: spec.default for spec in DRIVER_PARAMETERS}
+DRIVER_DEFAULTS = defaults(DRIVER_PARAMETERS)
 _STATS_WINDOW = 100_000  # samples kept for the whole-run figures (16 min at 10 ms)
 
 
@@ -365,7 +277,7 @@ class RigDriver(Node):
                     or self._stop.is_set()):
                 return
             try:
-                self._write_valve(self.centre + (msg.voltage - VALVE_CENTRE))
+                self._write_valve(self.centre + (msg.voltage - ValveCommand.CENTRE))
                 if self.backend.write_confirmed:  # else it counts once acknowledged
                     self._consecutive_write_errors = 0
             except BackendError as exc:

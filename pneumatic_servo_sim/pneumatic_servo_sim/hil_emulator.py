@@ -32,10 +32,9 @@ import threading
 import time
 import tty
 
+from pneumatic_servo_sim.core.valve import COMMAND_CENTRE as PLANT_CENTRE
 from pneumatic_servo_sim.hardware import serial_protocol as proto
 from pneumatic_servo_sim.plant_factory import make_plant
-
-PLANT_CENTRE = 5.0  # the simulated valve's closed centre, V (physics, not a setting)
 
 
 class BoardEmulator:

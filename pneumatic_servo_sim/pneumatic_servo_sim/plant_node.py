@@ -36,38 +36,13 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
-from pneumatic_servo_control.core.controller import VALVE_CENTRE
-from pneumatic_servo_control.core.parameters import structural
-from pneumatic_servo_control.fast_cdr import get_codec
-from pneumatic_servo_control.ros_parameters import DeclaredParameters
-from pneumatic_servo_control.ros_util import loop_qos, READY_TOPIC, ready_qos, run_node
-from pneumatic_servo_sim.plant_factory import make_plant, PLANT_PARAMETERS
-
-
-#: Timing parameters of the simulator node (the plant's own are in plant_factory).
-SIMULATOR_PARAMETERS = (
-    structural('mode', 'string', 'lockstep', '', "'lockstep': sim time, owns /clock, waits for "
-          "each command; 'realtime': paced by the steady clock", choices=('lockstep',
-                                                                            'realtime')),
-    structural('period', 'double', 0.01, 's', 'Sampling period (the paper samples at 10 ms)',
-          1e-4, 1.0),
-    structural('duration', 'double', 20.0, 's', 'Run length; 0 runs until stopped', 0.0, 1e6),
-    structural('exit_when_done', 'bool', True, '', 'Stop the process when the run is over'),
-    structural('lockstep.expected_subscribers', 'integer', 3, '', 'Subscribers of measurement to '
-          'wait for before step 0 (reference generator, controller, evaluator)', 0, 100),
-    structural('lockstep.wait_for_recorder', 'bool', False, '', 'Before step 0, also wait '
-          "until a bag recorder announces on 'recorder_ready' that it has matched every "
-          'publisher it records, and until every subscriber the graph lists for this '
-          "node's topics is matched (so a recorder in another process misses nothing)"),
-    structural('lockstep.start_timeout', 'double', 30.0, 's', 'Wall time to wait for them', 0.0,
-          3600.0),
-    structural('lockstep.step_timeout', 'double', 1.0, 's', 'Wall time to wait for a command '
-          'before the sample is sent again (counted as a missed answer)', 1e-3, 60.0),
-    structural('stats_file', 'string', '', '', 'Where to write the run statistics as JSON at '
-          'shutdown (empty: nowhere)'),
-    structural('realtime.command_timeout', 'double', 0.05, 's', 'With no command for this long '
-          'the valve goes to its centre (realtime mode)', 1e-3, 10.0),
-)
+from pneumatic_servo_control.ros.cdr import get_codec
+from pneumatic_servo_control.ros.parameters import DeclaredParameters
+from pneumatic_servo_control.ros.qos import loop_qos, ready_qos, READY_TOPIC
+from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
+from pneumatic_servo_control.schema.simulator import SIMULATOR_PARAMETERS
+from pneumatic_servo_sim.plant_factory import make_plant
 
 
 class PlantSimulator(Node):
@@ -98,7 +73,7 @@ class PlantSimulator(Node):
         self._cpu_end = None
         self._values = values
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # Raw (serialized) messages on the loop topics: see fast_cdr for why. /clock's CDR is
+        # Raw (serialized) messages on the loop topics: see ros.cdr for why. /clock's CDR is
         # that of its only field, a builtin_interfaces/Time.
         self._meas_codec = get_codec(Measurement)
         self._cmd_codec = get_codec(ValveCommand)
@@ -202,20 +177,20 @@ class PlantSimulator(Node):
             self._truth_pub.publish(self._truth_codec.encode(
                 stamp_ns, position=float(truth.position), velocity=float(truth.velocity),
                 acceleration=float(truth.acceleration), pressure_a=float(truth.pressure_a),
-                pressure_b=float(truth.pressure_b), valve_voltage=VALVE_CENTRE + self._u,
+                pressure_b=float(truth.pressure_b), valve_voltage=ValveCommand.CENTRE + self._u,
                 model=self.model))
 
     def _on_command(self, raw):
         msg = self._cmd_codec.decode(raw)
         if self.mode != 'lockstep':
-            self._u = msg.voltage - VALVE_CENTRE
+            self._u = msg.voltage - ValveCommand.CENTRE
             self._last_command_wall = time.monotonic()
             return
         if self.done or self._sent_wall is None:
             return
         if msg.stamp_ns != self.k * self.period_ns:
             return  # an answer to a sample sent twice, already applied
-        self._u = msg.voltage - VALVE_CENTRE
+        self._u = msg.voltage - ValveCommand.CENTRE
         self.plant.step(self._u, self.period)
         self.k += 1
         if self.total_steps is not None and self.k >= self.total_steps:

@@ -18,7 +18,8 @@ import uuid
 
 import pytest
 
-from pneumatic_servo_sim.hardware.backend import BackendError, make_backend
+from pneumatic_servo_sim.hardware.backend import BackendError
+from pneumatic_servo_sim.hardware.factory import make_backend
 from pneumatic_servo_sim.hardware.daqmx import DaqmxBackend
 
 
@@ -202,7 +203,7 @@ def test_the_factory_builds_it_from_driver_parameters(device, monkeypatch):
 def ros():
     pytest.importorskip('rclpy')
     pytest.importorskip('pneumatic_servo_msgs')
-    from pneumatic_servo_control.testing import RosHarness
+    from pneumatic_servo_control.ros.testing import RosHarness
     with RosHarness() as harness:
         yield harness
 
@@ -222,7 +223,7 @@ def _driver(ros, device, monkeypatch, **params):
 def _command(ros, driver, voltage, seconds):
     from pneumatic_servo_msgs.msg import ValveCommand
 
-    from pneumatic_servo_control.ros_util import loop_qos
+    from pneumatic_servo_control.ros.qos import loop_qos
     node = ros.node('stand_in_' + uuid.uuid4().hex[:6], namespace=driver.get_namespace())
     pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
     assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)

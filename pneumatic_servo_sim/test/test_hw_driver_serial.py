@@ -22,8 +22,8 @@ from pneumatic_servo_msgs.msg import Measurement, ValveCommand  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from pneumatic_servo_control.ros_util import loop_qos  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.hardware import serial_protocol as proto  # noqa: E402
 from pneumatic_servo_sim.hardware.backend import BackendError  # noqa: E402
 from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402

@@ -12,8 +12,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from pneumatic_servo_control.ros_util import loop_qos, stamp_to_ns  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.stamps import stamp_to_ns  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.plant_node import PlantSimulator  # noqa: E402
 
 
@@ -134,7 +135,7 @@ def test_lockstep_plant_holds_still_while_no_command_comes(rig):
 def test_lockstep_start_waits_for_the_recorder_ready_message():
     from std_msgs.msg import Bool
 
-    from pneumatic_servo_control.ros_util import READY_TOPIC, ready_qos
+    from pneumatic_servo_control.ros.qos import ready_qos, READY_TOPIC
     with RosHarness() as ros:
         driver = ros.node('driver')
         got = []

@@ -119,3 +119,10 @@ def test_flow_gain_at_null_is_the_spool_derivative():
     gain = (valve.chamber_mass_flows(eps, p0, p0, *args)[0]
             - valve.chamber_mass_flows(-eps, p0, p0, *args)[0]) / (2 * eps) / 5.0
     assert gain == pytest.approx(valve.flow_gain_at_null(c_max, 0.0, p0, RHO), rel=1e-6)
+
+
+def test_the_simulated_valve_centre_is_the_interface_centre():
+    """The graph sends ValveCommand.CENTRE + u; the simulated valve's null is that voltage."""
+    msg = pytest.importorskip('pneumatic_servo_msgs.msg')
+    from pneumatic_servo_sim.core.valve import COMMAND_CENTRE
+    assert msg.ValveCommand.CENTRE == COMMAND_CENTRE == 5.0

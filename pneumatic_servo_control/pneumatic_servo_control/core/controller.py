@@ -8,10 +8,6 @@ import dataclasses
 
 import numpy as np
 
-#: Valve command at the closed centre of the MPYE valve, V; the law's u is measured from it.
-VALVE_CENTRE = 5.0
-
-
 @dataclasses.dataclass(frozen=True)
 class ControlOutput:
     """Result of one control step (SI; voltages relative to the 5 V valve centre).

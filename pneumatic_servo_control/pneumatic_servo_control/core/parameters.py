@@ -95,10 +95,6 @@ beta = lambda = 1 they still fail (b_hat pinned at a projection bound, RMSE 130-
 slow adaptation of b_hat, not the robust options alone, is what makes the default work.
 """
 
-import dataclasses
-import math
-import numbers
-
 from .absmc import AbsmcGains, AbsmcLaw, AdaptationOptions, theorem1_violations
 from .baseline_parameters import (BASELINE_SPEC_ROWS, baseline_gains_from_values,
                                   baseline_law_from_values, baseline_violations,
@@ -107,40 +103,7 @@ from .baselines import BASELINE_LAWS
 from .controller import OutputFeedbackController
 from .estimators import ESTIMATOR_TYPES, make_estimator
 from .tuned_presets import TUNED, TUNED_SMOOTH
-
-
-@dataclasses.dataclass(frozen=True)
-class ParamSpec:
-    """One controller parameter.
-
-    Attributes:
-        name: full ROS parameter name, e.g. 'gains.c1'.
-        type: 'double', 'integer', 'bool' or 'string'.
-        default: value of the 'default' preset.
-        unit: SI unit ('' if dimensionless or not a number).
-        description: one line, unit included.
-        min: inclusive lower bound, or None.
-        max: inclusive upper bound, or None.
-        read_only: True when the value cannot change while the node runs.
-        choices: allowed values (strings), or None.
-
-    """
-
-    name: str
-    type: str
-    default: object
-    unit: str
-    description: str
-    min: float = None
-    max: float = None
-    read_only: bool = False
-    choices: tuple = None
-
-
-def structural(name, type_, default, unit, description, lo=None, hi=None, choices=None):
-    """Spec of a read-only (structural) parameter: fixed once the node has started."""
-    return ParamSpec(name=name, type=type_, default=default, unit=unit,
-                     description=description, min=lo, max=hi, read_only=True, choices=choices)
+from pneumatic_servo_control.schema.spec import check_value, ParamSpec
 
 
 _BIG = 1.0e15
@@ -254,66 +217,64 @@ def _spec(name, type_, unit, description, min_=None, max_=None, read_only=False,
 
 #: Every parameter of the controller node, in declaration order.
 CONTROLLER_PARAMETERS = (
-    _spec('gains.c1', 'double', '1/s', 'backstepping gain c1 of alpha1 (eq. 7), 1/s',
+    _spec('gains.c1', 'double', '1/s', 'backstepping gain c1 of alpha1 (eq. 7)',
           0.0, 1000.0),
-    _spec('gains.c2', 'double', '1/s', 'backstepping gain c2 of alpha2 (eq. 12), 1/s',
+    _spec('gains.c2', 'double', '1/s', 'backstepping gain c2 of alpha2 (eq. 12)',
           0.0, 1000.0),
-    _spec('gains.c3', 'double', 'V s^2/m', 'sliding feedback c3 of eq. 16, V s^2/m',
+    _spec('gains.c3', 'double', 'V s^2/m', 'sliding feedback c3 of eq. 16',
           0.0, 100.0),
-    _spec('gains.c4', 'double', 'V', 'switching gain c4 of eq. 16 (not given in the paper), V',
+    _spec('gains.c4', 'double', 'V', 'switching gain c4 of eq. 16 (not given in the paper)',
           0.0, 5.0),
-    _spec('gains.k1', 'double', '1/s^2', 'sliding-surface weight k1 on z1 (eq. 14), 1/s^2',
+    _spec('gains.k1', 'double', '1/s^2', 'sliding-surface weight k1 on z1 (eq. 14)',
           0.0, 1.0e6),
-    _spec('gains.k2', 'double', '1/s', 'sliding-surface weight k2 on z2 (eq. 14), 1/s',
+    _spec('gains.k2', 'double', '1/s', 'sliding-surface weight k2 on z2 (eq. 14)',
           0.0, 1.0e3),
-    _spec('gains.beta1', 'double', 'm^3/(V s)', 'adaptation gain beta1 of tau1_hat (eq. 17), '
-          'm^3/(V s)', 0.0, _BIG),
+    _spec('gains.beta1', 'double', 'm^3/(V s)', 'adaptation gain beta1 of tau1_hat (eq. 17)', 0.0, _BIG),
     _spec('gains.beta2', 'double', 'm^3/(V s^3)', 'adaptation gain beta2 of tau2_hat '
-          '(eq. 17), m^3/(V s^3)', 0.0, _BIG),
+          '(eq. 17)', 0.0, _BIG),
     _spec('gains.beta3', 'double', 'm^3/(V s^5)', 'adaptation gain beta3 of tau3_hat '
-          '(eq. 17), m^3/(V s^5)', 0.0, _BIG),
-    _spec('gains.lambda', 'double', 'm^3/(V s^7)', 'adaptation gain lambda of b_hat (eq. 17), '
-          'm^3/(V s^7)', 0.0, _BIG),
+          '(eq. 17)', 0.0, _BIG),
+    _spec('gains.lambda', 'double', 'm^3/(V s^7)', 'adaptation gain lambda of b_hat (eq. 17)', 0.0, _BIG),
     _spec('adaptation.enabled', 'bool', '', 'integrate the adaptive law (eq. 17)'),
     _spec('adaptation.projection', 'bool', '',
           'keep b_hat in [b_min, b_max] (not in the paper)'),
     _spec('adaptation.b_min', 'double', 'V s^3/m', 'lower projection bound of b_hat '
-          '(> 0: Assumption 1), V s^3/m', 0.0, 1.0),
-    _spec('adaptation.b_max', 'double', 'V s^3/m', 'upper projection bound of b_hat, V s^3/m',
+          '(> 0: Assumption 1)', 0.0, 1.0),
+    _spec('adaptation.b_max', 'double', 'V s^3/m', 'upper projection bound of b_hat',
           0.0, 1.0),
     _spec('adaptation.freeze_on_saturation', 'bool', '',
           'hold the estimates while the command is saturated (not in the paper)'),
     _spec('adaptation.leakage', 'double', '1/s', 'sigma-modification towards the initial '
           'estimates, 1/s (0 = off; not in the paper)', 0.0, 100.0),
     _spec('adaptation.tau1_radius', 'double', 'V/m', 'with projection, tau1_hat stays within '
-          'this of its initial value (1e15: unbounded; not in the paper), V/m', 0.0, _BIG),
+          'this of its initial value (1e15: unbounded; not in the paper)', 0.0, _BIG),
     _spec('adaptation.tau2_radius', 'double', 'V s/m', 'with projection, tau2_hat stays within '
-          'this of its initial value (1e15: unbounded), V s/m', 0.0, _BIG),
+          'this of its initial value (1e15: unbounded)', 0.0, _BIG),
     _spec('adaptation.tau3_radius', 'double', 'V s^2/m', 'with projection, tau3_hat stays '
-          'within this of its initial value (1e15: unbounded), V s^2/m', 0.0, _BIG),
+          'within this of its initial value (1e15: unbounded)', 0.0, _BIG),
     _spec('model.a1', 'double', '1/s^3', 'nominal a1 of eq. 2 (initial tau_hat, Kalman '
-          'model), 1/s^3', -1.0e6, 1.0e6, read_only=True),
-    _spec('model.a2', 'double', '1/s^2', 'nominal a2 of eq. 2, 1/s^2', -1.0e6, 1.0e6,
+          'model)', -1.0e6, 1.0e6, read_only=True),
+    _spec('model.a2', 'double', '1/s^2', 'nominal a2 of eq. 2', -1.0e6, 1.0e6,
           read_only=True),
-    _spec('model.a3', 'double', '1/s', 'nominal a3 of eq. 2, 1/s', -1.0e4, 1.0e4,
+    _spec('model.a3', 'double', '1/s', 'nominal a3 of eq. 2', -1.0e4, 1.0e4,
           read_only=True),
     _spec('model.g', 'double', 'm/(V s^3)', 'nominal g = 1/b of eq. 2 (> 0; initial b_hat = '
-          '1/g), m/(V s^3)', 0.0, 1.0e6, read_only=True),
+          '1/g)', 0.0, 1.0e6, read_only=True),
     _spec('estimator.type', 'string', '', 'state estimator (model_kf recommended)',
           read_only=True, choices=tuple(sorted(ESTIMATOR_TYPES))),
     _spec('estimator.jerk_noise', 'double', 'm^2/s^5', 'Kalman process noise intensity '
-          '(white jerk), m^2/s^5', 0.0, 1.0e9, read_only=True),
-    _spec('estimator.sigma_y', 'double', 'm', 'position noise standard deviation, m',
+          '(white jerk)', 0.0, 1.0e9, read_only=True),
+    _spec('estimator.sigma_y', 'double', 'm', 'position noise standard deviation',
           0.0, 0.01, read_only=True),
-    _spec('estimator.lsb', 'double', 'm', 'position ADC step (variance lsb^2/12 added), m',
+    _spec('estimator.lsb', 'double', 'm', 'position ADC step (variance lsb^2/12 added)',
           0.0, 0.01, read_only=True),
-    _spec('estimator.hgo_epsilon', 'double', 's', 'high-gain observer time constant, s',
+    _spec('estimator.hgo_epsilon', 'double', 's', 'high-gain observer time constant',
           1.0e-4, 10.0, read_only=True),
     _spec('limits.u_min', 'double', 'V', 'lower command limit relative to the 5 V valve '
-          'centre, V', -5.0, 0.0, read_only=True),
+          'centre', -5.0, 0.0, read_only=True),
     _spec('limits.u_max', 'double', 'V', 'upper command limit relative to the 5 V valve '
-          'centre, V', 0.0, 5.0, read_only=True),
-    _spec('control.period', 'double', 's', 'control period, s', 1.0e-4, 1.0, read_only=True),
+          'centre', 0.0, 5.0, read_only=True),
+    _spec('control.period', 'double', 's', 'control period', 1.0e-4, 1.0, read_only=True),
     _spec('gain_preset', 'string', '', "apply this preset's gains.* and adaptation.* in one "
           "step (also at start-up); '' = none. The others stay as they are",
           choices=('',) + tuple(sorted(PRESETS))),
@@ -352,30 +313,6 @@ def live_preset_values(name):
     return {key: values[key] for key in LIVE_LAW_PARAMETERS}
 
 
-def _check_one(spec, value):
-    """Return the problem with one value, or None."""
-    if spec.type == 'double':
-        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
-        if ok and not math.isfinite(value):
-            return f'{spec.name} = {value!r} must be finite'
-    elif spec.type == 'integer':
-        ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
-    elif spec.type == 'bool':
-        ok = isinstance(value, bool)
-    else:
-        ok = isinstance(value, str)
-    if not ok:
-        return f'{spec.name} = {value!r} must be of type {spec.type}'
-    if spec.choices is not None and value not in spec.choices:
-        return (f'{spec.name} = {value!r} is not one of '
-                + ', '.join(repr(c) for c in spec.choices))
-    if spec.min is not None and value < spec.min:
-        return f'{spec.name} = {value!r} {spec.unit} is below the minimum {spec.min!r}'
-    if spec.max is not None and value > spec.max:
-        return f'{spec.name} = {value!r} {spec.unit} is above the maximum {spec.max!r}'
-    return None
-
-
 def validate_controller_parameters(values):
     """Check a whole proposed parameter set; return one message per problem (empty = ok).
 
@@ -394,7 +331,7 @@ def validate_controller_parameters(values):
             problems.append(f'missing parameter {spec.name!r}')
             bad.add(spec.name)
             continue
-        problem = _check_one(spec, values[spec.name])
+        problem = check_value(spec, values[spec.name])
         if problem is not None:
             problems.append(problem)
             bad.add(spec.name)

@@ -304,3 +304,21 @@ def _check_finite(**values):
         if isinstance(value, bool) or not isinstance(value, numbers.Real) \
                 or not math.isfinite(value):
             raise ValueError(f'{key} must be a finite number, got {value!r}')
+
+
+def reference_from_values(values):
+    """Build the reference signal a parameter set of the reference generator describes.
+
+    ``values`` is keyed by the node's ROS names (``signal``, ``sine.amplitude``, ...).
+    """
+    name = values['signal']
+    if name == 'sine':
+        return make_reference(name, amplitude=values['sine.amplitude'],
+                              omega=values['sine.omega'], centre=values['sine.centre'])
+    if name == 's_curve':
+        start = values['s_curve.start']
+        return make_reference(name, amplitude=values['s_curve.amplitude'],
+                              omega=values['s_curve.omega'], variant=values['s_curve.variant'],
+                              start=None if math.isnan(start) else start)
+    return make_reference(name, amplitude=values['multi_sine.amplitude'],
+                          centre=values['multi_sine.centre'])

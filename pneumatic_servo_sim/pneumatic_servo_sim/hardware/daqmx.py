@@ -19,9 +19,9 @@ other backends. API used (nidaqmx 1.x, checked against 1.7.0): ``nidaqmx.Task``,
 
 import threading
 
-from .backend import Backend, BackendError
+from pneumatic_servo_control.schema.driver import TERMINAL_CONFIGURATIONS
 
-TERMINAL_CONFIGURATIONS = ('RSE', 'NRSE', 'DIFF', 'PSEUDO_DIFF', 'DEFAULT')
+from .backend import Backend, BackendError
 
 _MISSING = ("backend 'nidaqmx' needs NI's nidaqmx Python package (pip install nidaqmx) and "
             'the NI-DAQmx driver (ni.com/downloads); neither is installed with this project')

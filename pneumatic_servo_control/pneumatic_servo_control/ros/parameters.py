@@ -1,6 +1,6 @@
 """ROS side of the parameter schema: descriptors, declaration and whole-set validation.
 
-The schema itself (`core.parameters.ParamSpec`) knows nothing of ROS. This module turns a
+The schema itself (:mod:`pneumatic_servo_control.schema`) knows nothing of ROS. This module turns a
 tuple of specs into declared ROS parameters with descriptors (description with the SI unit,
 range, read_only), and installs the three Jazzy parameter callbacks:
 
@@ -32,10 +32,7 @@ _ROS_TYPES = {
 
 def describe(spec) -> ParameterDescriptor:
     """Build the ROS descriptor of one spec (unit in the description, range, read_only)."""
-    text = spec.description
-    if spec.unit:
-        # One unit, in brackets at the end, whether or not the description also names it.
-        text = text.removesuffix(f', {spec.unit}') + f' [{spec.unit}]'
+    text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
     constraints = []
     if spec.choices:
         constraints.append('one of: ' + ', '.join(str(c) for c in spec.choices))

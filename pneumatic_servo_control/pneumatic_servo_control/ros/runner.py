@@ -1,50 +1,17 @@
-"""Small ROS helpers shared by the nodes: QoS, stamps, executor choice and process main()."""
+"""Executors and process ownership: the executor choice, shared sim time, spinning, main()."""
 
 import json
 import signal
 import sys
 import time
 
-from builtin_interfaces.msg import Time
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-
-def loop_qos(depth=1000):
-    """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing).
-
-    The depth is also the writer's history that a lost sample is re-sent from. With 50
-    (0.5 s of sim time, about 30 ms of wall time at 15 times real time) a recorder process
-    on this loaded 2-core machine lost runs of 7 samples mid-run in about 1 run of 9; with
-    1000 (about 0.7 s of wall time) none in 18 runs. (That the writer's history is the cause
-    is inferred, from where the losses were.)
-    """
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-
-
-#: Relative topic on which a bag recorder announces (std_msgs/Bool, latched) that it has
-#: matched every publisher of the topics it records; a lockstep plant can wait for it.
-READY_TOPIC = 'recorder_ready'
-
-
-def ready_qos():
-    """QoS of the recorder's ready topic: reliable, transient local, so a late joiner gets it."""
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-#: Node-private topic on which a node process reports its publishers' matched subscribers.
-MATCH_REPORT_TOPIC = '~/publishers_matched'
-
-
-def fq_node_name(namespace, name):
-    """'/ns' + 'node' -> '/ns/node' (the root namespace gives '/node')."""
-    return namespace.rstrip('/') + '/' + name
+from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos
+from pneumatic_servo_control.ros.stamps import fq_node_name
 
 
 class MatchReporter:
@@ -83,18 +50,6 @@ class MatchReporter:
             self.report = report
             self._pub.publish(self._string(data=json.dumps(report, sort_keys=True)))
         return report
-
-
-def stamp_to_ns(stamp):
-    """Convert a builtin_interfaces/Time to integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def ns_to_stamp(ns, out=None):
-    """Integer nanoseconds -> builtin_interfaces/Time (filled in place when `out` is given)."""
-    out = out if out is not None else Time()
-    out.sec, out.nanosec = divmod(int(ns), 1_000_000_000)
-    return out
 
 
 def make_executor(context=None, kind='events'):

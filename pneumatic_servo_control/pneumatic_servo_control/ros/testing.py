@@ -17,7 +17,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from pneumatic_servo_control.ros_util import make_executor
+from pneumatic_servo_control.ros.runner import make_executor
 
 
 #: Domain IDs 1-200 in slots of 40; each process that runs nodes holds one slot.

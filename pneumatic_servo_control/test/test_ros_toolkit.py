@@ -7,8 +7,9 @@ pytest.importorskip('rclpy')
 from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from pneumatic_servo_control.ros_util import ns_to_stamp, share_sim_time  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.runner import share_sim_time  # noqa: E402
+from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 
 def test_shared_clock_subscription_drives_every_node():
@@ -33,12 +34,12 @@ def test_concurrent_processes_get_disjoint_domain_ranges_and_ids_rotate():
     import subprocess
     import sys
 
-    from pneumatic_servo_control import testing
+    from pneumatic_servo_control.ros import testing
     ours = [testing.unique_domain_id() for _ in range(testing.DOMAINS_PER_SLOT)]
     assert len(set(ours)) == testing.DOMAINS_PER_SLOT  # no reuse within one turn
     assert all(1 <= d <= testing.DOMAIN_SLOTS * testing.DOMAINS_PER_SLOT for d in ours)
     other = subprocess.run(
-        [sys.executable, '-c', 'from pneumatic_servo_control.testing import unique_domain_id;'
+        [sys.executable, '-c', 'from pneumatic_servo_control.ros.testing import unique_domain_id;'
          'print(" ".join(str(unique_domain_id()) for _ in range(40)))'],
         capture_output=True, text=True, check=True).stdout.split()
     assert not set(ours) & {int(d) for d in other}

@@ -32,9 +32,9 @@ from std_msgs.msg import (Bool, Byte, ColorRGBA, Empty, Float32, Float64,  # noq
                           Float64MultiArray, Header, Int16, Int32, Int64, Int8, String,
                           UInt16, UInt32, UInt64, UInt8)
 
-from pneumatic_servo_control.fast_cdr import FlatCodec, get_codec  # noqa: E402
-from pneumatic_servo_control.ros_util import loop_qos  # noqa: E402
-from pneumatic_servo_control.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.ros.cdr import FlatCodec, get_codec  # noqa: E402
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
+from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
 PROJECT_MESSAGES = [Measurement, Reference, ValveCommand, ControllerState, TrackingError,
                     PlantState]

@@ -1,0 +1,32 @@
+"""QoS profiles and well-known topics of the closed loop."""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+
+def loop_qos(depth=1000):
+    """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing).
+
+    The depth is also the writer's history that a lost sample is re-sent from. With 50
+    (0.5 s of sim time, about 30 ms of wall time at 15 times real time) a recorder process
+    on this loaded 2-core machine lost runs of 7 samples mid-run in about 1 run of 9; with
+    1000 (about 0.7 s of wall time) none in 18 runs. (That the writer's history is the cause
+    is inferred, from where the losses were.)
+    """
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+
+
+#: Relative topic on which a bag recorder announces (std_msgs/Bool, latched) that it has
+#: matched every publisher of the topics it records; a lockstep plant can wait for it.
+READY_TOPIC = 'recorder_ready'
+
+
+def ready_qos():
+    """QoS of the recorder's ready topic: reliable, transient local, so a late joiner gets it."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+#: Node-private topic on which a node process reports its publishers' matched subscribers.
+MATCH_REPORT_TOPIC = '~/publishers_matched'
