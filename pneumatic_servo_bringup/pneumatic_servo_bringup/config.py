@@ -111,12 +111,13 @@ def render(preset):
                                                              sort_keys=False)
 
 
-README_BEGIN = '<!-- parameters:begin -->'
-README_END = '<!-- parameters:end -->'
+TABLE_BEGIN = '<!-- parameters:begin -->'
+TABLE_END = '<!-- parameters:end -->'
+PARAMETERS_PAGE = 'docs/parameters.md'  # where the tables live, relative to the repository
 
 
 def markdown_table():
-    """README table of every node's parameters: name, type, default, unit, range, description."""
+    """Parameter tables of every node (docs/parameters.md): name, type, default, unit, range."""
     from pneumatic_servo_control.core.parameters import PRESETS
     lines = []
     for node, specs in schemas().items():
@@ -142,24 +143,38 @@ def markdown_table():
     return '\n'.join(lines)
 
 
+def table_in(text):
+    """The generated part of a page: the text between TABLE_BEGIN and TABLE_END, stripped."""
+    if text.count(TABLE_BEGIN) != 1 or text.count(TABLE_END) != 1:
+        raise ValueError(f'expected one {TABLE_BEGIN} and one {TABLE_END} marker')
+    return text.split(TABLE_BEGIN)[1].split(TABLE_END)[0].strip()
+
+
+def with_current_table(text):
+    """`text` with the part between the markers replaced by the current tables."""
+    table_in(text)  # the markers must be there, once each
+    head, rest = text.split(TABLE_BEGIN)
+    _, tail = rest.split(TABLE_END)
+    return f'{head}{TABLE_BEGIN}\n{markdown_table().strip()}\n{TABLE_END}{tail}'
+
+
 def main(argv=None):
-    """Print or (--write) regenerate the config files."""
+    """Print or (--write) regenerate the config files, or (--docs) the parameter tables."""
     from pneumatic_servo_control.core.parameters import PRESETS
     parser = argparse.ArgumentParser(description='Generate the bringup parameter files.')
     parser.add_argument('--write', metavar='DIR', help='write <preset>.yaml files into DIR')
-    parser.add_argument('--table', action='store_true', help='print the README table')
-    parser.add_argument('--readme', metavar='PATH', help='rewrite the table in this README')
+    parser.add_argument('--table', action='store_true', help='print the parameter tables')
+    parser.add_argument('--docs', metavar='PATH',
+                        help=f'rewrite the tables between the markers of this page '
+                        f'({PARAMETERS_PAGE})')
     args = parser.parse_args(argv)
     if args.table:
         sys.stdout.write(markdown_table())
         return 0
-    if args.readme:
-        path = pathlib.Path(args.readme)
-        text = path.read_text()
-        head, rest = text.split(README_BEGIN)
-        _, tail = rest.split(README_END)
-        path.write_text(f'{head}{README_BEGIN}\n{markdown_table().strip()}\n{README_END}{tail}')
-        print(f'wrote the parameter table into {path}')
+    if args.docs:
+        path = pathlib.Path(args.docs)
+        path.write_text(with_current_table(path.read_text()))
+        print(f'wrote the parameter tables into {path}')
         return 0
     for preset in sorted(PRESETS):
         text = render(preset)

@@ -1,4 +1,4 @@
-"""The bringup's parameter files and README table are derived from the schemas; no drift."""
+"""The bringup's parameter files and docs/parameters.md tables come from the schemas; no drift."""
 
 import pathlib
 
@@ -37,13 +37,31 @@ def test_config_file_is_node_keyed_and_valid(preset):
     assert tree['rig_driver']['ros__parameters']['use_sim_time'] is False
 
 
-def test_readme_parameter_table_is_current():
-    readme = (ROOT / 'README.md').read_text()
-    begin, end = '<!-- parameters:begin -->', '<!-- parameters:end -->'
-    assert begin in readme and end in readme
-    table = readme.split(begin)[1].split(end)[0].strip()
-    assert table == config.markdown_table().strip(), (
-        'README parameter table drifted: python -m pneumatic_servo_bringup.config --table')
+def test_parameter_page_tables_are_current():
+    page = (ROOT / config.PARAMETERS_PAGE).read_text()
+    assert config.table_in(page) == config.markdown_table().strip(), (
+        f'{config.PARAMETERS_PAGE} drifted from the schemas: run python -m '
+        f'pneumatic_servo_bringup.config --docs {config.PARAMETERS_PAGE}')
+
+
+def test_docs_writer_replaces_only_the_tables(tmp_path):
+    page = tmp_path / 'parameters.md'
+    page.write_text(f'# intro\n\n{config.TABLE_BEGIN}\n| stale | row |\n'
+                    f'{config.TABLE_END}\n\nafter\n')
+    assert config.table_in(page.read_text()) != config.markdown_table().strip()
+    assert config.main(['--docs', str(page)]) == 0
+    text = page.read_text()
+    assert config.table_in(text) == config.markdown_table().strip()
+    assert text.startswith('# intro\n\n') and text.endswith(f'{config.TABLE_END}\n\nafter\n')
+    assert '| stale | row |' not in text
+
+
+def test_docs_writer_refuses_a_page_without_markers(tmp_path):
+    page = tmp_path / 'parameters.md'
+    page.write_text('# no markers here\n')
+    with pytest.raises(ValueError, match='marker'):
+        config.main(['--docs', str(page)])
+    assert page.read_text() == '# no markers here\n'
 
 
 def test_experiment_parameters_start_the_carriage_on_the_reference():
