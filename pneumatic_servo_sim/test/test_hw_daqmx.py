@@ -12,12 +12,12 @@ set-up, conversion, error mapping, and the faults.
 
 import enum
 import sys
-import time
 import types
-import uuid
 
 import pytest
 
+from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
+from pneumatic_servo_control.schema.spec import defaults
 from pneumatic_servo_sim.hardware.backend import BackendError
 from pneumatic_servo_sim.hardware.factory import make_backend
 from pneumatic_servo_sim.hardware.daqmx import DaqmxBackend
@@ -185,11 +185,10 @@ def test_unknown_terminal_configuration_is_refused():
 
 
 def test_the_factory_builds_it_from_driver_parameters(device, monkeypatch):
-    pytest.importorskip('rclpy')
-    from pneumatic_servo_sim.hardware_node import DRIVER_DEFAULTS
     device.install(monkeypatch)
-    values = dict(DRIVER_DEFAULTS, **{'backend': 'nidaqmx', 'daqmx.ai_channel': 'Dev1/ai2',
-                                      'valve.u_min': 2.0, 'valve.u_max': 8.0})
+    values = dict(defaults(DRIVER_PARAMETERS), **{
+        'backend': 'nidaqmx', 'daqmx.ai_channel': 'Dev1/ai2', 'valve.u_min': 2.0,
+        'valve.u_max': 8.0})
     backend = make_backend(values)
     backend.open()  # imports the stand-in as nidaqmx
     assert device.tasks[0].channel['name'] == 'Dev1/ai2'
@@ -208,51 +207,34 @@ def ros():
         yield harness
 
 
-def _driver(ros, device, monkeypatch, **params):
-    from rclpy.parameter import Parameter
-
-    from pneumatic_servo_sim.hardware_node import RigDriver
+def _rig(ros, device, monkeypatch, **params):
+    from .rig_harness import DriverRig
     device.install(monkeypatch)
     overrides = {'backend': 'nidaqmx', 'command_timeout': 0.1, 'calibration.scale': 0.05}
     overrides.update(params)
-    return ros.add(RigDriver(context=ros.context, namespace='/hw_' + uuid.uuid4().hex[:12],
-                             parameter_overrides=[Parameter(k, value=v)
-                                                  for k, v in overrides.items()]))
-
-
-def _command(ros, driver, voltage, seconds):
-    from pneumatic_servo_msgs.msg import ValveCommand
-
-    from pneumatic_servo_control.ros.qos import loop_qos
-    node = ros.node('stand_in_' + uuid.uuid4().hex[:6], namespace=driver.get_namespace())
-    pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
-    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline and not driver.fault_reason:
-        pub.publish(ValveCommand(voltage=voltage, u=voltage - 5.0))
-        ros.spin_for(0.01)
+    return DriverRig(ros, overrides)
 
 
 def test_driver_samples_the_potentiometer_and_applies_commands(ros, device, monkeypatch):
     device.ai_volts = 4.0
-    driver = _driver(ros, device, monkeypatch)
-    assert ros.spin_until(lambda: driver.k > 3)
-    assert driver.position == pytest.approx(0.05 * 4.0)
-    _command(ros, driver, 5.6, 0.2)
+    rig = _rig(ros, device, monkeypatch)
+    assert ros.spin_until(lambda: rig.driver.k > 3)
+    assert rig.driver.position == pytest.approx(0.05 * 4.0)
+    rig.command(5.6, 0.2)
     assert device.ao_volts == pytest.approx(5.6)
-    driver.close()
+    rig.close()
     assert device.ao_volts == 5.0 and all(task.closed for task in device.tasks)
 
 
 def test_driver_latches_a_fault_when_the_output_refuses_writes(ros, device, monkeypatch):
-    driver = _driver(ros, device, monkeypatch)
-    _command(ros, driver, 5.4, 0.2)
+    rig = _rig(ros, device, monkeypatch)
+    rig.command(5.4, 0.2)
     device.fail_writes = True
-    _command(ros, driver, 5.6, 1.0)
-    assert 'writing the valve' in driver.fault_reason
-    assert 'centring the valve failed' in driver.fault_reason
+    rig.command(5.6, 1.0, until=lambda: rig.driver.fault_reason)
+    assert 'writing the valve' in rig.driver.fault_reason
+    assert 'centring the valve failed' in rig.driver.fault_reason
 
 
 def test_driver_refuses_an_empty_input_range(ros, device, monkeypatch):
     with pytest.raises(ValueError, match='ai_min < ai_max'):
-        _driver(ros, device, monkeypatch, **{'daqmx.ai_min': 5.0, 'daqmx.ai_max': 5.0})
+        _rig(ros, device, monkeypatch, **{'daqmx.ai_min': 5.0, 'daqmx.ai_max': 5.0})

@@ -7,89 +7,39 @@ over 0-10 V, so code 2048 is the 5 V centre.
 
 import os
 import signal
-import subprocess
-import sys
-import time
-import uuid
 
 import pytest
 
 pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from pneumatic_servo_msgs.msg import Measurement, ValveCommand  # noqa: E402
+from pneumatic_servo_msgs.msg import ValveCommand  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
 
 from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
-from pneumatic_servo_sim.hardware.iio import (read_fake_raw, set_fake_raw,  # noqa: E402
-                                              write_fake_tree)
+from pneumatic_servo_sim.hardware.iio import read_fake_raw, write_fake_tree  # noqa: E402
 from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
 
-LSB = 10.0 / 4096
-CENTRE_CODE = 2048
+from .rig_harness import IioRig, namespace, start_driver_process  # noqa: E402
 
-
-def code(volts):
-    return round(volts / LSB)
-
-
-def _namespace():
-    """A namespace of its own: another graph on this host may have drawn the same domain id."""
-    return '/hw_' + uuid.uuid4().hex[:12]
-
-
-class Rig:
-    """A driver on a fake tree, and a test node on its topics."""
-
-    def __init__(self, ros, root, **params):
-        self.ros = ros
-        self.adc, self.dac = write_fake_tree(root)
-        overrides = {'backend': 'iio', 'iio.root': root, 'command_timeout': 0.05,
-                     'valve.u_min': 3.0, 'valve.u_max': 7.0, 'diagnostics.period': 0.1}
-        overrides.update(params)
-        self.ns = _namespace()
-        self.driver = ros.add(RigDriver(
-            context=ros.context, namespace=self.ns,
-            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
-        self.node = ros.node('controller_stand_in', namespace=self.ns)
-        self.meas, self.diag = [], []
-        self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self.diag.append, 10)
-        self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
-        self.reset = self.node.create_client(Trigger, 'rig_driver/reset_fault')
-        assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
-
-    def command(self, voltage, seconds=0.2):
-        """Publish a command every 10 ms for a while (answering the latest measurement)."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            cmd = ValveCommand(voltage=voltage, u=voltage - 5.0)
-            cmd.header.stamp = self.meas[-1].header.stamp
-            self.pub.publish(cmd)
-            self.ros.spin_for(0.01)
-
-    def valve_code(self):
-        return read_fake_raw(self.dac)
-
-    def call_reset(self):
-        assert self.reset.wait_for_service(timeout_sec=5.0)
-        return self.ros.wait(self.reset.call_async(Trigger.Request()))
+LSB = IioRig.LSB
+CENTRE_CODE = IioRig.CENTRE_CODE
+code = IioRig.code
 
 
 @pytest.fixture
 def rig(tmp_path):
     with RosHarness() as ros:
-        yield Rig(ros, str(tmp_path))
+        yield IioRig(ros, str(tmp_path))
 
 
 def test_measurement_is_the_calibrated_potentiometer(tmp_path):
     with RosHarness() as ros:
-        rig = Rig(ros, str(tmp_path), **{'calibration.offset': 1.0, 'calibration.scale': 0.05,
-                                         'calibration.direction': -1})
-        set_fake_raw(rig.adc, code(3.0))
+        rig = IioRig(ros, str(tmp_path), **{'calibration.offset': 1.0,
+                                            'calibration.scale': 0.05,
+                                            'calibration.direction': -1})
+        rig.set_potentiometer(code(3.0))
         n = len(rig.meas)
         assert ros.spin_until(lambda: len(rig.meas) > n + 2)
         # y = -0.05 m/V * (3.0 V - 1.0 V) ... rounded to the ADC code
@@ -104,32 +54,32 @@ def test_commands_are_applied_within_the_valve_limits(rig):
     assert rig.valve_code() == code(5.4)
     rig.command(9.5)  # above valve.u_max = 7 V
     assert rig.valve_code() == code(7.0)
-    assert rig.driver.latency_ns  # each answered sample's latency was measured
+    assert rig.loop.timing.latency_ns  # each answered sample's latency was measured
 
 
 def test_command_timeout_centres_the_valve_until_commands_return(rig):
     rig.command(5.6)
     assert rig.valve_code() == code(5.6)
     assert rig.ros.spin_until(lambda: rig.valve_code() == CENTRE_CODE, timeout=2.0)
-    assert rig.driver.command_timeouts == 1 and not rig.driver.fault_reason
+    assert rig.loop.supervisor.command_timeouts == 1 and not rig.driver.fault_reason
     rig.command(4.5)  # not latched: the next command moves the valve again
     assert rig.valve_code() == code(4.5)
 
 
 def test_soft_limit_latches_a_fault_until_reset(rig):
     rig.command(5.5)
-    set_fake_raw(rig.adc, 4090)  # 0.4494 m > limits.position_max 0.445 m
+    rig.set_potentiometer(4090)  # 0.4494 m > limits.position_max 0.445 m
     assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
     assert 'soft limits' in rig.driver.fault_reason
     assert rig.valve_code() == CENTRE_CODE
     rig.command(5.5)  # ignored while latched
     assert rig.valve_code() == CENTRE_CODE
-    response = rig.call_reset()
+    response = rig.call('reset_fault')
     assert not response.success and 'still outside' in response.message
-    set_fake_raw(rig.adc, code(5.0))
+    rig.set_potentiometer(code(5.0))
     rig.ros.spin_for(0.05)
     assert rig.driver.fault_reason  # back inside, but latched: only the reset clears it
-    response = rig.call_reset()
+    response = rig.call('reset_fault')
     assert response.success and 'soft limits' in response.message
     assert not rig.driver.fault_reason and rig.valve_code() == CENTRE_CODE
     rig.command(5.3)
@@ -142,7 +92,7 @@ def test_repeated_io_errors_latch_a_fault(rig):
         f.write('garbage\n')
     assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
     assert 'I/O errors in a row' in rig.driver.fault_reason
-    assert rig.valve_code() == CENTRE_CODE and rig.driver.comm_errors >= 3
+    assert rig.valve_code() == CENTRE_CODE and rig.loop.supervisor.comm_errors >= 3
 
 
 def test_a_dac_refusing_writes_latches_a_fault_while_reads_still_work(rig):
@@ -211,7 +161,7 @@ def test_live_changes_are_validated_as_a_whole(rig):
     result = rig.driver.set_parameters([Parameter('limits.position_max', value=0.001)])[0]
     assert not result.successful and 'position_min < position_max' in result.reason
     result = rig.driver.set_parameters([Parameter('calibration.scale', value=0.05)])[0]
-    assert result.successful and rig.driver._calibration.scale == 0.05
+    assert result.successful and rig.loop.calibration.scale == 0.05
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
@@ -219,15 +169,11 @@ def test_signal_centres_the_valve_before_the_process_exits(tmp_path, sig):
     root = str(tmp_path)
     _, dac = write_fake_tree(root)
     with RosHarness() as ros:
-        ns = _namespace()
+        ns = namespace()
         node = ros.node('controller_stand_in', namespace=ns)
         pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
-        env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
-        proc = subprocess.Popen(
-            [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
-             '-r', f'__ns:={ns}',
-             '-p', 'backend:=iio', '-p', f'iio.root:={root}', '-p', 'command_timeout:=1.0'],
-            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = start_driver_process(ros, ns, {'backend': 'iio', 'iio.root': root,
+                                              'command_timeout': 1.0})
         try:
             def moved():
                 pub.publish(ValveCommand(voltage=6.5, u=1.5))

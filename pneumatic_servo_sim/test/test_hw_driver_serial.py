@@ -4,13 +4,9 @@ The emulator (a pty served by a thread of this process, the nonlinear rig behind
 the device; the test plays the controller and reads the board's valve voltage directly.
 """
 
-import os
 import signal
-import subprocess
-import sys
 import threading
 import time
-import uuid
 
 import pytest
 
@@ -18,9 +14,8 @@ pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 pytest.importorskip('serial')
 
-from pneumatic_servo_msgs.msg import Measurement, ValveCommand  # noqa: E402
+from pneumatic_servo_msgs.msg import ValveCommand  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
 
 from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
@@ -29,53 +24,7 @@ from pneumatic_servo_sim.hardware.backend import BackendError  # noqa: E402
 from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
 from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board  # noqa: E402
 
-
-def _namespace():
-    """A namespace of its own: another graph on this host may have drawn the same domain id."""
-    return '/hw_' + uuid.uuid4().hex[:12]
-
-
-class Rig:
-    """Emulated board on a pty, the driver on it, and a test node on the driver's topics."""
-
-    def __init__(self, ros, board, **params):
-        self.ros = ros
-        self.board = board
-        self.emulator = HilEmulator(board)
-        port = self.emulator.start()
-        # Generous I/O timeout: the emulator shares this process (and a loaded machine).
-        overrides = {'backend': 'serial', 'serial.port': port, 'serial.timeout': 0.1,
-                     'serial.board_watchdog': 0.5, 'command_timeout': 0.1}
-        overrides.update(params)
-        self.ns = _namespace()
-        self.driver = ros.add(RigDriver(
-            context=ros.context, namespace=self.ns,
-            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
-        self.node = ros.node('controller_stand_in', namespace=self.ns)
-        self.meas = []
-        self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
-        self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
-        assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
-
-    def command(self, voltage, seconds=0.2, until=None):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline and not (until and until()):
-            cmd = ValveCommand(voltage=voltage, u=voltage - 5.0)
-            cmd.header.stamp = self.meas[-1].header.stamp
-            self.pub.publish(cmd)
-            self.ros.spin_for(0.01)
-        # The driver does not wait for the board's acknowledgement of a command: give the
-        # board's thread a moment to have applied the last one before the test looks.
-        time.sleep(0.02)
-
-    def call(self, service):
-        client = self.node.create_client(Trigger, f'rig_driver/{service}')
-        assert client.wait_for_service(timeout_sec=5.0)
-        return self.ros.wait(client.call_async(Trigger.Request()))
-
-    def close(self):
-        self.driver.close()
-        self.emulator.stop()
+from .rig_harness import namespace, SerialRig, start_driver_process  # noqa: E402
 
 
 @pytest.fixture
@@ -83,8 +32,8 @@ def make_rig():
     rigs = []
     with RosHarness() as ros:
         def make(initial_position=0.225, board=None, **params):
-            rig = Rig(ros, board or make_board(seed=2, initial_position=initial_position),
-                      **params)
+            rig = SerialRig(ros, board or make_board(seed=2, initial_position=initial_position),
+                            **params)
             rigs.append(rig)
             return rig
         yield make
@@ -99,7 +48,7 @@ def test_commands_reach_the_valve_and_the_carriage_moves(make_rig):
     rig.command(5.5, seconds=0.3)
     assert rig.board.valve_volts == pytest.approx(5.5)
     assert rig.meas[-1].position > start + 0.01  # +0.5 V moves it towards the B-end
-    assert rig.driver.comm_errors == 0 and rig.driver.latency_ns
+    assert rig.loop.supervisor.comm_errors == 0 and rig.loop.timing.latency_ns
 
 
 def test_command_timeout_centres_the_valve(make_rig):
@@ -107,7 +56,7 @@ def test_command_timeout_centres_the_valve(make_rig):
     rig.command(4.6)
     assert rig.board.valve_volts == pytest.approx(4.6)
     assert rig.ros.spin_until(lambda: rig.board.valve_volts == 5.0, timeout=2.0)
-    assert rig.driver.command_timeouts == 1 and not rig.driver.fault_reason
+    assert rig.loop.supervisor.command_timeouts == 1 and not rig.driver.fault_reason
     assert rig.board.watchdog_trips == 0  # the driver centred it, not the board's watchdog
 
 
@@ -148,7 +97,7 @@ def test_refused_command_writes_count_as_io_errors(make_rig):
 
     rig.board._reply = refuse_writes
     rig.command(5.5, seconds=0.3, until=lambda: rig.driver.fault_reason)
-    assert rig.driver.comm_errors >= 3
+    assert rig.loop.supervisor.comm_errors >= 3
     assert rig.board.valve_volts == 5.0  # never applied
     # Every read is answered, yet the refused writes alone latch the fault.
     assert 'writing the valve' in rig.driver.fault_reason
@@ -171,7 +120,7 @@ def test_occasional_refused_writes_do_not_latch(make_rig):
 
     rig.board._reply = refuse_every_other_write
     rig.command(5.3, seconds=0.4)
-    assert len(writes) >= 10 and rig.driver.comm_errors >= 4
+    assert len(writes) >= 10 and rig.loop.supervisor.comm_errors >= 4
     assert not rig.driver.fault_reason
 
 
@@ -247,17 +196,13 @@ def test_exception_in_the_sampling_thread_centres_the_valve(make_rig):
 def test_signal_centres_the_valve_before_the_process_exits(sig):
     board = make_board(seed=2)
     with HilEmulator(board) as emulator, RosHarness() as ros:
-        ns = _namespace()
+        ns = namespace()
         node = ros.node('controller_stand_in', namespace=ns)
         pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
-        proc = subprocess.Popen(
-            [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
-             '-r', f'__ns:={ns}',
-             '-p', f'serial.port:={emulator.port}', '-p', 'serial.timeout:=0.5',
-             '-p', 'io.max_consecutive_errors:=20',  # the emulator shares this process:
-             '-p', 'command_timeout:=1.0', '-p', 'serial.board_watchdog:=0.0'],  # load
-            env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = start_driver_process(ros, ns, {
+            'serial.port': emulator.port, 'serial.timeout': 0.5,
+            'io.max_consecutive_errors': 20,  # the emulator shares this process: load
+            'command_timeout': 1.0, 'serial.board_watchdog': 0.0})
         try:
             def moved():
                 pub.publish(ValveCommand(voltage=5.3, u=0.3))

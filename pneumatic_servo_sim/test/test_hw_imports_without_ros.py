@@ -1,7 +1,8 @@
 """The hardware layer and the HIL emulator import with ROS made unimportable.
 
-The backends, the protocol codec and the calibration are plain Python (the driver node is
-the only ROS part), and the emulator is a plain process: a bench PC without ROS can run it.
+The backends, the protocol codec, the calibration and the driver's loop, sampler, fault
+supervisor and timing statistics are plain Python (the driver node is the only ROS part),
+and the emulator is a plain process: a bench PC without ROS can run it.
 """
 
 import os
@@ -17,9 +18,15 @@ for name in ('rclpy', 'rclpy.node', 'rosidl_runtime_py', 'pneumatic_servo_msgs')
 import pneumatic_servo_sim.hardware.backend
 import pneumatic_servo_sim.hardware.calibration
 import pneumatic_servo_sim.hardware.daqmx
+import pneumatic_servo_sim.hardware.driver_loop
+import pneumatic_servo_sim.hardware.factory
 import pneumatic_servo_sim.hardware.iio
+import pneumatic_servo_sim.hardware.sampler
 import pneumatic_servo_sim.hardware.serial_backend
 import pneumatic_servo_sim.hardware.serial_protocol
+import pneumatic_servo_sim.hardware.supervisor
+import pneumatic_servo_sim.hardware.timing
+import pneumatic_servo_sim.hardware.valve_output
 import pneumatic_servo_sim.hil_emulator
 loaded = sorted(n for n, m in sys.modules.items()
                 if m is not None and n.split('.')[0] in ('rclpy', 'rcl', 'rosidl_runtime_py'))

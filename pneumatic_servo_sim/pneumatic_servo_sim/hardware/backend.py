@@ -1,9 +1,9 @@
-"""The small interface every rig I/O backend implements, and the backend factory.
+"""The small interface every rig I/O backend implements (the factory is ``factory.py``).
 
 A backend moves volts, not metres: it reads the potentiometer voltage and writes the valve
 voltage (absolute, 0-10 V for the MPYE). Calibration (volts <-> metres) and limits are the
-driver's business (``calibration.py``, ``hardware_node.py``), so a backend stays a few dozen
-lines of I/O that can be tested against a fake device.
+driver's business (``calibration.py``, ``valve_output.py``, ``supervisor.py``), so a
+backend stays a few dozen lines of I/O that can be tested against a fake device.
 
 Thread safety: the driver reads from its sampling thread and writes from the thread that
 receives the commands; an implementation serialises its own device access.

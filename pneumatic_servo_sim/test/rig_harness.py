@@ -1,0 +1,154 @@
+"""A rig driver node on a backend, and a stand-in for the controller on its topics.
+
+    with RosHarness() as ros:
+        rig = IioRig(ros, str(tmp_path))         # or SerialRig(ros, board), DriverRig(ros, {...})
+        rig.command(5.4)                         # 10 ms commands for 0.2 s
+        assert rig.driver.fault_reason == ''
+
+The driver runs in a namespace of its own (another graph on this host may have drawn the
+same domain id); the stand-in subscribes to ``measurement`` and ``diagnostics`` and
+publishes ``valve_command``, each command answering the latest measurement. Import it
+after ``pytest.importorskip('rclpy')``: it needs ROS.
+"""
+
+import os
+import subprocess
+import sys
+import time
+import uuid
+
+from diagnostic_msgs.msg import DiagnosticArray
+from pneumatic_servo_msgs.msg import Measurement, ValveCommand
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_sim.hardware.iio import read_fake_raw, set_fake_raw, write_fake_tree
+from pneumatic_servo_sim.hardware_node import RigDriver
+
+
+def namespace():
+    """Return a fresh namespace for one rig."""
+    return '/hw_' + uuid.uuid4().hex[:12]
+
+
+class DriverRig:
+    """A :class:`RigDriver` with ``params`` on ``ros``, and the controller's stand-in.
+
+    Attributes:
+        driver: the node. ns: its namespace. node: the stand-in node.
+        meas, diag: the Measurement and DiagnosticArray messages received so far.
+        pub: the stand-in's valve_command publisher.
+
+    """
+
+    #: Wall time given to the device after the last command, s (0: the write is synchronous).
+    settle = 0.0
+
+    def __init__(self, ros, params):
+        self.ros = ros
+        self.ns = namespace()
+        self.driver = ros.add(RigDriver(
+            context=ros.context, namespace=self.ns,
+            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
+        self.node = ros.node('controller_stand_in', namespace=self.ns)
+        self.meas, self.diag = [], []
+        self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self.diag.append, 10)
+        self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
+
+    @property
+    def loop(self):
+        """The driver's ROS-free DriverLoop, with its supervisor, timing and valve."""
+        return self.driver.loop
+
+    def command(self, voltage, seconds=0.2, until=None):
+        """Publish ``voltage`` every 10 ms for ``seconds``, or until ``until()`` is true."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and not (until and until()):
+            cmd = ValveCommand(voltage=voltage, u=voltage - ValveCommand.CENTRE)
+            cmd.header.stamp = self.meas[-1].header.stamp
+            self.pub.publish(cmd)
+            self.ros.spin_for(0.01)
+        if self.settle:
+            time.sleep(self.settle)
+
+    def call(self, service):
+        """Call the driver's Trigger service ``service`` (reset_fault, calibrate)."""
+        client = self.node.create_client(Trigger, f'rig_driver/{service}')
+        assert client.wait_for_service(timeout_sec=5.0)
+        return self.ros.wait(client.call_async(Trigger.Request()))
+
+    def close(self):
+        """Stop the driver (the valve centred, the device released)."""
+        self.driver.close()
+
+
+class IioRig(DriverRig):
+    """The driver on the IIO backend against a fake sysfs tree under ``root``.
+
+    Both converters are 12-bit over 0-10 V (:data:`LSB`), so code 2048 is the 5 V centre.
+    """
+
+    LSB = 10.0 / 4096
+    CENTRE_CODE = 2048
+
+    def __init__(self, ros, root, **params):
+        self.adc, self.dac = write_fake_tree(root)
+        overrides = {'backend': 'iio', 'iio.root': root, 'command_timeout': 0.05,
+                     'valve.u_min': 3.0, 'valve.u_max': 7.0, 'diagnostics.period': 0.1}
+        overrides.update(params)
+        super().__init__(ros, overrides)
+
+    @classmethod
+    def code(cls, volts):
+        """Return the converter code of ``volts``."""
+        return round(volts / cls.LSB)
+
+    def valve_code(self):
+        """Return the code the driver last wrote to the DAC."""
+        return read_fake_raw(self.dac)
+
+    def set_potentiometer(self, code):
+        """Make the ADC read ``code`` from now on."""
+        set_fake_raw(self.adc, code)
+
+
+class SerialRig(DriverRig):
+    """The driver on the serial backend, the board emulator (a thread here) on a pty.
+
+    The driver does not wait for the board's acknowledgement of a command, so
+    :meth:`command` gives the board's thread a moment to have applied the last one.
+    """
+
+    settle = 0.02
+
+    def __init__(self, ros, board, **params):
+        from pneumatic_servo_sim.hil_emulator import HilEmulator
+        self.board = board
+        self.emulator = HilEmulator(board)
+        port = self.emulator.start()
+        # Generous I/O timeout: the emulator shares this process (and a loaded machine).
+        overrides = {'backend': 'serial', 'serial.port': port, 'serial.timeout': 0.1,
+                     'serial.board_watchdog': 0.5, 'command_timeout': 0.1}
+        overrides.update(params)
+        try:
+            super().__init__(ros, overrides)
+        except BaseException:
+            self.emulator.stop()
+            raise
+
+    def close(self):
+        super().close()
+        self.emulator.stop()
+
+
+def start_driver_process(ros, ns, params):
+    """``rig_driver`` as a process of its own in ``ns`` on ``ros``'s domain (stderr piped)."""
+    args = [arg for name, value in params.items() for arg in ('-p', f'{name}:={value}')]
+    return subprocess.Popen(
+        [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+         '-r', f'__ns:={ns}', *args],
+        env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
