@@ -167,7 +167,7 @@ parameters:
     range: null
     distribution: uniform
     source: 'notes §4.1 (regularise above r = 0.999); the stiffness this leaves is taken by
-      the exponential integrator (plant.py)'
+      the exponential integrator (etdrk4.py)'
     description: 'above this downstream/upstream ratio the ISO 6358 flow function is replaced
       by a straight line to zero at r = 1'
   spool_overlap:
@@ -329,8 +329,8 @@ parameters:
     unit: s
     range: null
     distribution: uniform
-    source: 'this model: step-size study in plant.py (module docstring): halving it changes
-      positions by < 2 um'
+    source: 'this model: step-size study in docs/simulator.md: halving it changes positions
+      by < 2 um'
     description: 'largest internal integration step; each step(u, dt) uses ceil(dt / h) steps'
   io_delay_steps:
     default: 0

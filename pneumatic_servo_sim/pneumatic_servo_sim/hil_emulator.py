@@ -11,10 +11,8 @@ time a frame arrives, and whenever the line has been idle for ``idle_period`` (t
 ``--idle-period``, default 1 ms), the plant is integrated from the last instant to
 ``time.monotonic()`` with the valve voltage held, in steps of at most 1 ms, so a command
 acts on the plant within the time it takes to arrive. Keeping the plant integrated while
-the line is idle keeps that work out of the replies: a real board answers ``R`` at once,
-whereas integrating the 10 ms since the previous sample on the ``R`` took 0.2 ms (median)
-and up to several ms on a loaded host, which the driver's latency would count. The
-potentiometer is the plant's position sensor (its noise and 12-bit quantisation) seen
+the line is idle keeps that work out of the replies, as a real board answers ``R`` at once
+(what integrating on the ``R`` cost: docs/simulator.md). The potentiometer is the plant's position sensor (its noise and 12-bit quantisation) seen
 through a linear characteristic, ``V = pot_offset + pot_direction * pot_gain * y``.
 
 The board logic (:class:`BoardEmulator`) is separate from the pty plumbing

@@ -1,7 +1,7 @@
 """Many independent rigs stepped together, for Monte-Carlo comparison studies.
 
 :class:`BatchPlant` holds N plants as rows of one state array and one packed-parameter
-array and advances them with the same compiled :func:`plant.advance` that
+array and advances them with the same compiled :func:`etdrk4.advance` that
 :class:`plant.NonlinearPlant` uses, in a numba ``prange`` loop over the rows (the rows
 share nothing, so the threads need no synchronisation and the result does not depend on
 the thread count). Row i is bit-identical to a ``NonlinearPlant(parameters[i],
@@ -20,14 +20,16 @@ import numba
 from numba import njit, prange
 import numpy as np
 
-from .plant import (advance, check_step_arguments, initial_state, make_sensors, N_STATE,
-                    pack_parameters, S_ACC, S_PA, S_PB, S_T, S_V, S_Y)
+from .etdrk4 import advance
+from .layout import N_STATE, pack_parameters, S_ACC, S_PA, S_PB, S_T, S_V, S_Y
+from .plant import check_step_arguments, initial_state
 from .rig_parameters import RigParameters
+from .sensor import make_sensors
 
 
-# numba's OpenMP layer keeps idle workers spinning; on a shared 2-core machine that made
-# the batch 3x slower than one thread (measured: 88 vs 29 us per plant-step). The
-# workqueue layer sleeps instead. An explicit NUMBA_THREADING_LAYER still wins.
+# numba's OpenMP layer keeps idle workers spinning, which on a shared machine makes the
+# batch slower than one thread (docs/simulator.md); the workqueue layer sleeps instead.
+# An explicit NUMBA_THREADING_LAYER still wins.
 if 'NUMBA_THREADING_LAYER' not in os.environ:
     numba.config.THREADING_LAYER = 'workqueue'
 

@@ -12,7 +12,7 @@ Selected by the rig parameter ``friction_model`` (reference notes plant_and_base
    Below the breakaway force the bristles deflect elastically (pre-sliding, |z| < F_s /
    sigma_0), so the carriage holds; this is the stiction. The bristle equation is stiff in
    sliding (rate ``sigma_0 |v| / g(v)``, up to 1e5 1/s); :func:`lugre_stiff_rate` gives that
-   rate to the integrator, which solves the linear part exactly (plant.py).
+   rate to the integrator, which solves the linear part exactly (etdrk4.py).
 
 1 - Static Stribeck + viscous with a Karnopp stick band (Karnopp, ASME J. Dyn. Sys. Meas.
     Control 107:100-103, 1985)::

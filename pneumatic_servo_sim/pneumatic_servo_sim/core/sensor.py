@@ -1,4 +1,4 @@
-"""Potentiometer and ADC model: what the controller sees of the carriage position."""
+"""Sensor models: what the controller sees of the carriage position and chamber pressures."""
 
 import math
 
@@ -67,3 +67,55 @@ class PositionSensor:
             code = min(max(round((value - lower) / self.lsb), 0), top_code)
             value = lower + code * self.lsb
         return min(max(value, lower), upper)
+
+
+class PressureSensor:
+    """Chamber pressure transducer: Gaussian noise, ADC quantisation, span clip.
+
+    Measured value ``Q(p + n)`` clipped to ``[0, span]``, ``n ~ N(0, noise_std^2)``; ``Q``
+    rounds to the nearest of ``2^adc_bits`` codes over the span (0 bits = no quantisation).
+    Used by the [14] baseline (notes §3.4); noise default 500 Pa rms (notes §4.2 [RECON]).
+
+    Args:
+        noise_std: Pa. adc_bits: int >= 0. span: upper end of the range, Pa absolute.
+        rng: ``numpy.random.Generator`` or seed. Exactly one normal variate per call.
+
+    """
+
+    def __init__(self, noise_std=500.0, adc_bits=12, span=1.0e6, rng=None):
+        if not (math.isfinite(noise_std) and noise_std >= 0.0):
+            raise ValueError(f'noise_std must be finite and >= 0 Pa, got {noise_std!r}')
+        if int(adc_bits) != adc_bits or not 0 <= adc_bits <= 32:
+            raise ValueError(f'adc_bits must be an integer in [0, 32], got {adc_bits!r}')
+        if not (math.isfinite(span) and span > 0.0):
+            raise ValueError(f'span must be > 0 Pa, got {span!r}')
+        self.noise_std = float(noise_std)
+        self.adc_bits = int(adc_bits)
+        self.span = float(span)
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+    def measure(self, pressure):
+        """Return one measurement (Pa) of the true absolute ``pressure``."""
+        value = float(pressure) + self.rng.standard_normal() * self.noise_std
+        if self.adc_bits > 0:
+            lsb = self.span / 2 ** self.adc_bits
+            value = min(max(round(value / lsb), 0), 2 ** self.adc_bits - 1) * lsb
+        return min(max(value, 0.0), self.span)
+
+
+def make_sensors(params, seed):
+    """Position sensor and the two pressure sensors of one rig, seeded from ``seed``.
+
+    Three independent streams are spawned from ``numpy.random.SeedSequence(seed)``, so
+    reading pressures never shifts the position noise.
+    """
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
+    position = PositionSensor(noise_std=params.position_noise_std,
+                              adc_bits=params.position_adc_bits or None,
+                              span=(0.0, params.stroke),
+                              linearity_error=params.position_linearity_error, rng=streams[0])
+    pressures = tuple(PressureSensor(noise_std=params.pressure_noise_std,
+                                     adc_bits=params.pressure_adc_bits,
+                                     span=params.pressure_sensor_span, rng=rng)
+                      for rng in streams[1:])
+    return position, pressures
