@@ -228,6 +228,6 @@ def test_non_finite_state_is_refused():
 
 def test_diverged_estimates_are_reported_not_applied():
     law = _hand_law()
-    law._b_hat = math.inf
+    law._rho = math.inf  # the template keeps b_hat as rho
     with pytest.raises(ValueError, match='diverged'):
         law.step(HAND_STATE, HAND_REF, 0.01)

@@ -24,11 +24,9 @@ docstring gives its law and says which parts are reconstructed. Shared rules:
 import dataclasses
 import hashlib
 import math
+from typing import NamedTuple
 
-import numpy as np
-
-from .absmc import (AdaptationOptions, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError, LawConfig,
-                    LawOutput, SnapshotLaw)
+from .law import ControlLaw, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError, Rates
 
 _NAN = math.nan
 
@@ -63,25 +61,20 @@ class BaselineGains:
         return hashlib.sha256(text.encode('ascii')).hexdigest()[:12]
 
 
-class BaselineLaw(SnapshotLaw):
-    """Common machinery: snapshots, saturation, bumpless transfer, Euler adaptation.
+class BaselineLaw(ControlLaw):
+    """A baseline on the template of :class:`~.law.ControlLaw`, with named gains.
 
-    Subclasses define ``name``, ``GAINS`` (gain names in order), ``_initial()`` and
-    ``_evaluate()`` (pure: the command and internals for one gain set and one set of
-    estimates) and ``_rates()`` (the adaptive laws; ``None`` for a fixed law).
+    Subclasses define ``name``, ``GAINS`` (gain names in order), ``_evaluate()`` (a named
+    tuple) and, if they adapt, ``_initial()``, ``_rates()`` and ``_project_rho()``. Structural
+    keyword arguments (the law's model numbers and switches) are kept in ``structure``.
     """
 
     GAINS = ()
 
     def __init__(self, gains, options=None, *, a1=0.0, a2=-1217.0, a3=-30.0, g=1458.0,
                  u_min=DEFAULT_U_MIN, u_max=DEFAULT_U_MAX, **structure):
-        self._init_model_and_limits(a1, a2, a3, g, u_min, u_max)
         self.structure = dict(structure)
-        options = options if options is not None else AdaptationOptions()
-        gains = self._checked(gains)
-        self._config = LawConfig(gains, options)
-        self._theta0, self._rho0 = self._initial()
-        self.reset_estimates()
+        super().__init__(gains, options, a1=a1, a2=a2, a3=a3, g=g, u_min=u_min, u_max=u_max)
 
     @classmethod
     def make_gains(cls, **values):
@@ -102,127 +95,43 @@ class BaselineLaw(SnapshotLaw):
             raise GainError(f'{self.name} gains rejected: ' + '; '.join(problems))
         return gains
 
-    # -- the same surface as AbsmcLaw ------------------------------------------------------
-    @property
-    def tau_hat(self):
-        """The law's three reported estimates (see :data:`ESTIMATE_MEANINGS`)."""
-        return np.array(self._theta)
-
-    @property
-    def b_hat(self):
-        """The law's input-gain estimate, reported as b = 1/g, V s^3/m."""
-        return self._b_report(self._rho)
-
-    def reset_estimates(self):
-        """Return the estimates to their initial values."""
-        self._theta = list(self._theta0)
-        self._rho = self._rho0
-
-    def configure(self, gains, options, blend_steps=0):
-        """Swap in a complete new snapshot (estimates kept); on a problem keep the old one."""
-        gains = self._checked(gains)
-        if int(blend_steps) != blend_steps or blend_steps < 0:
-            raise ValueError(f'blend_steps = {blend_steps!r} must be an integer >= 0')
-        self._config = LawConfig(gains, options, int(blend_steps))
-
-    def set_gains(self, gains):
-        """Apply a new gain set with the current options."""
-        config = self._config
-        self.configure(gains, config.options, config.blend_steps)
-
-    # -- per-law hooks ---------------------------------------------------------------------
-    #: Whether AdaptationOptions.leakage applies (False for a law with its own leakage).
-    option_leakage = True
-
-    def _initial(self):
-        """Return (theta0 as 3 floats, rho0); NaN for a law without estimates."""
-        return (_NAN, _NAN, _NAN), _NAN
-
-    def _b_report(self, rho):
-        return _NAN
-
-    def _evaluate(self, gains, x, ref, theta, rho, pressures):
-        """Return (u_unsat, z1, z2, z3, s, aux) for one gain set; no side effects."""
-        raise NotImplementedError
-
-    def _rates(self, gains, x, ref, theta, rho, ev, u):
-        """Return (theta rates, rho rate) or None when the law does not adapt."""
-        return None
+    def _project(self, theta, rho, options):
+        # The tau bounds of AdaptationOptions are ABSMC's; a baseline projects rho only.
+        return theta, self._project_rho(rho, options)
 
     def _project_rho(self, rho, options):
         return rho
 
-    # -- one step --------------------------------------------------------------------------
-    def step(self, x, ref, dt, pressures=None):
-        """Compute the command for the estimated state ``x`` and ``ref``, then adapt.
 
-        Args:
-            x: (x1, x2, x3) estimated state, m, m/s, m/s^2.
-            ref: a ReferenceSample.
-            dt: time until the next step, s.
-            pressures: measured (p_A, p_B) in Pa absolute, for laws that use them.
+class BacksteppingEvaluation(NamedTuple):
+    """Refs. [11], [12] at one step; ``abar`` is the certainty-equivalence control."""
 
-        Returns:
-            A :class:`LawOutput` (``alpha*`` fields are NaN for laws without them).
+    u_unsat: float
+    z1: float
+    z2: float
+    z3: float
+    s: float
+    abar: float
 
-        Raises:
-            ValueError: non-finite inputs or output (nothing is updated then), or missing
-                pressures for a law that needs them.
 
-        """
-        x = (float(x[0]), float(x[1]), float(x[2]))
-        r = (float(ref.position), float(ref.velocity), float(ref.acceleration),
-             float(ref.jerk))
-        # One sum is finite only if every term is (an overflow is re-checked one by one).
-        if not math.isfinite(sum(x) + sum(r)) and not all(math.isfinite(v) for v in x + r):
-            raise ValueError(f'non-finite input to the {self.name} law: x = {x!r}, '
-                             f'ref = {r!r}')
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'dt = {dt!r} s must be finite and > 0')
-        if self.uses_pressures:
-            if pressures is None or not all(math.isfinite(p) and p > 0.0 for p in pressures):
-                raise ValueError(f'the {self.name} law needs the two measured chamber '
-                                 f'pressures (Pa absolute, > 0), got {pressures!r}')
-            pressures = (float(pressures[0]), float(pressures[1]))
-        config = self._config
-        gains, opts = config.gains, config.options
-        previous = self._transfer.replaced(config)
-        changed = previous is not None
-        u_from = None
-        if changed and config.blend_steps > 0:
-            old = self._evaluate(previous.gains, x, r, self._theta, self._rho, pressures)
-            if math.isfinite(old[0]):
-                u_from = self._transfer.command_from(old[0])
-        if changed:
-            self._rho = self._project_rho(self._rho, opts)
-        theta, rho = tuple(self._theta), self._rho
-        ev = self._evaluate(gains, x, r, theta, rho, pressures)
-        u_unsat = ev[0]
-        if not math.isfinite(u_unsat):
-            raise ValueError(f'{self.name} law output u = {u_unsat!r} V is not finite: the '
-                             f'estimates have diverged (theta = {theta!r}, rho = {rho!r})')
-        u_law = self._clip(u_unsat)
-        saturated = u_law != u_unsat
-        u = self._transfer.settle(config, changed, u_from, u_law)
+class SurfaceEvaluation(NamedTuple):
+    """A sliding-surface law at one step: e, e', e'' reported as z1, z2, z3."""
 
-        adapted = False
-        if opts.enabled and not (opts.freeze_on_saturation and saturated):
-            rates = self._rates(gains, x, r, theta, rho, ev, u_law)
-            if rates is not None:
-                adapted = True
-                theta_rates, rho_rate = rates
-                if opts.leakage > 0.0 and self.option_leakage:
-                    theta_rates = [d - opts.leakage * (t - t0)
-                                   for d, t, t0 in zip(theta_rates, theta, self._theta0)]
-                    if math.isfinite(self._rho0):
-                        rho_rate -= opts.leakage * (rho - self._rho0)
-                self._theta = [t + dt * d for t, d in zip(theta, theta_rates)]
-                if math.isfinite(rho):
-                    self._rho = self._project_rho(rho + dt * rho_rate, opts)
-        return LawOutput(u=u, u_unsat=u_unsat, saturated=saturated, z1=ev[1], z2=ev[2],
-                         z3=ev[3], s=ev[4], alpha1=_NAN, alpha1_dot=_NAN, alpha2=_NAN,
-                         alpha2_dot=_NAN, tau_hat=np.array(theta), b_hat=self._b_report(rho),
-                         adapted=adapted)
+    u_unsat: float
+    z1: float
+    z2: float
+    z3: float
+    s: float
+
+
+class PidEvaluation(NamedTuple):
+    """Ref. [21] at one step: z1 = e = ym - y, z2 = xi (its integral), z3 = e'."""
+
+    u_unsat: float
+    z1: float
+    z2: float
+    z3: float
+    s: float
 
 
 def _backstepping(c1, c2, c3, x, r):
@@ -284,13 +193,13 @@ class Ren11Law(BaselineLaw):
         z1, z2, z3, alpha2_dot = _backstepping(gains.c1, gains.c2, gains.c3, x, r)
         abar = (-z2 - gains.c3 * z3 - theta[0] * x[0] - theta[1] * x[1] - theta[2] * x[2]
                 + alpha2_dot)
-        return rho * abar, z1, z2, z3, z3, abar
+        return BacksteppingEvaluation(rho * abar, z1, z2, z3, z3, abar)
 
-    def _rates(self, gains, x, r, theta, rho, ev, u):
-        z3, abar = ev[3], ev[5]
+    def _rates(self, gains, x, r, theta, rho, evaluation, u):
+        z3, abar = evaluation.z3, evaluation.abar
         gamma = gains.gamma
-        return [gamma * x[0] * z3, gamma * x[1] * z3, gamma * x[2] * z3], \
-            -getattr(gains, 'lambda') * abar * z3
+        return Rates((gamma * x[0] * z3, gamma * x[1] * z3, gamma * x[2] * z3),
+                     -getattr(gains, 'lambda') * abar * z3)
 
 
 class Ren12Law(BaselineLaw):
@@ -331,12 +240,12 @@ class Ren12Law(BaselineLaw):
         z1, z2, z3, alpha2_dot = _backstepping(gains.c1, gains.c2, gains.c3, x, r)
         abar = (-z2 - gains.c3 * z3 - theta[0] * x[0] - theta[1] * x[1] - theta[2] * x[2]
                 + alpha2_dot)
-        return abar / rho, z1, z2, z3, z3
+        return BacksteppingEvaluation(abar / rho, z1, z2, z3, z3, abar)
 
-    def _rates(self, gains, x, r, theta, rho, ev, u):
-        z3 = ev[3]
-        return [gains.beta0 * x[0] * z3, gains.beta1 * x[1] * z3, gains.beta2 * x[2] * z3], \
-            getattr(gains, 'lambda') * z3 * u
+    def _rates(self, gains, x, r, theta, rho, evaluation, u):
+        z3 = evaluation.z3
+        return Rates((gains.beta0 * x[0] * z3, gains.beta1 * x[1] * z3,
+                      gains.beta2 * x[2] * z3), getattr(gains, 'lambda') * z3 * u)
 
 
 class Nguyen14Law(BaselineLaw):
@@ -392,7 +301,7 @@ class Nguyen14Law(BaselineLaw):
             u = 0.0
         else:
             u = -gains.ks2 if s > 0.0 else gains.ks2
-        return u, e, de, dde, s
+        return SurfaceEvaluation(u, e, de, dde, s)
 
 
 class Bone16Law(BaselineLaw):
@@ -445,7 +354,7 @@ class Bone16Law(BaselineLaw):
         sat = min(max(s_layer / gains.phi, -1.0), 1.0)
         u = (st['n2'] * x[2] + st['n1'] * x[1] + st['n0'] * x[0] + r[3] - 2.0 * lam * dde
              - lam * lam * de - gains.ks1 * sat) / st['m0']
-        return u, e, de, dde, s
+        return SurfaceEvaluation(u, e, de, dde, s)
 
 
 class Boubakir21Law(BaselineLaw):
@@ -497,21 +406,18 @@ class Boubakir21Law(BaselineLaw):
         s = (dde + gains.beta3 * k0 * de + gains.beta2 * k0 * k0 * e
              + gains.beta1 * k0 ** 3 * xi)
         u = (theta[0] * e + theta[1] * xi + theta[2] * de + gains.k * s) / self.nominal['g']
-        return u, e, xi, de, s, u
+        return PidEvaluation(u, e, xi, de, s)
 
-    def _rates(self, gains, x, r, theta, rho, ev, u):
-        e, xi, de, s = ev[1], ev[2], ev[3], ev[4]
+    def _rates(self, gains, x, r, theta, rho, evaluation, u):
+        e, xi, de, s = evaluation.z1, evaluation.z2, evaluation.z3, evaluation.s
         eta, sigma = gains.eta0, gains.sigma
-        return [eta * (s * e - sigma * theta[0]), eta * (s * xi - sigma * theta[1]),
-                eta * (s * de - sigma * theta[2])], 0.0
+        return Rates((eta * (s * e - sigma * theta[0]), eta * (s * xi - sigma * theta[1]),
+                      eta * (s * de - sigma * theta[2])), 0.0)
 
-    def step(self, x, ref, dt, pressures=None):
-        """As :meth:`BaselineLaw.step`; the error integral advances after the command."""
-        out = super().step(x, ref, dt, pressures)
-        opts = self._config.options
-        if not (opts.freeze_on_saturation and out.saturated):
-            self._xi += dt * (float(ref.position) - float(x[0]))
-        return out
+    def _advance(self, x, r, dt, saturated, options):
+        """The error integral advances after the command (held while frozen and saturated)."""
+        if not (options.freeze_on_saturation and saturated):
+            self._xi += dt * (r[0] - x[0])
 
 
 #: Baseline law classes by controller type name.
