@@ -6,12 +6,14 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    # The controller's presets are data files that load without ROS (schema/controller.py).
+    package_data={package_name: ['schema/presets/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools'],
-    zip_safe=True,
+    zip_safe=False,  # the preset files are read from the installed package directory
     maintainer='Pneumatic servo maintainers',
     maintainer_email='maintainers@pneumatic-servo.org',
     description=(

@@ -11,9 +11,11 @@ bit-identical to a ``NonlinearPlant``, so a run here gives the same numbers, bit
 as ``run_closed_loop`` or the ROS graph with the same parameters (test_compare.py checks
 both).
 
-A run whose law fails (non-finite output from diverged estimates) is treated as the
-controller node treats it: a fault latches and the valve is held at its centre for the
-rest of the run; the run is flagged ``fault`` and its RMSE still computed.
+Each run steps its controller through a :class:`~pneumatic_servo_control.core.loop.ControlLoop`,
+the controller node's step order and fault policy: a run whose law fails (non-finite output
+from diverged estimates) latches a fault and the valve is held at its centre for the rest of
+the run; the run is flagged ``fault`` (with the time it latched) and its figures, over the
+one RMSE window of ``core.metrics``, still computed.
 
 Chunks run in worker processes (``workers``, default: the CPU count), each on one numba
 thread, so both cores of a small machine are used.
@@ -106,97 +108,63 @@ def plant_values(job):
 
 def run_chunk(jobs, keep_traces=True):
     """Run ``jobs`` in this process on one :class:`BatchPlant`; return RunResults in order."""
-    from pneumatic_servo_sim.core.valve import COMMAND_CENTRE
-    from pneumatic_servo_control.core.metrics import rmse
+    from pneumatic_servo_control.core.loop import ControlLoop, period_ns, RunRecord, sample_time
     from pneumatic_servo_control.core.parameters import build_controller
     from pneumatic_servo_sim.core.batch import BatchPlant
+    from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
+    from pneumatic_servo_sim.core.valve import COMMAND_CENTRE
     from pneumatic_servo_sim.plant_factory import make_rig_parameters
 
     jobs = list(jobs)
     if not jobs:
         return []
-    n = len(jobs)
     plants = [plant_values(j) for j in jobs]
     batch = BatchPlant([make_rig_parameters(p) for p in plants], [p['seed'] for p in plants],
                        positions=[p['initial_position'] for p in plants])
-    controllers = [build_controller(j.values) for j in jobs]
+    # One loop per run, each with its own fault latch; the valve centre is the simulated
+    # valve's, as in offline.run_closed_loop.
+    loops = [ControlLoop(build_controller(j.values), DT, COMMAND_CENTRE) for j in jobs]
     references = {}
-    starts = []
-    for job, controller in zip(jobs, controllers):
+    for job in jobs:
         if job.signal not in references:
             references[job.signal] = make_signal(job.signal)
-        reference = references[job.signal]
-        reference.check_feasible(job.duration)
-        start = reference.evaluate(0.0).position
-        controller.reset(start)
-        starts.append(start)
+        references[job.signal].check_feasible(job.duration)
     steps = [int(round(j.duration / DT)) for j in jobs]
     k_max = max(steps)
-    dt_ns = int(round(DT * 1e9))
-    samples = {name: [ref.evaluate((k * dt_ns) / 1e9) for k in range(k_max)]
-               for name, ref in references.items()}
-    row_samples = [samples[j.signal] for j in jobs]
-    uses_pressures = [c.uses_pressures for c in controllers]
+    dt_ns = period_ns(DT)
+    times = [sample_time(k, dt_ns) for k in range(k_max)]
+    samples = {name: [ref.evaluate(t) for t in times] for name, ref in references.items()}
+    rows = [(loop, samples[j.signal], RunRecord(m), loop.uses_pressures, m)
+            for loop, j, m in zip(loops, jobs, steps)]
     pressure_sensors = batch.pressure_sensors
     position_sensors = batch.position_sensors
-    from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
-
-    t = np.arange(k_max) * dt_ns / 1e9
-    reference_y = np.full((n, k_max), np.nan)
-    measured = np.full((n, k_max), np.nan)
-    u_log = np.zeros((n, k_max))
-    s_log = np.full((n, k_max), np.nan)
-    saturated = np.zeros((n, k_max), dtype=bool)
-    faults = [''] * n
-    commands = np.zeros(n)
+    commands = np.zeros(len(jobs))
     states = batch._states  # read in place: positions and pressures of every row
-    for k in range(k_max):
-        for i in range(n):
-            if k >= steps[i]:
+    for k, t_k in enumerate(times):
+        for i, (loop, row_samples, record, uses_pressures, m) in enumerate(rows):
+            if k >= m:
                 commands[i] = 0.0
                 continue
             y = position_sensors[i].measure(states[i, S_Y])
             p = None
-            if uses_pressures[i]:
+            if uses_pressures:
                 pa, pb = pressure_sensors[i]
                 p = (pa.measure(states[i, S_PA]), pb.measure(states[i, S_PB]))
-            r = row_samples[i][k]
-            measured[i, k] = y
-            reference_y[i, k] = r.position
-            if faults[i]:
-                commands[i] = 0.0
-                continue
-            try:
-                out = controllers[i].step(y, r, DT, p)
-            except ValueError as exc:
-                faults[i] = f't = {t[k]:.2f} s: {exc}'
-                commands[i] = 0.0
-                continue
-            u = (COMMAND_CENTRE + out.u) - COMMAND_CENTRE
-            commands[i] = u
-            u_log[i, k] = u
-            s_log[i, k] = out.s
-            saturated[i, k] = out.saturated
+            r = row_samples[k]
+            step = loop.step(y, r, p)
+            record.add(k, t_k, y, r, step)
+            commands[i] = step.command
         batch.step(commands, DT)
     results = []
-    for i, job in enumerate(jobs):
-        m = steps[i]
-        error = measured[i, :m] - reference_y[i, :m]
-        window = (t[:m] >= T_WINDOW[0]) & (t[:m] < T_WINDOW[1])
-        value = rmse(error, t[:m], *T_WINDOW) if window.any() else math.nan
-        result = RunResult(
-            key=job.key, rmse_mm=1e3 * value,
-            max_error_mm=1e3 * float(np.max(np.abs(error[window]))) if window.any()
-            else math.nan,
-            saturated_fraction=float(np.mean(saturated[i, :m][window])) if window.any()
-            else math.nan,
-            fault=faults[i],
-            du_rms=float(np.sqrt(np.mean(np.diff(u_log[i, :m][window]) ** 2)))
-            if window.sum() > 1 else math.nan)
+    for job, (_, _, record, _, _) in zip(jobs, rows):
+        figures = record.figures(T_WINDOW)
+        result = RunResult(key=job.key, rmse_mm=1e3 * figures.rmse,
+                           max_error_mm=1e3 * figures.max_error,
+                           saturated_fraction=figures.saturated_fraction, fault=record.fault,
+                           du_rms=figures.du_rms)
         if keep_traces:
-            result.t, result.reference = t[:m].copy(), reference_y[i, :m].copy()
-            result.measured, result.u = measured[i, :m].copy(), u_log[i, :m].copy()
-            result.s = s_log[i, :m].copy()
+            result.t, result.reference = record.t, record.reference
+            result.measured, result.u, result.s = record.measured, record.command, record.s
         results.append(result)
     return results
 

@@ -6,8 +6,8 @@ parameter at its schema default and the controller at the named preset; the YAML
 test fails when they drift apart. `experiment_parameters` adds what one run needs (signal,
 seed, duration, initial position, result files).
 
-The schemas are plain data and importing them needs no running ROS graph, but the node
-modules import rclpy, so this module does too, lazily.
+The schemas are plain data (``pneumatic_servo_control.schema``; the controller's presets are
+its data files): nothing here needs ROS.
 """
 
 import argparse
@@ -38,8 +38,8 @@ def _defaults(specs, values=None):
 
 def schemas():
     """Parameter specs per node name."""
-    from pneumatic_servo_control.controller_node import PRESET_PARAMETER
-    from pneumatic_servo_control.core.parameters import CONTROLLER_PARAMETERS
+    from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
+                                                           PRESET_PARAMETER)
     return {
         'reference_generator': REFERENCE_PARAMETERS,
         'absmc_controller': (PRESET_PARAMETER,) + tuple(CONTROLLER_PARAMETERS),
@@ -51,7 +51,7 @@ def schemas():
 
 def preset_parameters(preset='default'):
     """Node-keyed parameter tree of the graph with the controller at `preset`."""
-    from pneumatic_servo_control.core.parameters import PRESETS
+    from pneumatic_servo_control.schema.controller import PRESETS
     if preset not in PRESETS:
         raise ValueError(f'preset {preset!r} is unknown; valid presets: '
                          + ', '.join(sorted(PRESETS)))
@@ -117,7 +117,7 @@ README_END = '<!-- parameters:end -->'
 
 def markdown_table():
     """README table of every node's parameters: name, type, default, unit, range, description."""
-    from pneumatic_servo_control.core.parameters import PRESETS
+    from pneumatic_servo_control.schema.controller import PRESETS
     lines = []
     for node, specs in schemas().items():
         lines += [f'**{node}**', '',
@@ -144,7 +144,7 @@ def markdown_table():
 
 def main(argv=None):
     """Print or (--write) regenerate the config files."""
-    from pneumatic_servo_control.core.parameters import PRESETS
+    from pneumatic_servo_control.schema.controller import PRESETS
     parser = argparse.ArgumentParser(description='Generate the bringup parameter files.')
     parser.add_argument('--write', metavar='DIR', help='write <preset>.yaml files into DIR')
     parser.add_argument('--table', action='store_true', help='print the README table')

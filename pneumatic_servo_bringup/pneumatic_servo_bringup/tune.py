@@ -1,6 +1,6 @@
 """Tune every method the same way: one bounded search with one budget, then save presets.
 
-    python -m pneumatic_servo_bringup.tune [--write]        (or: make tune)
+    python -m pneumatic_servo_bringup.tune [--write] [--variant smooth]     (or: make tune)
 
 Procedure (the same for ABSMC and the five baselines):
 
@@ -12,10 +12,8 @@ Procedure (the same for ABSMC and the five baselines):
 - **Cost:** the mean RMSE over the two runs, in mm; a parameter set the controller's
   validation refuses, a run whose law fails (diverged estimates), or a run whose command
   is saturated more than :data:`MAX_SATURATED` (5 %) of the window costs
-  :data:`PENALTY_MM` + its RMSE. Without the saturation limit the search (first tried
-  with a limit of 50 %) picks sets that ride the +-2 V limits 43-74 % of the time (ABSMC:
-  c1 = c2 = 100, c4 = 0.13 V), trading a bang-bang command a real valve would not
-  survive for a few tenths of a millimetre.
+  :data:`PENALTY_MM` + its RMSE, so that the search cannot trade a bang-bang command a real
+  valve would not survive for a few tenths of a millimetre.
 - **Variants:** ``rmse`` (preset ``tuned``) as above; ``smooth`` (preset
   ``tuned_smooth``) also penalises a run whose command changes by more than 0.5 V rms from
   one step to the next (:data:`MAX_DU_RMS`), the busyness of ABSMC's hand-tuned default.
@@ -24,17 +22,17 @@ Procedure (the same for ABSMC and the five baselines):
 - **Budget:** :data:`BUDGET` = 128 evaluations per method (256 runs): the method's given
   values (the printed ones; ABSMC's hand-tuned default), 63 scrambled Sobol points over the
   box, then 32 points drawn around the best so far with a spread of 10 % of each range (in
-  the unit box), then 32 with 3 %. Seeds are fixed, so the search is repeatable. With 64
-  evaluations the result depended visibly on where the Sobol points fell ([16]: 1.9 mm
-  with one box, 3.6 mm with a box widened in ks1), hence 128.
+  the unit box), then 32 with 3 %. Seeds are fixed, so the search is repeatable.
 - **Ranges:** every designed rate (ABSMC's c1 = c2, the backstepping c's, the surface
   bandwidths) is searched up to 100 1/s = 1/period, the limit the baselines' validation
   enforces; the other ranges span several decades around the printed values or the values
   that make the adaptation rates sensible in SI.
 
-``--write`` saves the best set of each method into
-``pneumatic_servo_control/core/tuned_presets.py`` (the ``tuned`` preset; the baselines'
-defaults) and the report into ``results/tune/``.
+``--write`` saves the best set of each method into the variant's preset file,
+``schema/presets/tuned.yaml`` or ``tuned_smooth.yaml`` of ``pneumatic_servo_control`` (the
+``tuned`` presets; the baselines' gains in the others), keeping the methods it did not tune,
+and the report into ``results/tune/``. How the budget and the limits were chosen is in
+``docs/presets.md``.
 """
 
 import argparse
@@ -42,11 +40,11 @@ import datetime
 import json
 import math
 import pathlib
-import pprint
 import sys
 import time
 
 import numpy as np
+from pneumatic_servo_control.schema import presets as preset_files
 
 from pneumatic_servo_bringup.batch import Job, run_jobs
 
@@ -56,9 +54,14 @@ MAX_SATURATED = 0.05
 #: 'rmse' has none; 'smooth' holds every method to the busyness of ABSMC's hand-tuned
 #: default (0.3-0.64 V in the study), which the 'rmse' sets exceed 2-6 times.
 MAX_DU_RMS = {'rmse': math.inf, 'smooth': 0.5}
-#: Preset and tuned_presets.py variable each variant writes.
-VARIANT_TARGETS = {'rmse': ('tuned', 'TUNED', 'TUNING'),
-                   'smooth': ('tuned_smooth', 'TUNED_SMOOTH', 'TUNING_SMOOTH')}
+#: Variants: the preset file each writes and the preset's one-line description.
+VARIANT_PRESETS = {
+    'rmse': ('tuned', 'every method tuned by the common procedure'),
+    'smooth': ('tuned_smooth', 'every method tuned by the common procedure, the command '
+               'busyness limited'),
+}
+#: Where --write puts the preset files (the source tree; `make build` installs them).
+PRESETS_SOURCE_DIR = 'pneumatic_servo_control/pneumatic_servo_control/schema/presets'
 #: [16]'s model for the search: the nominal model every method uses (as in the presets).
 NOMINAL_BONE16_MODEL = {'bone16.n2': 30.0, 'bone16.n1': 1217.0, 'bone16.n0': 0.0,
                         'bone16.m0': 1458.0}
@@ -107,8 +110,7 @@ def _base_values(kind):
 
     Never the result of an earlier tuning, so that the procedure does not depend on it.
     """
-    from pneumatic_servo_control.core.baseline_parameters import PAPER_VALUES
-    from pneumatic_servo_control.core.parameters import preset_values
+    from pneumatic_servo_control.schema.controller import PAPER_VALUES, preset_values
     values = preset_values('default')
     values.update(PAPER_VALUES)
     values.update(NOMINAL_BONE16_MODEL)
@@ -218,35 +220,26 @@ def tune(methods=None, workers=None, variant='rmse'):
     return report
 
 
-def write_presets(report, path):
-    """Write tuned_presets.py from a report, keeping what it did not tune."""
-    previous = {}
-    if pathlib.Path(path).exists():
-        exec(compile(pathlib.Path(path).read_text(), str(path), 'exec'), previous)
+def write_presets(report, directory):
+    """Write the report's variant preset file into ``directory``; return its path.
+
+    The methods the report did not tune keep their values and costs from the file already
+    there.
+    """
     variant = report['procedure']['variant']
-    _, tuned_name, summary_name = VARIANT_TARGETS[variant]
-    blocks = {}
-    for v, (_, t_name, s_name) in VARIANT_TARGETS.items():
-        blocks[v] = (previous.get(s_name, {}), previous.get(t_name, {}))
-    tuned = dict(blocks[variant][1])
-    costs = dict(blocks[variant][0].get('cost_mm', {}))
+    name, description = VARIANT_PRESETS[variant]
+    path = pathlib.Path(directory) / f'{name}.yaml'
+    previous = preset_files.read(name, directory) if path.exists() else {}
+    values = dict(previous.get('values', {}))
+    costs = dict(previous.get('cost_mm', {}))
     for kind, e in report['methods'].items():
-        tuned[kind] = e['values']
+        values[kind] = e['values']
         costs[kind] = {'given': round(e['given_cost_mm'], 4),
                        'tuned': round(e['best_cost_mm'], 4)}
-    blocks[variant] = ({'procedure': report['procedure'], 'date': report['date'],
-                        'cost_mm': costs}, tuned)
-    text = ('"""Gains found by the common tuning procedure (generated; do not edit by hand).\n\n'
-            'Regenerate with ``make tune`` (``python -m pneumatic_servo_bringup.tune --write '
-            '[--variant smooth]``);\nthe procedure, its budget and its cost are described in '
-            'that module.\n"""\n')
-    for v, (_, t_name, s_name) in VARIANT_TARGETS.items():
-        summary, values = blocks[v]
-        text += (f'\n#: Variant {v!r}: procedure, date and the cost per method (mm).\n'
-                 f'{s_name} = {pprint.pformat(summary, width=88, sort_dicts=False)}\n\n'
-                 f'#: Variant {v!r}: tuned live gains per controller type.\n'
-                 f'{t_name} = {pprint.pformat(values, width=88, sort_dicts=False)}\n')
-    pathlib.Path(path).write_text(text)
+    preset_files.write_tuned(path, {
+        'description': description, 'variant': variant, 'procedure': report['procedure'],
+        'date': report['date'], 'cost_mm': costs, 'values': values})
+    return path
 
 
 def main(argv=None):
@@ -258,9 +251,9 @@ def main(argv=None):
                         help="'rmse' (preset tuned) or 'smooth' (preset tuned_smooth: rms "
                         'step change of the command <= 0.5 V)')
     parser.add_argument('--write', action='store_true',
-                        help='save the tuned sets into core/tuned_presets.py')
-    parser.add_argument('--presets-file', default='pneumatic_servo_control/'
-                        'pneumatic_servo_control/core/tuned_presets.py')
+                        help="save the tuned sets into the variant's preset file")
+    parser.add_argument('--presets-dir', default=PRESETS_SOURCE_DIR,
+                        help='where the preset files are (default: the source tree)')
     parser.add_argument('--out', default='results/tune')
     args = parser.parse_args(argv)
     print(f'tuning {", ".join(args.methods or SEARCH_SPACES)}: budget {BUDGET} evaluations '
@@ -277,8 +270,8 @@ def main(argv=None):
         print('             ' + ', '.join(f'{k} = {v:.4g}' for k, v in e['values'].items()))
     print(f"wall {report['wall_s']:.1f} s; report {out / 'report.json'}")
     if args.write:
-        write_presets(report, args.presets_file)
-        print(f'presets written to {args.presets_file}')
+        path = write_presets(report, args.presets_dir)
+        print(f'presets written to {path} (make build installs them)')
     return 0
 
 

@@ -18,7 +18,10 @@ the command moves to the new law over ``bumpless.steps`` steps. ``gain_preset`` 
 named preset's ``gains.*`` and ``adaptation.*`` as one atomic change (expanded in the
 pre-set callback, so it is validated like any other change).
 
-Fail-safe: a non-finite or out-of-stroke measurement, a failed step, or no measurement for
+One control period is the core's :class:`~pneumatic_servo_control.core.loop.ControlLoop`
+step, the same the offline loop and the batch runner take. Fail-safe (its
+:class:`~pneumatic_servo_control.core.supervisor.FaultSupervisor`): a non-finite or
+out-of-stroke measurement, a failed step, or no measurement for
 ``watchdog.measurement_periods`` control periods of wall time (steady clock) latches a fault;
 the valve is then held at its centre (5 V) until ``~/reset_fault`` is called.
 
@@ -38,35 +41,20 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from pneumatic_servo_control.core.parameters import (build_controller, CONTROLLER_PARAMETERS,
-                                                     gains_from_values, live_gains_from_values,
-                                                     live_preset_values,
-                                                     options_from_values, PRESETS,
-                                                     validate_controller_parameters)
-from pneumatic_servo_control.core.references import ReferenceSample, STROKE_MAX, STROKE_MIN
+from pneumatic_servo_control.core.loop import ControlLoop
+from pneumatic_servo_control.core.parameters import (applicable_problems, build_controller,
+                                                     live_gains_from_values,
+                                                     live_preset_values, options_from_values)
+from pneumatic_servo_control.core.references import ReferenceSample
+from pneumatic_servo_control.core.supervisor import FaultSupervisor
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters, describe
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.runner import run_node
-from pneumatic_servo_control.schema.spec import read_only
+from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
+                                                       PRESET_PARAMETER, PRESETS)
 
-PRESET_PARAMETER = read_only(
-    'preset', 'string', 'default', '', 'Gain preset giving the defaults of every other '
-    'parameter; values from a params file still override it (switch at runtime: '
-    'gain_preset)', choices=tuple(sorted(PRESETS)))
-
-
-def _validate(values):
-    """Whole-set check, plus building the law's objects (pure) so that applying cannot fail."""
-    problems = validate_controller_parameters(values)
-    if not problems:
-        try:
-            gains_from_values(values)
-            live_gains_from_values(values)
-            options_from_values(values)
-        except ValueError as exc:
-            problems.append(str(exc))
-    return problems
+__all__ = ['AbsmcControllerNode', 'main', 'PRESET_PARAMETER']
 
 
 def _expand_gain_preset(parameters):
@@ -86,7 +74,7 @@ def _expand_gain_preset(parameters):
 
 
 class AbsmcControllerNode(Node):
-    """Owns one `OutputFeedbackController`; pairs measurement and reference by stamp."""
+    """Owns one `ControlLoop` (controller and fault supervisor); pairs samples by stamp."""
 
     def __init__(self, **kwargs):
         super().__init__('absmc_controller', **kwargs)
@@ -103,7 +91,7 @@ class AbsmcControllerNode(Node):
         # multi-threaded executor a step and the state it reports use one snapshot.
         self._lock = threading.Lock()
         self._params = DeclaredParameters(
-            self, CONTROLLER_PARAMETERS, defaults=PRESETS[preset], validate=_validate,
+            self, CONTROLLER_PARAMETERS, defaults=PRESETS[preset], validate=applicable_problems,
             on_applied=self._apply, expand=_expand_gain_preset)
         values = self._params.values
         if values['gain_preset']:
@@ -113,15 +101,15 @@ class AbsmcControllerNode(Node):
             if not result.successful:
                 raise ValueError(f'gain_preset: {result.reason}')
         self.period = values['control.period']
+        self.watchdog_periods = values['watchdog.measurement_periods']
+        self.supervisor = FaultSupervisor(self.watchdog_periods, self.period,
+                                          on_latch=self._log_fault)
+        self.loop = ControlLoop(self.controller, self.period, ValveCommand.CENTRE,
+                                self.supervisor)
         self._measurements = {}
         self._references = {}
         self._last_stamp_ns = None
         self._last_command = None
-        self._started = False
-        self._restart = False
-        self.fault_reason = ''
-        self.faults = 0
-        self.steps = 0
         self._meas_codec = get_codec(Measurement)
         self._ref_codec = get_codec(Reference)
         self._cmd_codec = get_codec(ValveCommand)
@@ -144,14 +132,27 @@ class AbsmcControllerNode(Node):
         # Wall-clock watchdog: armed by the first step (the plant may wait for the graph
         # before step 0, and a first sample may wait for its reference), on the steady clock
         # so that it runs whatever /clock does. Any measurement then feeds it.
-        self.watchdog_periods = values['watchdog.measurement_periods']
-        self._last_measurement_wall = None
         if self.watchdog_periods > 0:
             self.create_timer(self.period, self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'controller {self.controller_type!r}, preset {preset!r}, estimator '
             f'{self.estimator_type!r}, gains {self.controller.law.gains.fingerprint()}')
+
+    @property
+    def fault_reason(self):
+        """The latched fault ('' = none)."""
+        return self.supervisor.reason
+
+    @property
+    def faults(self):
+        """How many faults have latched."""
+        return self.supervisor.faults
+
+    @property
+    def steps(self):
+        """Control steps run (answers to re-sent samples not counted)."""
+        return self.loop.steps
 
     # -- parameters -----------------------------------------------------------------------
     def _apply(self, values):
@@ -180,37 +181,22 @@ class AbsmcControllerNode(Node):
 
     def _on_reset_fault(self, request, response):
         with self._lock:
-            if not self.fault_reason:
-                response.success = True
-                response.message = 'no fault latched'
-                return response
-            cleared = self.fault_reason
-            self.fault_reason = ''
-            # The estimator missed the samples of the fault: restart as at start-up, at
-            # the next valid measurement. The watchdog restarts counting now.
-            self._restart = True
-            if self._last_measurement_wall is not None:
-                self._last_measurement_wall = time.monotonic()
+            cleared = self.supervisor.reset(time.monotonic())
         response.success = True
+        if not cleared:
+            response.message = 'no fault latched'
+            return response
         response.message = f'fault cleared: {cleared}'
         self.get_logger().warning(response.message)
         return response
 
-    def _latch(self, reason):
-        self.fault_reason = reason
-        self.faults += 1
+    def _log_fault(self, reason):
         self.get_logger().error(f'fault latched, valve to centre: {reason}')
 
     def _watchdog(self):
-        last = self._last_measurement_wall
-        if last is None or self.fault_reason:
-            return
-        silent = time.monotonic() - last
-        if silent <= self.watchdog_periods * self.period:
-            return
         with self._lock:
-            self._latch(f'no measurement for {silent:.3f} s (> {self.watchdog_periods} '
-                        f'periods of {self.period:g} s)')
+            if not self.supervisor.check_silence(time.monotonic()):
+                return
             # Stamped as the last answer: a lockstep plant takes it as that (already
             # applied) sample's and waits; a realtime plant applies the latest command.
             stamp_ns = self._last_stamp_ns or 0
@@ -223,8 +209,7 @@ class AbsmcControllerNode(Node):
     def _on_measurement(self, raw):
         msg = self._meas_codec.decode(raw)
         stamp_ns = msg.stamp_ns
-        if self._last_measurement_wall is not None:
-            self._last_measurement_wall = time.monotonic()
+        self.supervisor.measurement_arrived(time.monotonic())
         if self._answer_duplicate(stamp_ns):
             return
         self._measurements[stamp_ns] = (msg.position, msg.pressure_a, msg.pressure_b)
@@ -258,44 +243,21 @@ class AbsmcControllerNode(Node):
             for old in [k for k in pending if k < stamp_ns]:
                 del pending[old]
         with self._lock:
-            cmd, state_args = self._step_locked(stamp_ns, y, ref, (p_a, p_b))
+            step = self.loop.step(y, ref, (p_a, p_b), now=time.monotonic())
+            cmd = self._cmd_codec.encode(stamp_ns, voltage=step.voltage, u=step.u,
+                                         saturated=step.saturated, fault=bool(step.fault))
+            self._last_stamp_ns = stamp_ns
+            self._last_command = cmd
+            revision = self.gains_revision
         self._cmd_pub.publish(cmd)
         # The internal signals cost a message per step: only built when someone listens.
         if self._state_pub.get_subscription_count():
-            self._publish_state(*state_args)
+            self._publish_state(stamp_ns, ref, y, step, revision)
 
-    def _step_locked(self, stamp_ns, y, ref, pressures):
-        controller = self.controller
-        if not self._started:
-            controller.reset(ref.position)
-            self._started = True
-        if not self.fault_reason and not (math.isfinite(y) and STROKE_MIN - 0.01 <= y
-                                          <= STROKE_MAX + 0.01):
-            self._latch(f'measurement {y!r} m is not finite or outside the stroke')
-        out = None
-        if not self.fault_reason:
-            if self._restart:
-                controller.reset(y)
-                self._restart = False
-            try:
-                out = controller.step(y, ref, self.period, pressures)
-            except ValueError as exc:  # the law refuses a non-finite command
-                self._latch(f'control step failed: {exc}')
-        u = 0.0 if out is None else float(out.u)
-        saturated = out is not None and bool(out.saturated)
-        cmd = self._cmd_codec.encode(stamp_ns, voltage=ValveCommand.CENTRE + u, u=u,
-                                     saturated=saturated, fault=bool(self.fault_reason))
-        self._last_stamp_ns = stamp_ns
-        self._last_command = cmd
-        if self._last_measurement_wall is None:
-            self._last_measurement_wall = time.monotonic()
-        self.steps += 1
-        return cmd, (stamp_ns, ref, y, out, u, saturated, self.gains_revision,
-                     self.fault_reason)
-
-    def _publish_state(self, stamp_ns, ref, y, out, u, saturated, revision, fault_reason):
+    def _publish_state(self, stamp_ns, ref, y, step, revision):
         # Built every step a subscriber (or a recording) listens: kept to plain values and
         # one encode call (numpy's tolist() rather than a float() per element).
+        out = step.output
         if out is not None:
             self._internals = (*out.x_hat.tolist(), out.z1, out.z2, out.z3, out.s,
                                out.tau_hat.tolist(), out.b_hat, out.u_unsat,
@@ -305,9 +267,10 @@ class AbsmcControllerNode(Node):
             stamp_ns, controller=self.controller_type, estimator=self.estimator_type,
             reference_position=ref.position, measured_position=y, position_estimate=pe,
             velocity_estimate=ve, acceleration_estimate=ae, z1=z1, z2=z2, z3=z3, s=s,
-            tau_hat=tau_hat, b_hat=b_hat, u_unsaturated=u_unsat, u_applied=u,
-            saturated=bool(saturated), gains_hash=gains_hash, gains_revision=revision,
-            fault=bool(fault_reason), fault_reason=fault_reason))
+            tau_hat=tau_hat, b_hat=b_hat, u_unsaturated=u_unsat, u_applied=step.u,
+            saturated=bool(step.saturated), gains_hash=gains_hash, gains_revision=revision,
+            fault=bool(step.fault), fault_reason=step.fault))
+
 
 def main(args=None):
     """Run the controller as its own process."""

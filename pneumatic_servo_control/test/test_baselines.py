@@ -13,12 +13,11 @@ import numpy as np
 import pytest
 
 from pneumatic_servo_control.core.absmc import AdaptationOptions
-from pneumatic_servo_control.core.baseline_parameters import (baseline_gains_from_values,
-                                                              baseline_violations,
-                                                              PAPER_VALUES)
 from pneumatic_servo_control.core.baselines import (BASELINE_LAWS, Boubakir21Law, Bone16Law,
                                                     Nguyen14Law, Ren11Law, Ren12Law)
-from pneumatic_servo_control.core.parameters import (build_controller, preset_values,
+from pneumatic_servo_control.core.parameters import (baseline_gains_from_values,
+                                                     baseline_violations, build_controller,
+                                                     PAPER_VALUES, preset_values,
                                                      validate_controller_parameters)
 from pneumatic_servo_control.core.references import ReferenceSample, SineReference
 

@@ -7,72 +7,22 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 
-from pneumatic_servo_msgs.msg import (ControllerState, Measurement,  # noqa: E402
-                                      Reference, ValveCommand)
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
-from pneumatic_servo_control.core.parameters import CONTROLLER_PARAMETERS  # noqa: E402
-from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
-from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.loop_driver import LoopDriver  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.schema.controller import CONTROLLER_PARAMETERS  # noqa: E402
 
 GAINS = [s.name for s in CONTROLLER_PARAMETERS if s.name.startswith('gains.')]
-
-
-class Driver:
-    """Plays plant and reference generator for the controller: one sample per call."""
-
-    def __init__(self, ros, controller):
-        self.ros = ros
-        self.node = ros.node('driver')
-        self.controller = controller
-        self.commands = {}
-        self.states = []
-        self.k = 0
-        self.meas_pub = self.node.create_publisher(Measurement, 'measurement', loop_qos())
-        self.ref_pub = self.node.create_publisher(Reference, 'reference', loop_qos())
-        self.node.create_subscription(ValveCommand, 'valve_command',
-                                      lambda m: self.commands.__setitem__(
-                                          m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec,
-                                          m), loop_qos())
-        self.node.create_subscription(ControllerState, 'controller_state',
-                                      self.states.append, loop_qos())
-        assert ros.spin_until(lambda: self.meas_pub.get_subscription_count() >= 1
-                              and self.ref_pub.get_subscription_count() >= 1
-                              and self.node.count_publishers('valve_command') >= 1)
-
-    def step(self, position=0.225, reference=0.225):
-        """Send sample k and wait for the command stamped with it."""
-        stamp_ns = self.k * 10_000_000
-        stamp = ns_to_stamp(stamp_ns)
-        self.meas_pub.publish(Measurement(position=position, sequence=self.k,
-                                          header=_header(stamp)))
-        self.ref_pub.publish(Reference(position=reference, time=stamp_ns / 1e9,
-                                       header=_header(stamp)))
-        assert self.ros.spin_until(lambda: stamp_ns in self.commands, timeout=5.0), \
-            f'no command for sample {self.k}'
-        self.k += 1
-        return self.commands[stamp_ns]
-
-    def run(self, n):
-        return [self.step() for _ in range(n)]
-
-
-def _header(stamp):
-    from std_msgs.msg import Header
-    return Header(stamp=stamp)
 
 
 @pytest.fixture
 def loop():
     with RosHarness() as ros:
         controller = ros.add(AbsmcControllerNode(context=ros.context))
-        driver = Driver(ros, controller)
-        client = AsyncParameterClient(driver.node, 'absmc_controller')
-        assert client.wait_for_services(timeout_sec=10.0)
-        yield ros, controller, driver, client
+        driver = LoopDriver(ros)
+        yield ros, controller, driver, driver.parameter_client()
 
 
 def _set_atomically(ros, client, **values):
@@ -107,8 +57,8 @@ def test_theorem1_violation_is_refused_and_loop_keeps_previous_gains(loop):
     assert not result.successful
     assert 'det Q' in result.reason and 'c3' in result.reason
     assert controller.get_parameter('gains.c3').value != c3
-    commands = driver.run(5)
-    assert all(math.isfinite(c.voltage) for c in commands)
+    answers = driver.run(5)
+    assert all(math.isfinite(a.command.voltage) for a in answers)
     assert driver.states[-1].gains_hash == before
     assert driver.states[-1].gains_revision == revision
 
@@ -159,9 +109,9 @@ def test_structural_parameter_is_read_only(loop):
 def test_non_finite_measurement_latches_fault_with_valve_at_centre(loop):
     _, _, driver, _ = loop
     driver.run(3)
-    cmd = driver.step(position=math.nan)
+    cmd = driver.step(position=math.nan).command
     assert cmd.fault and cmd.voltage == 5.0
-    cmd = driver.step(position=0.225)  # latched: stays at centre
+    cmd = driver.step(position=0.225).command  # latched: stays at centre
     assert cmd.fault and cmd.voltage == 5.0
     assert 'not finite' in driver.states[-1].fault_reason
 
@@ -170,8 +120,9 @@ def test_repeated_sample_gets_the_same_answer_without_a_second_step(loop):
     ros, controller, driver, _ = loop
     driver.run(3)
     steps = controller.steps
+    first = driver.commands[-1]
     driver.k -= 1  # send sample 2 again
-    first = driver.commands.pop(2 * 10_000_000)
-    again = driver.step()
+    again = driver.step().command
+    assert again is not first and again.header.stamp == first.header.stamp
     assert again.voltage == first.voltage
     assert controller.steps == steps

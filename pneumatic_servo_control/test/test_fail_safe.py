@@ -10,57 +10,16 @@ pytest.importorskip('pneumatic_servo_msgs')
 pytest.importorskip('std_srvs')
 pytest.importorskip('pneumatic_servo_sim')
 
-from pneumatic_servo_msgs.msg import (ControllerState, Measurement,  # noqa: E402
-                                      Reference, ValveCommand)
+from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from std_msgs.msg import Header  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
 
 from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
-from pneumatic_servo_control.core.parameters import preset_values  # noqa: E402
+from pneumatic_servo_control.ros.loop_driver import LoopDriver  # noqa: E402
 from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
-from pneumatic_servo_control.ros.stamps import ns_to_stamp, stamp_to_ns  # noqa: E402
+from pneumatic_servo_control.ros.stamps import stamp_to_ns  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.schema.controller import preset_values  # noqa: E402
 from pneumatic_servo_sim.plant_node import PlantSimulator  # noqa: E402
-
-PERIOD_NS = 10_000_000
-
-
-class Driver:
-    """Plays plant and reference generator; keeps every command, in arrival order."""
-
-    def __init__(self, ros):
-        self.ros = ros
-        self.node = ros.node('driver')
-        self.commands = []
-        self.states = []
-        self.k = 0
-        self.meas_pub = self.node.create_publisher(Measurement, 'measurement', loop_qos())
-        self.ref_pub = self.node.create_publisher(Reference, 'reference', loop_qos())
-        self.node.create_subscription(ValveCommand, 'valve_command', self.commands.append,
-                                      loop_qos())
-        self.node.create_subscription(ControllerState, 'controller_state', self.states.append,
-                                      loop_qos())
-        assert ros.spin_until(lambda: self.meas_pub.get_subscription_count() >= 1
-                              and self.ref_pub.get_subscription_count() >= 1
-                              and self.node.count_publishers('valve_command') >= 1)
-
-    def step(self, position=0.226, reference=0.225):
-        stamp_ns = self.k * PERIOD_NS
-        header = Header(stamp=ns_to_stamp(stamp_ns))
-        self.meas_pub.publish(Measurement(position=position, sequence=self.k, header=header))
-        self.ref_pub.publish(Reference(position=reference, time=stamp_ns / 1e9, header=header))
-        assert self.ros.spin_until(lambda: any(stamp_to_ns(c.header.stamp) == stamp_ns
-                                               for c in self.commands)
-                                   and any(stamp_to_ns(s.header.stamp) == stamp_ns
-                                           for s in self.states), timeout=5.0), self.k
-        self.k += 1
-        return [c for c in self.commands if stamp_to_ns(c.header.stamp) == stamp_ns][-1]
-
-    def trigger(self, name):
-        client = self.node.create_client(Trigger, f'/absmc_controller/{name}')
-        assert client.wait_for_service(timeout_sec=5.0)
-        return self.ros.wait(client.call_async(Trigger.Request()))
 
 
 #: Watchdog of the node under test, periods: 0.2 s, long against a loaded machine's stalls
@@ -73,7 +32,8 @@ def loop():
     with RosHarness() as ros:
         controller = ros.add(AbsmcControllerNode(context=ros.context, parameter_overrides=[
             Parameter('watchdog.measurement_periods', value=WATCHDOG_PERIODS)]))
-        yield ros, controller, Driver(ros)
+        # The carriage 1 mm off a reference at rest at mid-stroke.
+        yield ros, controller, LoopDriver(ros, offset=0.001)
 
 
 def test_no_measurement_for_n_periods_centres_the_valve_and_latches(loop):
@@ -81,7 +41,7 @@ def test_no_measurement_for_n_periods_centres_the_valve_and_latches(loop):
     ros.spin_for(0.5)  # not armed before the first measurement (the plant may wait)
     assert not controller.fault_reason
     for _ in range(3):
-        assert not driver.step().fault
+        assert not driver.step().command.fault
     sent = len(driver.commands)
     start = time.monotonic()
     assert ros.spin_until(lambda: len(driver.commands) > sent, timeout=2.0)
@@ -91,13 +51,13 @@ def test_no_measurement_for_n_periods_centres_the_valve_and_latches(loop):
     assert waited >= WATCHDOG_PERIODS * 0.01  # never early; how late is load (bench's job)
     assert 'no measurement' in controller.fault_reason
     # Latched: a measurement arriving again is answered with the valve at centre.
-    cmd = driver.step()
+    cmd = driver.step().command
     assert cmd.fault and cmd.voltage == 5.0
     assert driver.states[-1].fault and 'no measurement' in driver.states[-1].fault_reason
     # Cleared on request; the loop resumes.
     response = driver.trigger('reset_fault')
     assert response.success and 'no measurement' in response.message
-    cmd = driver.step()
+    cmd = driver.step().command
     assert not cmd.fault and cmd.voltage != 5.0
     assert not driver.states[-1].fault
     # The watchdog counts again from the reset: silence latches it again.
@@ -111,7 +71,7 @@ def test_reset_fault_without_a_fault_changes_nothing(loop):
     driver.step()
     response = driver.trigger('reset_fault')
     assert response.success and response.message == 'no fault latched'
-    assert not driver.step().fault
+    assert not driver.step().command.fault
 
 
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, 0.6, -0.05])
@@ -119,21 +79,21 @@ def test_bad_measurement_latches_until_reset(loop, bad):
     _, controller, driver = loop
     for _ in range(3):
         driver.step()
-    cmd = driver.step(position=bad)
+    cmd = driver.step(position=bad).command
     assert cmd.fault and cmd.voltage == 5.0
     for _ in range(3):  # good samples do not clear it
-        cmd = driver.step()
+        cmd = driver.step().command
         assert cmd.fault and cmd.voltage == 5.0
     assert 'not finite or outside the stroke' in driver.states[-1].fault_reason
     assert driver.trigger('reset_fault').success
-    cmd = driver.step()
+    cmd = driver.step().command
     assert not cmd.fault and math.isfinite(cmd.voltage) and cmd.voltage != 5.0
     # After the reset the controller restarted at the measured position, estimates initial.
     b0 = 1.0 / preset_values('default')['model.g']
     assert driver.states[-1].b_hat == b0
     assert abs(driver.states[-1].position_estimate - 0.226) < 1e-3
     assert controller.faults == 1
-    assert driver.step(position=bad).fault  # and the next bad sample latches it again
+    assert driver.step(position=bad).command.fault  # and the next one latches again
 
 
 class SaturationRig:

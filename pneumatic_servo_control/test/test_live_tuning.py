@@ -8,82 +8,27 @@ rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 pytest.importorskip('std_srvs')
 
-from pneumatic_servo_msgs.msg import (ControllerState, Measurement,  # noqa: E402
-                                      Reference, ValveCommand)
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from std_msgs.msg import Header  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
 
 from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
-from pneumatic_servo_control.core.parameters import (LIVE_LAW_PARAMETERS,  # noqa: E402
-                                                     preset_values)
-from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
-from pneumatic_servo_control.ros.stamps import ns_to_stamp  # noqa: E402
+from pneumatic_servo_control.ros.loop_driver import LoopDriver  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
+from pneumatic_servo_control.schema.controller import (LIVE_LAW_PARAMETERS,  # noqa: E402
+                                                       preset_values)
 
-PERIOD_NS = 10_000_000
 
-
-class Driver:
-    """Plays plant and reference generator: sends sample k, waits for its command."""
-
-    def __init__(self, ros):
-        self.ros = ros
-        self.node = ros.node('driver')
-        self.commands = {}
-        self.states = {}
-        self.k = 0
-        self.meas_pub = self.node.create_publisher(Measurement, 'measurement', loop_qos())
-        self.ref_pub = self.node.create_publisher(Reference, 'reference', loop_qos())
-        self.node.create_subscription(ValveCommand, 'valve_command', self._on_command,
-                                      loop_qos())
-        self.node.create_subscription(ControllerState, 'controller_state', self._on_state,
-                                      loop_qos())
-        assert ros.spin_until(lambda: self.meas_pub.get_subscription_count() >= 1
-                              and self.ref_pub.get_subscription_count() >= 1
-                              and self.node.count_publishers('valve_command') >= 1
-                              and self.node.count_publishers('controller_state') >= 1)
-
-    @staticmethod
-    def _ns(stamp):
-        return stamp.sec * 10 ** 9 + stamp.nanosec
-
-    def _on_command(self, msg):
-        self.commands[self._ns(msg.header.stamp)] = msg
-
-    def _on_state(self, msg):
-        self.states[self._ns(msg.header.stamp)] = msg
-
-    def step(self, lag=0.002):
-        """Sample k of a sine reference, the carriage `lag` m behind it."""
-        stamp_ns = self.k * PERIOD_NS
-        t = stamp_ns / 1e9
-        w, a = 1.5, 0.05
-        ref = Reference(position=0.225 + a * math.sin(w * t), velocity=a * w * math.cos(w * t),
-                        acceleration=-a * w * w * math.sin(w * t),
-                        jerk=-a * w ** 3 * math.cos(w * t), time=t,
-                        header=Header(stamp=ns_to_stamp(stamp_ns)))
-        self.meas_pub.publish(Measurement(position=ref.position - lag, sequence=self.k,
-                                          header=Header(stamp=ns_to_stamp(stamp_ns))))
-        self.ref_pub.publish(ref)
-        assert self.ros.spin_until(lambda: stamp_ns in self.commands
-                                   and stamp_ns in self.states, timeout=5.0), self.k
-        self.k += 1
-        return self.commands[stamp_ns], self.states[stamp_ns]
-
-    def run(self, n):
-        return [self.step() for _ in range(n)]
+def _sine(t, w=1.5, a=0.05):
+    """A 50 mm sine about mid-stroke and its derivatives."""
+    return (0.225 + a * math.sin(w * t), a * w * math.cos(w * t),
+            -a * w * w * math.sin(w * t), -a * w ** 3 * math.cos(w * t))
 
 
 def _loop(overrides=()):
     ros = RosHarness()
     controller = ros.add(AbsmcControllerNode(context=ros.context, parameter_overrides=[
         Parameter(name, value=value) for name, value in overrides]))
-    driver = Driver(ros)
-    client = AsyncParameterClient(driver.node, 'absmc_controller')
-    assert client.wait_for_services(timeout_sec=10.0)
-    return ros, controller, driver, client
+    driver = LoopDriver(ros, reference=_sine, offset=-0.002)  # the carriage 2 mm behind
+    return ros, controller, driver, driver.parameter_client()
 
 
 @pytest.fixture
@@ -95,12 +40,6 @@ def loop():
         ros.close()
 
 
-def _trigger(ros, node, name):
-    client = node.create_client(Trigger, name)
-    assert client.wait_for_service(timeout_sec=5.0)
-    return ros.wait(client.call_async(Trigger.Request()))
-
-
 def _live(controller):
     return {name: controller.get_parameter(name).value for name in LIVE_LAW_PARAMETERS}
 
@@ -108,7 +47,7 @@ def _live(controller):
 def test_gain_preset_switch_applies_every_live_value_in_one_step(loop):
     ros, controller, driver, client = loop
     driver.run(5)
-    revision = driver.states[4 * PERIOD_NS].gains_revision
+    revision = driver.state_at(4).gains_revision
     # One parameter through ~/set_parameters, as `ros2 param set` sends it.
     results = ros.wait(client.set_parameters([Parameter('gain_preset', value='smooth')]))
     assert [r.successful for r in results.results] == [True]
@@ -169,7 +108,7 @@ def test_estimates_are_kept_on_a_gain_change_and_reset_on_request(loop):
     _, state = driver.step()  # the state reports the estimates used at this step
     assert list(state.tau_hat) == pytest.approx(list(tau), rel=0, abs=0)
     assert state.b_hat == b
-    response = _trigger(ros, driver.node, '/absmc_controller/reset_estimates')
+    response = driver.trigger('reset_estimates')
     assert response.success and 'b_hat' in response.message
     _, state = driver.step()
     assert state.b_hat == b0

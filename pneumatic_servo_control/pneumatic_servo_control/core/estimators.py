@@ -273,7 +273,8 @@ def _van_loan(a, intensity, dt):
     return 0.5 * (qd + qd.T)
 
 
-ESTIMATOR_TYPES = {
+#: Estimator classes by ``estimator.type`` (the schema's ESTIMATOR_TYPES; a test checks).
+ESTIMATORS = {
     ModelKalmanFilter.name: ModelKalmanFilter,
     KinematicKalmanFilter.name: KinematicKalmanFilter,
     HighGainObserver.name: HighGainObserver,
@@ -288,8 +289,8 @@ def make_estimator(name, **options):
 
     """
     try:
-        cls = ESTIMATOR_TYPES[name]
+        cls = ESTIMATORS[name]
     except (KeyError, TypeError):
         raise ValueError(f'unknown estimator {name!r}; valid names: '
-                         + ', '.join(repr(n) for n in sorted(ESTIMATOR_TYPES))) from None
+                         + ', '.join(repr(n) for n in sorted(ESTIMATORS))) from None
     return cls(**options)

@@ -1,18 +1,42 @@
-"""Tracking-accuracy metric of the paper (eq. 31).
+"""Tracking-accuracy metric of the paper (eq. 31) and the other figures over its window.
 
 Eq. 31 writes RMSE = sqrt(sum_{k=N1..N2} e_k^2 / N) with N = N2 - N1, which sums N + 1
 samples but divides by N. Here the window is half-open, [t_start, t_end): it holds exactly
 N samples and the figure is a true root mean square. With 10 ms samples and the window
 [5, 20) s that is the 1500 samples k = 500..1999. Times within 1e-9 s of a bound count as
 on it, so that t = k * dt lands on the intended side despite rounding.
+
+Every figure over the window (the online and batch RMSE, :func:`window_figures`) decides
+membership with :func:`in_window` / :func:`window_mask`, one rule.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 #: Tolerance on window bounds, s.
 TIME_TOLERANCE = 1e-9
+
+
+def in_window(t, t_start=None, t_end=None):
+    """Return True when time ``t`` (s) is inside [t_start, t_end) (None = open end)."""
+    if t_start is not None and t < t_start - TIME_TOLERANCE:
+        return False
+    if t_end is not None and t >= t_end - TIME_TOLERANCE:
+        return False
+    return True
+
+
+def window_mask(times, t_start=None, t_end=None):
+    """Boolean array: which of ``times`` (s) are inside [t_start, t_end), as :func:`in_window`."""
+    times = np.asarray(times, dtype=np.float64)
+    mask = np.ones(times.shape, dtype=bool)
+    if t_start is not None:
+        mask &= ~(times < t_start - TIME_TOLERANCE)
+    if t_end is not None:
+        mask &= ~(times >= t_end - TIME_TOLERANCE)
+    return mask
 
 
 class RunningRmse:
@@ -34,11 +58,7 @@ class RunningRmse:
 
     def in_window(self, t):
         """Return True when time ``t`` (s) is inside [t_start, t_end)."""
-        if self.t_start is not None and t < self.t_start - TIME_TOLERANCE:
-            return False
-        if self.t_end is not None and t >= self.t_end - TIME_TOLERANCE:
-            return False
-        return True
+        return in_window(t, self.t_start, self.t_end)
 
     def add(self, t, error):
         """Add the error ``error`` (m) sampled at ``t`` (s); return True if it was counted."""
@@ -88,3 +108,38 @@ def rmse(errors, times=None, t_start=None, t_end=None):
     if accumulator.count == 0:
         raise ValueError(f'rmse: no samples in the window [{t_start!r}, {t_end!r}) s')
     return accumulator.value
+
+
+class WindowFigures(NamedTuple):
+    """Figures of one run over the RMSE window (NaN when the window holds no sample)."""
+
+    rmse: float                # eq. 31 of the error, m
+    max_error: float           # largest |error|, m
+    saturated_fraction: float  # share of the window's steps with the law's output clipped
+    du_rms: float              # rms change of the command from one step to the next, V
+    samples: int               # steps in the window
+
+
+def window_figures(times, errors, commands, saturated, t_start=None, t_end=None):
+    """The :class:`WindowFigures` of one run (arrays of one value per step).
+
+    Args:
+        times: t_k, s. errors: e_k = measured - reference, m.
+        commands: the command the valve got at each step, V from its centre.
+        saturated: whether the law's output was clipped at each step.
+        t_start, t_end: the window [t_start, t_end), s.
+
+    """
+    times = np.asarray(times, dtype=np.float64)
+    errors = np.asarray(errors, dtype=np.float64)
+    mask = window_mask(times, t_start, t_end)
+    count = int(mask.sum())
+    if count == 0:
+        return WindowFigures(math.nan, math.nan, math.nan, math.nan, 0)
+    du = np.diff(np.asarray(commands, dtype=np.float64)[mask])
+    return WindowFigures(
+        rmse=rmse(errors, times, t_start, t_end),
+        max_error=float(np.max(np.abs(errors[mask]))),
+        saturated_fraction=float(np.mean(np.asarray(saturated)[mask])),
+        du_rms=float(np.sqrt(np.mean(du ** 2))) if count > 1 else math.nan,
+        samples=count)
