@@ -3,7 +3,8 @@
 import math
 
 import numpy as np
-from pneumatic_servo_control.core.metrics import rmse, RunningRmse
+from pneumatic_servo_control.core.metrics import (in_window, rmse, RunningRmse,
+                                                  window_figures, window_mask)
 import pytest
 
 
@@ -59,3 +60,30 @@ def test_errors_are_reported():
     accumulator.add(0.0, 1.0)
     accumulator.reset()
     assert accumulator.count == 0 and math.isnan(accumulator.value)
+
+
+def test_the_array_window_is_the_same_rule_as_the_online_one():
+    times = np.concatenate([np.arange(700) * 0.01, np.arange(700) * 0.1,
+                            [0.3 - 2e-9, 0.3 - 5e-10, 0.6 - 5e-10, 0.6 - 2e-9]])
+    for bounds in ((0.3, 0.6), (0.3, None), (None, 0.6), (None, None), (5.0, 20.0)):
+        expected = [in_window(t, *bounds) for t in times.tolist()]
+        assert window_mask(times, *bounds).tolist() == expected, bounds
+    assert window_mask([0.3 - 5e-10], 0.3, 0.6)[0]  # within 1e-9 of the start: inside
+    assert not window_mask([0.6 - 5e-10], 0.3, 0.6)[0]  # within 1e-9 of the end: outside
+
+
+def test_window_figures_by_hand():
+    times = [0.0, 1.0, 2.0, 3.0, 4.0]
+    errors = [9.0, 3.0, -4.0, 0.0, 9.0]
+    commands = [7.0, 1.0, 2.0, 4.0, 7.0]
+    saturated = [True, False, True, False, True]
+    figures = window_figures(times, errors, commands, saturated, 1.0, 4.0)
+    # Window: t = 1, 2, 3 -> errors 3, -4, 0; command steps 1, 2.
+    assert figures.rmse == pytest.approx(math.sqrt(25.0 / 3.0), rel=1e-15)
+    assert figures.max_error == 4.0 and figures.samples == 3
+    assert figures.saturated_fraction == pytest.approx(1.0 / 3.0)
+    assert figures.du_rms == pytest.approx(math.sqrt((1.0 + 4.0) / 2.0))
+    empty = window_figures(times, errors, commands, saturated, 10.0, 20.0)
+    assert empty.samples == 0 and math.isnan(empty.rmse) and math.isnan(empty.du_rms)
+    single = window_figures(times, errors, commands, saturated, 4.0, None)
+    assert single.rmse == 9.0 and math.isnan(single.du_rms)
