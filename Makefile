@@ -43,7 +43,7 @@ compare: build
 	$(ENV) python -m pneumatic_servo_bringup.compare $(COMPARE_ARGS)
 
 # The common tuning procedure for all six methods, both variants (about 6 minutes); writes
-# the presets tuned and tuned_smooth into core/tuned_presets.py.
+# the presets tuned and tuned_smooth into pneumatic_servo_control/schema/presets/*.yaml.
 tune: build
 	$(ENV) python -m pneumatic_servo_bringup.tune --write --variant rmse
 	$(ENV) python -m pneumatic_servo_bringup.tune --write --variant smooth

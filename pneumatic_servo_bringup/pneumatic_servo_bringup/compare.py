@@ -29,7 +29,8 @@ import time
 
 import numpy as np
 
-from pneumatic_servo_bringup.batch import Job, make_signal, plant_values, run_jobs
+from pneumatic_servo_bringup.batch import (Job, make_signal, plant_values, run_jobs,
+                                           T_WINDOW)
 
 METHODS = ('ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21', 'absmc')
 LABELS = {'ren11': 'Ref.[11]', 'ren12': 'Ref.[12]', 'nguyen14': 'Ref.[14]',
@@ -52,7 +53,7 @@ def trial_conditions(trial):
 
 def method_values(method, preset='tuned'):
     """Complete controller parameter set of ``method`` under ``preset``."""
-    from pneumatic_servo_control.core.parameters import preset_values
+    from pneumatic_servo_control.schema.controller import preset_values
     values = preset_values(preset)
     values['controller.type'] = method
     return values
@@ -164,6 +165,7 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from pneumatic_servo_control.core.metrics import window_mask
     paths = []
     for signal in signals:
         fig, axes = plt.subplots(3, 1, figsize=(11, 9))
@@ -183,11 +185,11 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
         axes[1].set_ylabel('error (mm)')
         errors = [1e3 * (results[(m, signal, 1)].measured - results[(m, signal, 1)].reference)
                   for m in methods]
-        window = first.t >= 5.0
+        window = window_mask(first.t, *T_WINDOW)
         bound = max(float(np.nanmax(np.abs(e[window]))) for e in errors)
         if math.isfinite(bound) and bound > 0:
             axes[1].set_ylim(-1.1 * min(bound, 20.0), 1.1 * min(bound, 20.0))
-        axes[1].axvspan(0.0, 5.0, color='0.9')
+        axes[1].axvspan(0.0, T_WINDOW[0], color='0.9')
         axes[2].set_ylabel('valve command (V)\n10-12 s')
         axes[2].set_xlabel('t (s)')
         fig.suptitle(f'{SIGNAL_TITLES.get(signal, signal)}: trial 1 (grey: outside the RMSE '

@@ -2,10 +2,10 @@
 leakage, chambers, LuGre friction, 12-bit sensor), the paper's three signals, 20 s runs,
 RMSE of measured - reference over [5, 20) s.
 
-Bounds come from the measurements in the docstring of
-``pneumatic_servo_control.core.parameters`` (default rig, seeds 0-2: sine 1.08-1.12 mm,
-s_curve 0.63-0.67 mm, multi_sine 1.53-1.59 mm; randomised rig seed 1, the hardest of seeds
-0-2 with 0.19 V of spool overlap: 2.53 / 2.13 / 2.79 mm), with a margin of about 1.6-2.2x.
+Bounds come from the measurements of the default preset in ``docs/presets.md`` (default
+rig, seeds 0-2: sine 1.08-1.12 mm, s_curve 0.63-0.67 mm, multi_sine 1.53-1.59 mm;
+randomised rig seed 1, the hardest of seeds 0-2 with 0.19 V of spool overlap:
+2.53 / 2.13 / 2.79 mm), with a margin of about 1.6-2.2x.
 The previous default (c3 = 0.01 V s^2/m, c4 = 0.005 V, beta2 = 10) gave 4.7 / 6.9 / 5.6 mm
 on the default rig and would fail every bound here.
 """

@@ -1,10 +1,10 @@
 """State estimators: [position, velocity, acceleration] from sampled position only.
 
 A raw double difference of a 12-bit, 10 ms position signal is useless (one ADC step of
-0.11 mm is 1.1 m/s^2 of acceleration), so the law's x2 and x3 come from one of these.
-Exploratory runs (reference notes §7.5) found kinematic estimators destabilising fast loops
-and a Kalman filter on the third-order model, driven by the applied command, keeping them
-stable; that one is the default, the others stay available for comparison.
+0.11 mm is 1.1 m/s^2 of acceleration), so the law's x2 and x3 come from one of these. The
+default is the Kalman filter on the third-order model, driven by the applied command: the
+kinematic estimators' lag destabilises fast loops (reference notes §7.5); they stay
+available for comparison.
 
 Every estimator has the same call sequence: ``reset(position)`` before a run, then for each
 sample ``update(y_k, u_{k-1}, dt)`` where ``u_{k-1}`` is the command applied (held) over the
@@ -112,11 +112,9 @@ class ModelKalmanFilter(_KalmanBase):
     ``A = [[0, 1, 0], [0, 0, 1], [a1, a2, a3]]``, ``B = [0, 0, g]^T`` and white jerk noise
     ``w`` of intensity ``jerk_noise``; F and G by exact ZOH, Qd by Van Loan's method; the
     measurement variance is ``sigma_y^2 + lsb^2/12``. Discretisations are cached per dt.
-    ``jerk_noise`` trades noise against robustness to model error. Measured open loop on the
-    default linear plant (12-bit, 0.05 mm): 1 m^2/s^5 gives 1.4 mm/s and 0.02 m/s^2 rms error
-    with an exact model; the default 100 m^2/s^5 gives 6 mm/s and 0.3 m/s^2 (raw differences:
-    8.4 mm/s, 1.4 m/s^2) but keeps the ABSMC loop stable when the real moving mass is 0.6 or
-    10 kg instead of the nominal 2 kg, which 1-10 m^2/s^5 does not.
+    ``jerk_noise`` trades noise against robustness to model error: a larger one follows a
+    plant that differs from the model (another payload) at the price of noisier estimates
+    (figures in ``docs/presets.md``).
 
     Args:
         a1, a2, a3: 1/s^3, 1/s^2, 1/s. g: m s^-3 V^-1 (nominal model).
