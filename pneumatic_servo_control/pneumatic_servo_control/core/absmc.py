@@ -185,8 +185,8 @@ class AbsmcLaw(ControlLaw):
         return gains
 
     def _initial(self):
-        b0 = 1.0 / self.nominal['g']
         n = self.nominal
+        b0 = 1.0 / n['g']
         return (b0 * n['a1'], b0 * n['a2'], b0 * n['a3']), b0
 
     def _check_options(self, options):

@@ -18,7 +18,9 @@ docstring gives its law and says which parts are reconstructed. Shared rules:
   values); none of the parameter lists specifies these. [21] has its own leakage sigma.
 - A law's estimates are reported as ``tau_hat`` (three numbers) and ``b_hat`` of
   :class:`LawOutput`; their meaning per law is listed in :data:`ESTIMATE_MEANINGS`.
-- Gain changes swap one immutable snapshot, with the same bumpless transfer as ABSMC.
+- Every law runs on the one step template of :class:`~.law.ControlLaw` (checks, snapshot,
+  bumpless transfer, clipping, freezing, leakage, the Euler update), as ABSMC does; a law
+  supplies its evaluation and its rates as named tuples.
 """
 
 import dataclasses

@@ -1,7 +1,7 @@
-"""Output-feedback ABSMC: estimator plus law, the one object every front end drives.
+"""Output-feedback control: an estimator plus a law, the one object every front end drives.
 
-The ROS controller node, the offline runner and the bag replay tool all call
-:meth:`OutputFeedbackController.step` in the same order, so they agree bit for bit.
+The ROS controller node, the offline loop and the batch runner all step it through
+:class:`~.loop.ControlLoop`, in the same order, so they agree bit for bit.
 """
 
 import dataclasses
@@ -62,7 +62,7 @@ class OutputFeedbackController:
         self._u_previous = 0.0
 
     def set_gains(self, gains):
-        """Apply new gains through :meth:`AbsmcLaw.set_gains` (raises GainError)."""
+        """Apply new gains through the law's ``set_gains`` (raises GainError)."""
         self.law.set_gains(gains)
 
     @property
@@ -84,10 +84,7 @@ class OutputFeedbackController:
         ``pressures`` (p_A, p_B in Pa) is passed to a law that uses them (ref. [14]).
         """
         x_hat = self.estimator.update(y_measured, self._u_previous, dt)
-        if self.uses_pressures:
-            out = self.law.step(x_hat, ref, dt, pressures)
-        else:
-            out = self.law.step(x_hat, ref, dt)
+        out = self.law.step(x_hat, ref, dt, pressures if self.uses_pressures else None)
         self._u_previous = out.u
         return ControlOutput(u=out.u, u_unsat=out.u_unsat, saturated=out.saturated,
                              z1=out.z1, z2=out.z2, z3=out.z3, s=out.s, x_hat=x_hat,

@@ -17,7 +17,8 @@ ABSMC (:mod:`.absmc`) and the five baselines (:mod:`.baselines`) are written as
 A law supplies its gains check (``_checked``), its initial estimates (``_initial``), its
 evaluation (``_evaluate``: a named tuple with at least ``u_unsat``, ``z1``, ``z2``, ``z3``,
 ``s``; ``alpha1``, ``alpha1_dot``, ``alpha2``, ``alpha2_dot`` are reported when present), its
-adaptive rates (``_rates``) and its projection (``_project``). Every law keeps three
+adaptive rates (``_rates``), its projection (``_project``) and, for a state of its own (an
+error integral), its update after the command (``_advance``). Every law keeps three
 estimates ``theta`` and one input-gain estimate ``rho`` (NaN for a law without it); what they
 mean per law is listed in :data:`pneumatic_servo_control.core.baselines.ESTIMATE_MEANINGS`.
 """
