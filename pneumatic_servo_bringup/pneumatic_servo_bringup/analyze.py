@@ -166,7 +166,8 @@ def summarize(run, window=DEFAULT_WINDOW):
             value = recompute_rmse(run, window)
             out['rmse_mm'] = 1e3 * value
             e = run.y - run.y_m
-            inside = (run.t >= window[0] - 1e-9) & (run.t < window[1] - 1e-9)
+            from pneumatic_servo_control.core.metrics import window_mask
+            inside = window_mask(run.t, window[0], window[1])
             out['max_abs_error_mm'] = 1e3 * float(np.max(np.abs(e[inside])))
         except ValueError as exc:
             problems.append(f'{run.path}: {exc}')

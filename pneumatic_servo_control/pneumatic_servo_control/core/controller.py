@@ -8,6 +8,7 @@ import dataclasses
 
 import numpy as np
 
+
 @dataclasses.dataclass(frozen=True)
 class ControlOutput:
     """Result of one control step (SI; voltages relative to the 5 V valve centre).
