@@ -26,7 +26,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
 from pneumatic_servo_bringup.bag_reader import open_bag
-from pneumatic_servo_bringup.recorder import import_type
+from pneumatic_servo_bringup.typestore import import_type
 
 
 class BagPlayer(Node):

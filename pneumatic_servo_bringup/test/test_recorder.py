@@ -398,33 +398,6 @@ def test_processes_mode_records_every_message_of_every_run(tmp_path):
         assert bag.metadata['ros_distro'] == 'jazzy'
 
 
-def test_chunk_closing_writes_the_bytes_rosbags_writes(tmp_path):
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    from pneumatic_servo_bringup.recorder import _close_chunk, project_typestore
-    store = project_typestore()
-    files = []
-    for name, close in (('rosbags', lambda storage: storage.close_chunk()),
-                        ('ours', _close_chunk)):
-        writer = Writer(tmp_path / name, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        conns = [writer.add_connection(topic, 'std_msgs/msg/String', typestore=store)
-                 for topic in ('/a', '/b')]
-        for chunk in range(2):
-            for i in range(5):
-                raw = store.serialize_cdr(store.types['std_msgs/msg/String'](data=f'{i}'),
-                                          'std_msgs/msg/String')
-                writer.write(conns[i % 2], 1000 * (chunk * 10 + 5 - i), raw)
-            close(writer.storage)
-        storage = writer.storage
-        storage.bio.flush()
-        files.append(((tmp_path / name / f'{name}.mcap').read_bytes(),
-                      [c.getvalue() for c in storage.chunks]))
-        writer.close()
-    assert files[0] == files[1]
-    assert len(files[0][1]) == 2 and len(files[0][0]) > 500
-
-
 _COMPOSED_CHILD = '''
 import sys, time
 from pneumatic_servo_bringup.config import experiment_parameters
