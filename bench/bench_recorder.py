@@ -40,8 +40,7 @@ import time
 
 from pneumatic_servo_bringup import analyze
 from pneumatic_servo_bringup.config import experiment_parameters
-from pneumatic_servo_bringup.experiment import gate_on_recorder
-from pneumatic_servo_bringup.recorder import run_composed_recorded
+from pneumatic_servo_bringup.experiment import gate_on_recorder, run_composed_recorded
 from pneumatic_servo_control.ros.testing import unique_domain_id
 
 ALWAYS_PUBLISHED = ['measurement', 'reference', 'valve_command', '/clock']

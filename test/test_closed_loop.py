@@ -7,6 +7,7 @@ import pytest
 
 from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup.experiment import main as experiment_main, run_signal
+from pneumatic_servo_bringup.graph import SIMULATED
 from pneumatic_servo_bringup.offline import run_closed_loop
 from pneumatic_servo_control.core.parameters import build_controller, PRESETS
 from pneumatic_servo_control.core.references import reference_from_values
@@ -73,8 +74,7 @@ def test_signals_2_and_3_run_and_report_rmse(tmp_path, signal):
 
 def test_separate_processes_give_the_same_run_as_composed(tmp_path, sine_seed0):
     result = _run(tmp_path, 'p', seed=0, mode='processes')
-    assert result['exit_codes'] == {'reference_generator': 0, 'absmc_controller': 0,
-                                    'rmse_evaluator': 0, 'plant_simulator': 0}
+    assert result['exit_codes'] == dict.fromkeys(SIMULATED.names(), 0)  # every node process
     assert result['rmse_m'] == sine_seed0['rmse_m']
 
 

@@ -18,19 +18,15 @@ import pytest
 
 pytest.importorskip('serial')
 
-from rclpy.parameter import Parameter  # noqa: E402
-
-from pneumatic_servo_control.controller_node import AbsmcControllerNode  # noqa: E402
-from pneumatic_servo_control.evaluator_node import RmseEvaluator  # noqa: E402
-from pneumatic_servo_control.reference_node import ReferenceGenerator  # noqa: E402
+from pneumatic_servo_bringup.graph import (CONTROL_SIDE, CONTROLLER, EVALUATOR,  # noqa: E402
+                                           REFERENCE, RIG_DRIVER)
+from pneumatic_servo_bringup.graph_runner import make_nodes  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.hil_emulator import start_process  # noqa: E402
 
 RUN_S = 4.0
-
-
-def _params(**values):
-    return [Parameter(k, value=v) for k, v in values.items()]
+PARAMS = {REFERENCE.name: {'ros__parameters': {'signal': 'sine', 'duration': RUN_S}},
+          EVALUATOR.name: {'ros__parameters': {'window_start': 1.5, 'window_end': RUN_S}}}
 
 
 def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
@@ -42,17 +38,15 @@ def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
     try:
         # The events executor, as run_node uses: it serves each message as it comes.
         with RosHarness(executor_kind='events') as ros:
-            ros.add(ReferenceGenerator(context=ros.context, namespace=ns,
-                                       parameter_overrides=_params(signal='sine',
-                                                                   duration=RUN_S)))
-            controller = ros.add(AbsmcControllerNode(context=ros.context, namespace=ns))
-            evaluator = ros.add(RmseEvaluator(
-                context=ros.context, namespace=ns,
-                parameter_overrides=_params(window_start=1.5, window_end=RUN_S)))
+            # The control side of the rig's graph, composed here.
+            nodes = make_nodes(CONTROL_SIDE, PARAMS, ros.context, namespace=ns)
+            for node in nodes.values():
+                ros.add(node)
+            controller, evaluator = nodes[CONTROLLER.name], nodes[EVALUATOR.name]
             # The driver as its own process, as it runs on the rig; a generous I/O timeout,
             # since three processes share a loaded two-core machine here.
             driver = subprocess.Popen(
-                [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
+                [sys.executable, '-m', RIG_DRIVER.module, '--ros-args',
                  '-r', f'__ns:={ns}',
                  '-p', 'backend:=serial', '-p', f'serial.port:={link}',
                  '-p', 'serial.timeout:=0.05', '-p', f'duration:={RUN_S + 0.5}',

@@ -28,14 +28,8 @@ from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
 
-NODES = (
-    ('pneumatic_servo_control', 'reference_generator', 'reference_generator'),
-    ('pneumatic_servo_control', 'absmc_controller', 'absmc_controller'),
-    ('pneumatic_servo_control', 'rmse_evaluator', 'rmse_evaluator'),
-)
-# The plant side: one of the two, chosen by the `plant` argument.
-SIMULATOR = ('pneumatic_servo_sim', 'plant_simulator', 'plant_simulator')
-RIG = ('pneumatic_servo_sim', 'rig_driver', 'rig_driver')
+# The graph's nodes, names and executables (plain data: no ROS imported with it).
+from pneumatic_servo_bringup.graph import CONTROL_SIDE, GRAPHS, REFERENCE, RIG, SIMULATED
 
 
 def generate_launch_description():
@@ -53,32 +47,34 @@ def generate_launch_description():
                               description='sine, s_curve or multi_sine'),
         DeclareLaunchArgument('seed', default_value='0', description='plant noise seed'),
         DeclareLaunchArgument('duration', default_value='20.0', description='run length, s'),
-        DeclareLaunchArgument('plant', default_value='simulator', choices=['simulator', 'rig'],
+        DeclareLaunchArgument('plant', default_value=SIMULATED.plant, choices=list(GRAPHS),
                               description="plant side: 'simulator' (lockstep sim time) or "
                               "'rig' (rig_driver on the hardware, real time)"),
     ]
-    on_rig = PythonExpression(["'", LaunchConfiguration('plant'), "' == 'rig'"])
-    sim_time = PythonExpression(["'", LaunchConfiguration('plant'), "' != 'rig'"])
-    run_values = {
-        'reference_generator': {'signal': LaunchConfiguration('signal'),
-                                'duration': LaunchConfiguration('duration'),
-                                'use_sim_time': sim_time},
-        'absmc_controller': {'use_sim_time': sim_time},
-        'rmse_evaluator': {'use_sim_time': sim_time},
-        'plant_simulator': {'seed': LaunchConfiguration('seed'),
-                            'duration': LaunchConfiguration('duration')},
-        'rig_driver': {'duration': LaunchConfiguration('duration')},
-    }
+    on_rig = PythonExpression(["'", LaunchConfiguration('plant'), f"' == '{RIG.plant}'"])
+    # The control side follows the simulator's /clock, and the wall clock on the rig.
+    sim_time = PythonExpression(["'", LaunchConfiguration('plant'), f"' != '{RIG.plant}'"])
+    run_values = {node.name: {'use_sim_time': sim_time} for node in CONTROL_SIDE
+                  if node.follows_clock}
+    run_values[REFERENCE.name].update(signal=LaunchConfiguration('signal'),
+                                      duration=LaunchConfiguration('duration'))
+    run_values[SIMULATED.plant_node.name] = {'seed': LaunchConfiguration('seed'),
+                                             'duration': LaunchConfiguration('duration')}
+    run_values[RIG.plant_node.name] = {'duration': LaunchConfiguration('duration')}
     environment = []
     if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ:
         environment.append(SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                   'LOCALHOST'))
-    def node(package, executable, name, **kwargs):
-        return Node(package=package, executable=executable, name=name, output='screen',
-                    parameters=[LaunchConfiguration('params_file'), run_values.get(name, {})],
+    params_file = LaunchConfiguration('params_file')
+
+    def node(spec, **kwargs):
+        return Node(package=spec.package, executable=spec.executable, name=spec.name,
+                    output='screen', parameters=[params_file, run_values.get(spec.name, {})],
                     **kwargs)
-    nodes = [node(*entry) for entry in NODES]
-    nodes += [node(*SIMULATOR, condition=UnlessCondition(on_rig)),
-              node(*RIG, condition=IfCondition(on_rig))]
+
+    nodes = [node(spec) for spec in CONTROL_SIDE]
+    # The plant side: one of the two, chosen by the `plant` argument.
+    nodes += [node(SIMULATED.plant_node, condition=UnlessCondition(on_rig)),
+              node(RIG.plant_node, condition=IfCondition(on_rig))]
     # The environment first: the node processes inherit it when they are started.
     return LaunchDescription(environment + args + nodes)

@@ -15,7 +15,6 @@ processes: a recorder process that the plant waits for before step 0).
 """
 
 import argparse
-import copy
 import datetime
 import json
 import math
@@ -30,45 +29,28 @@ import time
 import yaml
 
 from pneumatic_servo_bringup import config as run_config
-from pneumatic_servo_control.schema import tree as tree_util
+from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, RECORDER, SIMULATED, SIMULATOR
+from pneumatic_servo_control.schema import tree
 
-NODE_EXECUTABLES = {
-    'reference_generator': ('pneumatic_servo_control', 'reference_generator'),
-    'absmc_controller': ('pneumatic_servo_control', 'absmc_controller'),
-    'rmse_evaluator': ('pneumatic_servo_control', 'rmse_evaluator'),
-    'plant_simulator': ('pneumatic_servo_sim', 'plant_simulator'),
-}
 SIGNALS = ('sine', 's_curve', 'multi_sine')
 
 
-def node_overrides(params, node_name):
-    """Return the rclpy `Parameter` overrides of one node from a node-keyed tree."""
-    from rclpy.parameter import Parameter
-    flat = tree_util.node_parameters(params, node_name)
-    return [Parameter(name, value=value) for name, value in flat.items()]
+def _with_lockstep(params, **values):
+    """Copy the tree with the plant's lockstep settings changed and one more listener.
 
-
-def _make_nodes(params, context):
-    from pneumatic_servo_control.controller_node import AbsmcControllerNode
-    from pneumatic_servo_control.evaluator_node import RmseEvaluator
-    from pneumatic_servo_control.reference_node import ReferenceGenerator
-    from pneumatic_servo_sim.plant_node import PlantSimulator
-    classes = {'reference_generator': ReferenceGenerator, 'absmc_controller':
-               AbsmcControllerNode, 'rmse_evaluator': RmseEvaluator,
-               'plant_simulator': PlantSimulator}
-    nodes = {}
-    # The plant starts last, so it finds the others subscribed as soon as discovery is done.
-    for name in ('reference_generator', 'absmc_controller', 'rmse_evaluator',
-                 'plant_simulator'):
-        nodes[name] = classes[name](context=context,
-                                    parameter_overrides=node_overrides(params, name))
-    return nodes
+    The plant starts step 0 once ``lockstep.expected_subscribers`` nodes subscribe to the
+    measurement; a recorder is one more.
+    """
+    listeners = tree.node_parameters(params, SIMULATOR.name).get(
+        'lockstep.expected_subscribers', 3)
+    lockstep = dict(values, expected_subscribers=int(listeners) + 1)
+    return tree.merge(params, {SIMULATOR.name: {'ros__parameters': {'lockstep': lockstep}}})
 
 
 def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                  share_clock=True, bag_dir=None, hooks=(), recorder_kwargs=None,
                  return_recorder=False, tap=True):
-    """Run the graph on one executor in this process; return the run's figures.
+    """Run the simulated graph on one executor in this process; return the run's figures.
 
     With ``bag_dir`` a recorder node joins the graph and the run is recorded there (the plant
     then waits for one more measurement subscriber, so nothing before step 0 is missed).
@@ -80,46 +62,21 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
     ``hooks``: [(step k, fn(nodes))], each called once the plant has reached step k (tests use
     it to change gains mid-run). With ``return_recorder`` the result is (figures, recorder).
     """
-    import rclpy
-    from rclpy.context import Context
-
-    from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
+    from pneumatic_servo_bringup.graph_runner import ComposedGraph
+    from pneumatic_servo_bringup.recorder import make_recorder
     topics = (recorder_kwargs or {}).get('topics')
     if bag_dir is not None and (topics is None or any(
             t.strip('/') == 'measurement' for t in topics)):
-        params = copy.deepcopy(params)
-        lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
-        lockstep['expected_subscribers'] = int(lockstep.get('expected_subscribers', 3)) + 1
-    context = Context()
-    init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
-    if domain_id is not None:
-        init_kwargs['domain_id'] = int(domain_id)
-    rclpy.init(**init_kwargs)
-    nodes = {}
-    recorder = None
-    try:
-        nodes = _make_nodes(params, context)
+        params = _with_lockstep(params)
+    with ComposedGraph(SIMULATED, params, domain_id=domain_id, executor_kind=executor_kind,
+                       share_clock=share_clock) as run:
+        recorder = None
         if bag_dir is not None:
-            from pneumatic_servo_bringup.recorder import make_recorder
-            recorder = make_recorder(context, bag_dir, **(recorder_kwargs or {}))
+            recorder = run.add(make_recorder(run.context, bag_dir, **(recorder_kwargs or {})))
             if tap:
-                recorder.tap(nodes.values())
-        graph = list(nodes.values()) + ([recorder] if recorder is not None else [])
-        plant, evaluator = nodes['plant_simulator'], nodes['rmse_evaluator']
-        if share_clock:
-            share_sim_time(graph)
-        executor = make_executor(context, kind=executor_kind)
-        for node in graph:
-            executor.add_node(node)
-        pending = sorted(hooks, key=lambda hook: hook[0])
-        deadline = time.monotonic() + timeout
-        while pending and not plant.done and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-            while pending and plant.k >= pending[0][0]:
-                pending.pop(0)[1](nodes)
-        spin_until_done(executor, plant.done_future, context=context,
-                        timeout=max(0.0, deadline - time.monotonic()))
-        if not plant.done:
+                recorder.tap(run.nodes.values())
+        plant, evaluator = run.plant, run.nodes[EVALUATOR.name]
+        if not run.spin(hooks=hooks, timeout=timeout):
             raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time '
                                f'(step {plant.k})')
 
@@ -131,23 +88,27 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
             topic = recorder.resolve_topic_name('tracking_error')
             return recorder.counts.get(topic, plant.k) >= evaluator.samples
 
-        deadline = time.monotonic() + 5.0
-        while not settled() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
+        run.spin_while(lambda: not settled(), 5.0)
         result = dict(evaluator.result())
         result.update(plant.stats())
-        result['controller_steps'] = nodes['absmc_controller'].steps
+        result['controller_steps'] = run.nodes[CONTROLLER.name].steps
         if recorder is not None:
             recorder.close()
             result['bag'] = str(bag_dir)
         return (result, recorder) if return_recorder else result
-    finally:
-        if recorder is not None:
-            recorder.close()  # idempotent; closes the bag on an error too
-            recorder.destroy_node()
-        for node in nodes.values():
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+
+
+def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record=True,
+                          hooks=(), tap=True, **recorder_kwargs):
+    """Run the loop composed with a recorder: ``run_composed`` with ``bag_dir``.
+
+    Returns (figures, recorder). With ``record`` false the run is the same without the
+    recorder (the benchmark's baseline) and the recorder is None. ``tap`` false records
+    through DDS subscriptions only, as a recorder in another process does.
+    """
+    return run_composed(params, domain_id=domain_id, timeout=timeout,
+                        bag_dir=bag_dir if record else None, hooks=hooks,
+                        recorder_kwargs=recorder_kwargs, return_recorder=True, tap=tap)
 
 
 def executable_path(package, executable):
@@ -165,11 +126,7 @@ def gate_on_recorder(params):
     The plant waits for the recorder's announcement that it has matched every publisher
     (``lockstep.wait_for_recorder``), and for one more measurement subscriber.
     """
-    params = copy.deepcopy(params)
-    lockstep = params['plant_simulator']['ros__parameters'].setdefault('lockstep', {})
-    lockstep['expected_subscribers'] = int(lockstep.get('expected_subscribers', 3)) + 1
-    lockstep['wait_for_recorder'] = True
-    return params
+    return _with_lockstep(params, wait_for_recorder=True)
 
 
 def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=600.0,
@@ -185,18 +142,17 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
         env['ROS_DOMAIN_ID'] = str(int(domain_id))
     procs = {}
     logs = {}
-    order = ('reference_generator', 'absmc_controller', 'rmse_evaluator', 'plant_simulator')
     commands = {}
     if bag_dir is not None:
-        commands['bag_recorder'] = [
-            sys.executable, executable_path('pneumatic_servo_bringup', 'record'), '-o',
+        commands[RECORDER.name] = [
+            sys.executable, executable_path(RECORDER.package, RECORDER.executable), '-o',
             str(bag_dir), '--confirm-publishers', '--ros-args', '--disable-rosout-logs']
-    for name in order:
-        package, exe = NODE_EXECUTABLES[name]
+    for node in SIMULATED.nodes:
         # Through this interpreter: the script's own shebang may name another Python
         # (an apt install builds with /usr/bin/python3) without this one's packages.
-        commands[name] = [sys.executable, executable_path(package, exe), '--ros-args',
-                          '--params-file', str(params_file), '--disable-rosout-logs']
+        commands[node.name] = [sys.executable, executable_path(node.package, node.executable),
+                               '--ros-args', '--params-file', str(params_file),
+                               '--disable-rosout-logs']
     try:
         for name, cmd in commands.items():
             out = subprocess.DEVNULL
@@ -205,7 +161,8 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
                 out = logs[name]
             procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
         start = time.monotonic()
-        plant = procs['plant_simulator']
+        plant_name = SIMULATED.plant_node.name
+        plant = procs[plant_name]
         while plant.poll() is None:
             if time.monotonic() - start > timeout:
                 raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time')
@@ -216,12 +173,12 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
             time.sleep(0.01)
         wall = time.monotonic() - start
         if plant.returncode != 0:
-            raise RuntimeError(f'plant_simulator exited with code {plant.returncode}')
+            raise RuntimeError(f'{plant_name} exited with code {plant.returncode}')
         time.sleep(0.2)  # let the evaluator take the last sample
     finally:
         # The recorder last: it takes whatever the nodes published until they stopped.
-        recorder = procs.pop('bag_recorder', None)
-        for group in (procs, {'bag_recorder': recorder} if recorder else {}):
+        recorder = procs.pop(RECORDER.name, None)
+        for group in (procs, {RECORDER.name: recorder} if recorder else {}):
             for name, proc in group.items():
                 if proc.poll() is None:
                     proc.send_signal(signal.SIGINT)
@@ -232,7 +189,7 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
                     proc.kill()
                     proc.wait()
         if recorder is not None:
-            procs['bag_recorder'] = recorder
+            procs[RECORDER.name] = recorder
         for f in logs.values():
             f.close()
     with open(result_file) as f:
@@ -242,10 +199,10 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
     result['wall_s_processes'] = wall
     result['exit_codes'] = {name: proc.returncode for name, proc in procs.items()}
     if bag_dir is not None:
-        if procs['bag_recorder'].returncode != 0:
-            raise RuntimeError(f"the recorder exited with code "
-                               f"{procs['bag_recorder'].returncode}"
-                               + (f'; see {log_dir}/bag_recorder.log' if log_dir else ''))
+        code = procs[RECORDER.name].returncode
+        if code != 0:
+            raise RuntimeError(f'the recorder exited with code {code}'
+                               + (f'; see {log_dir}/{RECORDER.name}.log' if log_dir else ''))
         result['bag'] = str(bag_dir)
     return result
 
@@ -311,10 +268,11 @@ def main(argv=None):
     run_root = pathlib.Path(args.runs_dir) / run_id
     overrides = None
     if args.controller is not None:
-        overrides = {'absmc_controller': {'ros__parameters': {
-            'controller': {'type': args.controller}}}}
+        overrides = {CONTROLLER.name: {'ros__parameters': tree.nest(
+            {'controller.type': args.controller})}}
         if args.controller == 'nguyen14':
-            overrides['plant_simulator'] = {'ros__parameters': {'sensor': {'pressures': True}}}
+            overrides[SIMULATOR.name] = {'ros__parameters': tree.nest(
+                {'sensor.pressures': True})}
     summary = {'run_id': run_id, 'controller': args.controller or 'absmc',
                'preset': args.preset,
                'plant': None, 'seed': args.seed, 'duration_s': args.duration,
@@ -337,11 +295,10 @@ def main(argv=None):
             continue
         with open(result['params_file']) as f:
             params = yaml.safe_load(f)
-        summary['plant'] = params['plant_simulator']['ros__parameters']['model']
-        summary['controller'] = params['absmc_controller']['ros__parameters']['controller'][
-            'type']
-        summary['estimator'] = params['absmc_controller']['ros__parameters']['estimator'][
-            'type']
+        controller = tree.node_parameters(params, CONTROLLER.name)
+        summary['plant'] = tree.node_parameters(params, SIMULATOR.name)['model']
+        summary['controller'] = controller['controller.type']
+        summary['estimator'] = controller['estimator.type']
         summary['signals'][name] = result
         rtf = result['sim_time_s'] / result['wall_s'] if result.get('wall_s') else math.nan
         print(f"  {name:<11} RMSE {result['rmse_mm']:8.3f} mm over "

@@ -24,7 +24,7 @@ timer writes the batch, closes the MCAP chunk and flushes the file to the kernel
 up to the last flush is readable without a footer (``bag_reader`` reads it and reports the
 bag as not closed). SIGINT and SIGTERM close the bag properly.
 
-Composed with the loop (``experiment.run_composed``): ``make_recorder(context, bag_dir)`` once the loop's
+Composed with the loop (``graph_runner``): ``make_recorder(context, bag_dir)`` once the loop's
 nodes exist, optionally ``recorder.tap(nodes)``, add it to the executor, spin the run, then
 ``recorder.close()`` (idempotent; ``destroy_node`` closes too) before the context shuts down.
 A recorder that is never closed leaves a bag readable up to its last flush, but without
@@ -47,6 +47,7 @@ from std_msgs.msg import Bool, String
 
 from pneumatic_servo_bringup import publisher_tap
 from pneumatic_servo_bringup.bag_writer import BagWriter, qos_profile
+from pneumatic_servo_bringup.graph import RECORDER
 from pneumatic_servo_bringup.typestore import has_header, import_type, project_typestore
 from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos, READY_TOPIC
 from pneumatic_servo_control.ros.stamps import fq_node_name
@@ -123,7 +124,7 @@ class BagRecorder(Node):
 
     def __init__(self, bag_dir, topics=None, flush_period=0.5, depth=1000,
                  ready_topic=READY_TOPIC, confirm_publishers=False,
-                 node_name='bag_recorder', **kwargs):
+                 node_name=RECORDER.name, **kwargs):
         overrides = list(kwargs.pop('parameter_overrides', []))
         if not any(p.name == 'use_sim_time' for p in overrides):
             overrides.append(Parameter('use_sim_time', value=True))
@@ -392,20 +393,6 @@ def make_recorder(context, bag_dir, topics=None, **kwargs):
     the context shuts down; otherwise metadata.yaml and the MCAP summary are missing.
     """
     return BagRecorder(bag_dir, topics=topics, context=context, **kwargs)
-
-
-def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record=True,
-                          hooks=(), tap=True, **recorder_kwargs):
-    """Run the loop composed with a recorder: ``experiment.run_composed`` with ``bag_dir``.
-
-    Returns (figures, recorder). With ``record`` false the run is the same without the
-    recorder (the benchmark's baseline) and the recorder is None. ``tap`` false records
-    through DDS subscriptions only, as a recorder in another process does.
-    """
-    from pneumatic_servo_bringup.experiment import run_composed
-    return run_composed(params, domain_id=domain_id, timeout=timeout,
-                        bag_dir=bag_dir if record else None, hooks=hooks,
-                        recorder_kwargs=recorder_kwargs, return_recorder=True, tap=tap)
 
 
 def main(argv=None):

@@ -34,19 +34,20 @@ fault (its duration over, or stopped by a signal), 1 otherwise.
 """
 
 import argparse
+import contextlib
 import json
 import os
-import signal
 import sys
-import time
 
 import yaml
 
 from pneumatic_servo_bringup import config as run_config
-from pneumatic_servo_bringup.experiment import node_overrides
+from pneumatic_servo_bringup.graph import (CONTROL_SIDE, CONTROLLER, EVALUATOR, REFERENCE, RIG,
+                                           RIG_DRIVER)
+from pneumatic_servo_control.schema import tree
 
-RIG_NODES = ('reference_generator', 'absmc_controller', 'rmse_evaluator', 'rig_driver')
 _REFERENCE_HORIZON = 3600.0  # s: the reference's feasibility check for a run with no end
+DEFAULT_SWITCH_INTERVAL = 2e-4  # s, sys.setswitchinterval during a run (module docstring)
 
 
 def rig_parameters(*, preset='default', params_file=None, signal_name='sine', duration=60.0,
@@ -54,36 +55,29 @@ def rig_parameters(*, preset='default', params_file=None, signal_name='sine', du
     """Node-keyed parameter tree of the composed rig graph (see the module docstring)."""
     params = run_config.preset_parameters(preset)
     if params_file is not None:
-        with open(params_file) as f:
-            loaded = yaml.safe_load(f) or {}
-        if not isinstance(loaded, dict):
-            raise ValueError(f'{params_file}: expected a node-keyed mapping of '
-                             'ros__parameters')
-        params = run_config.merge(params, loaded)
+        params = tree.merge(params, tree.load(params_file))
     duration = float(duration)
-    run = {name: {'use_sim_time': False} for name in RIG_NODES}
-    run['reference_generator'].update(
+    run = {node.name: {'use_sim_time': RIG.uses_sim_time(node)} for node in RIG.nodes}
+    run[REFERENCE.name].update(
         signal=signal_name, duration=duration if duration > 0 else _REFERENCE_HORIZON)
-    run['rmse_evaluator'].update(
+    run[EVALUATOR.name].update(
         window_start=float(min(window_start, duration / 2) if duration > 0 else window_start),
         window_end=duration if duration > 0 else 1e6)
-    # The first sample waits for the three listeners of measurement, all in this process.
-    run['rig_driver'].update(duration=duration, exit_when_done=True)
-    run['rig_driver'].setdefault('start', {})['subscribers'] = 3
-    params = run_config.merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
+    # The first sample waits for the listeners of measurement (the control side's three
+    # nodes), all in this process.
+    run[RIG_DRIVER.name].update(duration=duration, exit_when_done=True)
+    run[RIG_DRIVER.name].setdefault('start', {})['subscribers'] = len(CONTROL_SIDE)
+    params = tree.merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
     if driver:
         from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
         types = {spec.name: spec.type for spec in DRIVER_PARAMETERS}
-        tree = params['rig_driver']['ros__parameters']
-        for name, value in driver.items():  # dotted names into the nested tree
+        values = {}
+        for name, value in driver.items():
             if types.get(name) == 'double' and isinstance(value, int) \
                     and not isinstance(value, bool):
                 value = float(value)  # '--driver-param serial.board_watchdog=0'
-            *parents, leaf = name.split('.')
-            node = tree
-            for part in parents:
-                node = node.setdefault(part, {})
-            node[leaf] = value
+            values[name] = value
+        params = tree.merge(params, {RIG_DRIVER.name: {'ros__parameters': tree.nest(values)}})
     return params
 
 
@@ -96,7 +90,22 @@ def _set_fifo(priority):
         return False
 
 
-DEFAULT_SWITCH_INTERVAL = 2e-4  # s, sys.setswitchinterval during a run (module docstring)
+@contextlib.contextmanager
+def _scheduling(priority, switch_interval):
+    """SCHED_FIFO at `priority` (> 0) and the thread switch interval, for the block's time.
+
+    Yields whether SCHED_FIFO was granted; both are restored afterwards.
+    """
+    fifo = priority > 0 and _set_fifo(priority)
+    previous_switch = sys.getswitchinterval()
+    if switch_interval is not None:
+        sys.setswitchinterval(switch_interval)
+    try:
+        yield fifo
+    finally:
+        if fifo:
+            _set_fifo(0)
+        sys.setswitchinterval(previous_switch)
 
 
 def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
@@ -113,102 +122,38 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     ``TimeoutError`` raised). ``switch_interval``: the interpreter's thread switch interval
     during the run, s (None: left as it is); restored afterwards.
     """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException
-
-    from pneumatic_servo_control.controller_node import AbsmcControllerNode
-    from pneumatic_servo_control.evaluator_node import RmseEvaluator
-    from pneumatic_servo_control.reference_node import ReferenceGenerator
-    from pneumatic_servo_control.ros.runner import make_executor, spin_until_done
-    from pneumatic_servo_sim.hardware_node import RigDriver
-
-    params = run_config.merge(params, {})
-    driver_tree = params['rig_driver']['ros__parameters']
+    from pneumatic_servo_bringup.graph_runner import ComposedGraph
+    params = tree.merge(params, {})
+    driver_tree = params[RIG_DRIVER.name]['ros__parameters']
     if priority > 0 and not driver_tree.get('realtime', {}).get('priority'):
         driver_tree.setdefault('realtime', {})['priority'] = min(99, priority + 1)
-    fifo = priority > 0 and _set_fifo(priority)
-    previous_switch = sys.getswitchinterval()
-    if switch_interval is not None:
-        sys.setswitchinterval(switch_interval)
-    context = Context()
-    init_kwargs = {'context': context, 'args': ['--ros-args', '--disable-rosout-logs']}
-    if domain_id is not None:
-        init_kwargs['domain_id'] = int(domain_id)
-    rclpy.init(**init_kwargs)
-    stopped = []
-    previous_handlers = {}
-    if handle_signals:
-        def stop(signum, _frame):
-            stopped.append(signum)
-            rclpy.try_shutdown(context=context)  # the driver's sampling thread centres
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            previous_handlers[signum] = signal.signal(signum, stop)
-    classes = {'reference_generator': ReferenceGenerator,
-               'absmc_controller': AbsmcControllerNode, 'rmse_evaluator': RmseEvaluator,
-               'rig_driver': RigDriver}
-    extra = {} if namespace is None else {'namespace': namespace}
-    nodes = {}
-    try:
-        # The driver last: its sampling thread starts in its constructor.
-        for name in RIG_NODES:
-            nodes[name] = classes[name](context=context,
-                                        parameter_overrides=node_overrides(params, name),
-                                        **extra)
-        driver, evaluator = nodes['rig_driver'], nodes['rmse_evaluator']
-        executor = make_executor(context, kind=executor_kind)
-        for node in nodes.values():
-            executor.add_node(node)
-        if on_started is not None:
-            on_started(nodes)
-        deadline = None if timeout is None else time.monotonic() + timeout
-        pending = sorted(hooks, key=lambda hook: hook[0])
+    with _scheduling(priority, switch_interval) as fifo, ComposedGraph(
+            RIG, params, domain_id=domain_id, namespace=namespace,
+            executor_kind=executor_kind, handle_signals=handle_signals) as run:
+        driver, evaluator = run.plant, run.nodes[EVALUATOR.name]
         try:
-            while pending and not driver.done and context.ok():
-                if deadline is not None and time.monotonic() > deadline:
-                    break
-                executor.spin_once(timeout_sec=0.01)
-                while pending and driver.k >= pending[0][0]:
-                    pending.pop(0)[1](nodes)
-            if not driver.done and context.ok():
-                spin_until_done(executor, driver.done_future, context=context,
-                                timeout=None if deadline is None
-                                else max(0.0, deadline - time.monotonic()))
-        except Exception as exc:  # noqa: B902
-            # After SIGINT/SIGTERM shut the context down, a callback already queued may still
-            # run and fail to publish on the closed context: that is the stop, not an error.
-            if not (stopped and (isinstance(exc, ExternalShutdownException)
-                                 or not context.ok())):
-                raise
-        if not driver.done and not stopped and context.ok():
-            raise TimeoutError(f'the rig run did not finish within {timeout:g} s '
-                               f'(sample {driver.k})')
-        controller_fault = nodes['absmc_controller'].fault_reason  # before the loop went quiet
-        # The last sample's reference may still be on its way to the evaluator.
-        settle = time.monotonic() + 0.5
-        while context.ok() and evaluator.samples < driver.k and time.monotonic() < settle:
-            executor.spin_once(timeout_sec=0.01)
-        driver.close()  # stop sampling, centre the valve, write stats_file
-        evaluator.close()  # result_file, if set
-        result = dict(evaluator.result())
-        result['stats'] = driver.stats()
-        result['controller_steps'] = nodes['absmc_controller'].steps
-        result['controller_fault'] = controller_fault
-        result['stopped_by_signal'] = bool(stopped)
-        result['fifo'] = fifo
-        return result
-    finally:
-        driver = nodes.get('rig_driver')
-        if driver is not None:
+            run.start()
+            if on_started is not None:
+                on_started(run.nodes)
+            if not run.spin(hooks=hooks, timeout=timeout) and not run.stopped_by_signal \
+                    and run.context.ok():
+                raise TimeoutError(f'the rig run did not finish within {timeout:g} s '
+                                   f'(sample {driver.k})')
+            # Before the loop went quiet.
+            controller_fault = run.nodes[CONTROLLER.name].fault_reason
+            # The last sample's reference may still be on its way to the evaluator.
+            run.spin_while(lambda: evaluator.samples < driver.k, 0.5)
+            driver.close()  # stop sampling, centre the valve, write stats_file
+            evaluator.close()  # result_file, if set
+            result = dict(evaluator.result())
+            result['stats'] = driver.stats()
+            result['controller_steps'] = run.nodes[CONTROLLER.name].steps
+            result['controller_fault'] = controller_fault
+            result['stopped_by_signal'] = run.stopped_by_signal
+            result['fifo'] = fifo
+            return result
+        finally:
             driver.close()  # idempotent; centres the valve on an exception too
-        for node in reversed(list(nodes.values())):
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        for signum, handler in previous_handlers.items():
-            signal.signal(signum, handler)
-        if fifo:
-            _set_fifo(0)
-        sys.setswitchinterval(previous_switch)
 
 
 def _parse_value(text):

@@ -12,7 +12,7 @@ pytest.importorskip('mcap')
 from pneumatic_servo_bringup import analyze  # noqa: E402
 from pneumatic_servo_bringup.bag_reader import BagError, open_bag  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
-from pneumatic_servo_bringup.recorder import run_composed_recorded  # noqa: E402
+from pneumatic_servo_bringup.experiment import run_composed_recorded  # noqa: E402
 from pneumatic_servo_bringup.typestore import project_typestore  # noqa: E402
 from pneumatic_servo_control.ros.testing import unique_domain_id  # noqa: E402
 

@@ -15,7 +15,7 @@ pytest.importorskip('mcap')
 
 from pneumatic_servo_bringup.bag_reader import open_bag  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
-from pneumatic_servo_bringup.recorder import run_composed_recorded  # noqa: E402
+from pneumatic_servo_bringup.experiment import run_composed_recorded  # noqa: E402
 from pneumatic_servo_control.ros.testing import unique_domain_id  # noqa: E402
 
 LOOP_TOPICS = ('/measurement', '/reference', '/valve_command', '/controller_state',
@@ -207,14 +207,15 @@ def _run_loop_until(params, domain_id, stop, probe, recorder):
     import rclpy
     from rclpy.context import Context
 
-    from pneumatic_servo_bringup.experiment import _make_nodes
+    from pneumatic_servo_bringup.graph import SIMULATED
+    from pneumatic_servo_bringup.graph_runner import make_nodes
     from pneumatic_servo_control.ros.runner import make_executor, share_sim_time
     context = Context()
     rclpy.init(context=context, domain_id=domain_id,
                args=['--ros-args', '--disable-rosout-logs'])
     nodes = {}
     try:
-        nodes = _make_nodes(params, context)
+        nodes = make_nodes(SIMULATED.nodes, params, context)
         share_sim_time(nodes.values())
         executor = make_executor(context)
         plant = nodes['plant_simulator']
@@ -401,7 +402,7 @@ def test_processes_mode_records_every_message_of_every_run(tmp_path):
 _COMPOSED_CHILD = '''
 import sys, time
 from pneumatic_servo_bringup.config import experiment_parameters
-from pneumatic_servo_bringup.recorder import run_composed_recorded
+from pneumatic_servo_bringup.experiment import run_composed_recorded
 params = experiment_parameters('sine', duration=3600.0)
 def report(nodes):
     print(time.monotonic(), nodes['plant_simulator'].k, flush=True)

@@ -10,7 +10,7 @@ pytest.importorskip('rosbags')
 
 from pneumatic_servo_bringup.bag_reader import open_bag  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
-from pneumatic_servo_bringup.recorder import run_composed_recorded  # noqa: E402
+from pneumatic_servo_bringup.experiment import run_composed_recorded  # noqa: E402
 from pneumatic_servo_bringup.replay import BagPlayer  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness, unique_domain_id  # noqa: E402
 

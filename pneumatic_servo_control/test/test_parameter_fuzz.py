@@ -25,7 +25,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
-from pneumatic_servo_bringup.experiment import _make_nodes  # noqa: E402
+from pneumatic_servo_bringup.graph import SIMULATED  # noqa: E402
+from pneumatic_servo_bringup.graph_runner import make_nodes  # noqa: E402
 from pneumatic_servo_control.core.absmc import theorem1_violations  # noqa: E402
 from pneumatic_servo_control.core.parameters import (CONTROLLER_PARAMETERS,  # noqa: E402
                                                      gains_from_values, LIVE_LAW_PARAMETERS,
@@ -112,7 +113,7 @@ def _controller_values(controller):
 def graph():
     params = experiment_parameters('sine', seed=0, duration=600.0)
     with RosHarness() as ros:
-        nodes = _make_nodes(params, ros.context)
+        nodes = make_nodes(SIMULATED.nodes, params, ros.context)
         for node in nodes.values():
             ros.add(node)
         fuzzer = ros.node('fuzzer')

@@ -1,0 +1,177 @@
+"""The composed-graph runner: a graph's nodes on one executor in this process, start to end.
+
+    with ComposedGraph(graph.SIMULATED, params, domain_id=7) as run:
+        recorder = run.add(make_recorder(run.context, bag_dir))     # optional extra nodes
+        if not run.spin(hooks=[(300, change_gain)], timeout=600.0):
+            raise RuntimeError('not done')
+        run.spin_while(lambda: evaluator.samples < run.plant.k, 5.0)
+
+One rclpy context of its own (so that several runs can follow one another, or run beside
+other graphs, in one process); the graph's nodes built in start order with their parameters
+from a node-keyed tree, as a component container would hold them; one executor (rclpy's
+events executor by default); on a plant side that publishes ``/clock``, one /clock
+subscription shared by all the nodes (``ros.runner.share_sim_time``); spinning until the
+plant side's run is done; then, on every way out, the nodes destroyed (extra nodes first, then
+the graph's, plant side first) and the context shut down. With ``handle_signals`` SIGINT and
+SIGTERM shut the context down, which ends the spin; a callback already queued that then fails
+on the closed context is the stop, not an error.
+
+The experiment runner (simulator, lockstep) and the rig runner (rig driver, real time) are
+thin wrappers of this: what differs (a recorder, result figures, scheduling, the valve) is
+theirs.
+"""
+
+import signal
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
+
+from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
+from pneumatic_servo_control.schema import tree
+
+
+def node_overrides(params, node_name):
+    """Return the rclpy `Parameter` overrides of one node from a node-keyed tree."""
+    return [Parameter(name, value=value)
+            for name, value in tree.node_parameters(params, node_name).items()]
+
+
+def make_nodes(graph_nodes, params, context, namespace=None, into=None):
+    """Build the nodes (``graph.GraphNode``) in order; return {name: node}.
+
+    ``into``: the dict to fill, so that a caller can destroy the nodes already built when a
+    constructor raises.
+    """
+    nodes = {} if into is None else into
+    extra = {} if namespace is None else {'namespace': namespace}
+    for spec in graph_nodes:
+        nodes[spec.name] = spec.load_class()(
+            context=context, parameter_overrides=node_overrides(params, spec.name), **extra)
+    return nodes
+
+
+class ComposedGraph:
+    """One run of a graph (``graph.Graph``) composed in this process; a context manager.
+
+    Args:
+        graph: which nodes, in start order (the plant side last), and whether on sim time.
+        params: node-keyed parameter tree of the run.
+        domain_id: ROS_DOMAIN_ID of the run's context (None: the environment's).
+        namespace: namespace of every node (None: the root).
+        executor_kind: 'events' (default) or 'single' (``ros.runner.make_executor``).
+        share_clock: on sim time, one /clock subscription for all the nodes.
+        handle_signals: SIGINT/SIGTERM end the run cleanly (main thread only); the previous
+            handlers are restored at exit.
+    """
+
+    def __init__(self, graph, params, *, domain_id=None, namespace=None, executor_kind='events',
+                 share_clock=True, handle_signals=False):
+        self.graph = graph
+        self.params = params
+        self.domain_id = domain_id
+        self.namespace = namespace
+        self.executor_kind = executor_kind
+        self.share_clock = share_clock
+        self.handle_signals = handle_signals
+        self.context = None
+        self.executor = None
+        self.nodes = {}  # the graph's nodes by name, in start order
+        self.extras = []  # nodes added to the run (a recorder)
+        #: True once SIGINT or SIGTERM stopped the run (``handle_signals``).
+        self.stopped_by_signal = False
+        self._previous_handlers = {}
+
+    @property
+    def plant(self):
+        """The plant side's node (its ``k``, ``done`` and ``done_future`` drive the run)."""
+        return self.nodes[self.graph.plant_node.name]
+
+    def __enter__(self):
+        self.context = Context()
+        init_kwargs = {'context': self.context,
+                       'args': ['--ros-args', '--disable-rosout-logs']}
+        if self.domain_id is not None:
+            init_kwargs['domain_id'] = int(self.domain_id)
+        rclpy.init(**init_kwargs)
+        try:
+            if self.handle_signals:
+                for signum in (signal.SIGINT, signal.SIGTERM):
+                    self._previous_handlers[signum] = signal.signal(signum, self._stop)
+            make_nodes(self.graph.nodes, self.params, self.context, self.namespace,
+                       into=self.nodes)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def _stop(self, signum, _frame):
+        self.stopped_by_signal = True
+        rclpy.try_shutdown(context=self.context)
+
+    def add(self, node):
+        """Add a node of this context to the run (before it starts spinning); return it."""
+        self.extras.append(node)
+        return node
+
+    def start(self):
+        """Share sim time and put every node on the executor (once); return the executor."""
+        if self.executor is None:
+            everything = list(self.nodes.values()) + self.extras
+            if self.share_clock and self.graph.sim_time:
+                share_sim_time(everything)
+            self.executor = make_executor(self.context, kind=self.executor_kind)
+            for node in everything:
+                self.executor.add_node(node)
+        return self.executor
+
+    def spin(self, hooks=(), timeout=None):
+        """Spin until the plant side's run is done, the context shuts down or `timeout` (s).
+
+        ``hooks``: [(k, fn(nodes))], each called once from the spinning thread as soon as the
+        plant side has reached step (sample) k. Returns whether the run is done.
+        """
+        executor = self.start()
+        plant, context = self.plant, self.context
+        deadline = None if timeout is None else time.monotonic() + timeout
+        pending = sorted(hooks, key=lambda hook: hook[0])
+        try:
+            while pending and not plant.done and context.ok():
+                if deadline is not None and time.monotonic() > deadline:
+                    break
+                executor.spin_once(timeout_sec=0.01)
+                while pending and plant.k >= pending[0][0]:
+                    pending.pop(0)[1](self.nodes)
+            if not plant.done and context.ok():
+                spin_until_done(executor, plant.done_future, context=context,
+                                timeout=None if deadline is None
+                                else max(0.0, deadline - time.monotonic()))
+        except Exception as exc:  # noqa: B902
+            # After SIGINT/SIGTERM shut the context down, a callback already queued may still
+            # run and fail to publish on the closed context: that is the stop, not an error.
+            if not (self.stopped_by_signal and (isinstance(exc, ExternalShutdownException)
+                                                or not context.ok())):
+                raise
+        return plant.done
+
+    def spin_while(self, condition, seconds):
+        """Spin while ``condition()`` holds, at most `seconds` of wall time (the last messages)."""
+        executor = self.start()
+        deadline = time.monotonic() + seconds
+        while self.context.ok() and condition() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            for node in reversed(self.extras):
+                node.destroy_node()
+            for node in reversed(list(self.nodes.values())):
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
+            for signum, handler in self._previous_handlers.items():
+                signal.signal(signum, handler)
+            self._previous_handlers = {}
+        return False
