@@ -286,14 +286,12 @@ class BagRecorder(Node):
     def tap(self, nodes):
         """Record what these nodes (in this process) publish straight from their publishers.
 
-        Each publisher of a recorded topic, except ``/parameter_events`` (rare, and published
-        by nodes in other processes too), gets a ``publisher_tap``: its messages come into the
-        recorder's buffer in the same call, and messages that are only built for a listener
-        (controller_state, tracking_error, plant_state) are built. The recorder's
-        subscription of a tapped topic is destroyed: a publisher of that topic outside these
-        nodes is then not recorded. Stamps, connections, offered QoS and file layout are
-        those of the subscription path. ``close()`` removes the taps. Returns the tapped
-        topics.
+        Each publisher of a recorded topic but ``/parameter_events`` (rare, and published by
+        other processes too) gets a ``publisher_tap``, and messages only built for a listener
+        (controller_state, tracking_error, plant_state) are then built. The subscription of a
+        tapped topic is destroyed: a publisher of it outside these nodes is not recorded.
+        Stamps, connections, offered QoS and layout are the subscription path's. ``close()``
+        removes the taps. Returns the tapped topics.
         """
         taps = []
         for node in nodes:
@@ -387,11 +385,7 @@ class BagRecorder(Node):
 
 
 def make_recorder(context, bag_dir, topics=None, **kwargs):
-    """Return a BagRecorder in `context`, ready to be added to the loop's executor.
-
-    The runner must call ``recorder.close()`` (or ``destroy_node()``, which closes) before
-    the context shuts down; otherwise metadata.yaml and the MCAP summary are missing.
-    """
+    """Return a BagRecorder in `context`; close it before the context shuts down (above)."""
     return BagRecorder(bag_dir, topics=topics, context=context, **kwargs)
 
 
