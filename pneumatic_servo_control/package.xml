@@ -15,7 +15,14 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 
+  <!-- Tests of this package only: what spans packages is in the workspace's test/ folder
+       (sim and bringup depend on this package, so its tests cannot depend on them). -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>geometry_msgs</test_depend>
+  <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>rosidl_parser</test_depend>
+  <test_depend>sensor_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
