@@ -107,9 +107,12 @@ def test_infeasible_reference_is_refused_by_the_process(tmp_path):
 
 
 def test_presets_cover_every_controller_parameter():
+    """Each preset gives every controller parameter a value ('preset' names the preset)."""
     names = {s.name for s in run_config.schemas()['absmc_controller']} - {'preset'}
-    for preset in PRESETS.values():
-        assert names <= set(preset) | names
+    assert len(names) > 50  # the schema itself, not an empty set
+    for name, preset in PRESETS.items():
+        assert sorted(names - set(preset)) == [], f'{name}: no value for these'
+        assert sorted(set(preset) - names) == [], f'{name}: values of no parameter'
 
 
 def test_experiment_cli_runs_a_comparison_controller_through_the_graph(tmp_path, capfd):
