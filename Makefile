@@ -12,12 +12,12 @@ SETUP_STAMP := .venv/.setup-done
 BUILD_STAMP := install/.build-stamp
 PYTEST_ARGS ?=
 
-.PHONY: all setup build demo test bench compare tune clean help
+.PHONY: all setup build demo test lint bench compare tune clean help
 
 all: build
 
 help:
-	@echo "make demo | make test | make bench | make compare | make tune | make build | make setup | make clean"
+	@echo "make demo | make test | make lint | make bench | make compare | make tune | make build | make setup | make clean"
 
 setup: $(SETUP_STAMP)
 
@@ -37,6 +37,11 @@ demo: build
 
 test: build
 	$(ENV) python -m pytest $(PYTEST_ARGS)
+
+# ament's flake8 and pep257 checks with ament's configuration over the package code (not the
+# tests, not generated files); prints the findings, then a summary per package and per code.
+lint: setup
+	$(ENV) python tools/lint.py $(LINT_ARGS)
 
 # The paper's Tables 1-3 on the simulator (90 runs, about 10 s): results/compare/.
 compare: build
