@@ -30,7 +30,7 @@ FINDING = re.compile(r'^(?P<path>[^\s:]+\.py):(?P<line>\d+)(?::\d+: | .*?: )'
 
 
 def package_paths(package):
-    """The package's code: its Python package and, if present, its launch folder."""
+    """Return the package's code: its Python package and, if present, its launch folder."""
     paths = [os.path.join(package, package)]
     if os.path.isdir(os.path.join(ROOT, package, 'launch')):
         paths.append(os.path.join(package, 'launch'))
@@ -52,7 +52,7 @@ def run_tool(tool, paths):
 
 
 def summary(counts):
-    """The table: per package and tool, then per tool and code, with totals."""
+    """Format the table: per package and tool, then per tool and code, with totals."""
     lines = [f'{"package":<26}{"tool":<14}{"findings":>9}']
     for (package, tool), codes in sorted(counts.items()):
         lines.append(f'{package:<26}{tool:<14}{sum(codes.values()):>9}')
