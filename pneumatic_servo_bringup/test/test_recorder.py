@@ -391,6 +391,12 @@ def test_processes_mode_records_every_message_of_every_run(tmp_path):
         assert result['exit_codes'] == dict.fromkeys(result['exit_codes'], 0)
         bag = open_bag(result['bag'])
         assert bag.closed and not bag.problems
+        # One message per step and topic: the bag holds what was published, so a healthy run
+        # may neither re-send a sample (missed_answers, checked above) nor latch a fault
+        # (the controller's watchdog then publishes one more command, stamped as its last).
+        faults = [m.msg.header.stamp for m in bag.messages(topics=['/valve_command'])
+                  if m.msg.fault]
+        assert not faults, (i, (run_dir / 'absmc_controller.log').read_text())
         counts = {topic: n for topic, (_, n) in bag.topics().items()}
         assert {t: counts.get(t) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, 600), i
         sequences = [m.msg.sequence for m in bag.messages(topics=['/measurement'])]

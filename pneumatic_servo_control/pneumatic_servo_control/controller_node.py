@@ -20,7 +20,9 @@ pre-set callback, so it is validated like any other change).
 
 Fail-safe: a non-finite or out-of-stroke measurement, a failed step, or no measurement for
 ``watchdog.measurement_periods`` control periods of wall time (steady clock) latches a fault;
-the valve is then held at its centre (5 V) until ``~/reset_fault`` is called.
+the valve is then held at its centre (5 V) until ``~/reset_fault`` is called. On sim time the
+silence must show in sim time too: a lockstep simulation that stalls or has finished stops
+/clock with its samples, and that is no lost measurement.
 
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
@@ -206,7 +208,7 @@ class AbsmcControllerNode(Node):
         if last is None or self.fault_reason:
             return
         silent = time.monotonic() - last
-        if silent <= self.watchdog_periods * self.period:
+        if silent <= self.watchdog_periods * self.period or self._sim_time_stopped():
             return
         with self._lock:
             self._latch(f'no measurement for {silent:.3f} s (> {self.watchdog_periods} '
@@ -218,6 +220,20 @@ class AbsmcControllerNode(Node):
                                          saturated=False, fault=True)
             self._last_command = cmd
         self._cmd_pub.publish(cmd)
+
+    def _sim_time_stopped(self):
+        """Whether sim time has stood still since the last answered sample (lockstep).
+
+        The lockstep plant publishes /clock with each sample, so sim time within the silence
+        limit of that sample's stamp means the simulation itself has not moved on (stalled,
+        for instance by a kernel compiled on first use, or finished). Off sim time, or with
+        stamps not of that clock (a realtime plant stamps by the wall), this is False.
+        """
+        clock = self.get_clock()
+        if not clock.ros_time_is_active or self._last_stamp_ns is None:
+            return False
+        ahead_ns = clock.now().nanoseconds - self._last_stamp_ns
+        return 0 <= ahead_ns <= self.watchdog_periods * self.period * 1e9
 
     # -- loop -----------------------------------------------------------------------------
     def _on_measurement(self, raw):

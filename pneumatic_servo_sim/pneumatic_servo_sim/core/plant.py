@@ -514,6 +514,10 @@ class NonlinearPlant(Plant):
         self.position_sensor, self.pressure_sensors = make_sensors(parameters, seed)
         self._state = None
         self.reset(0.5 * parameters.stroke if position is None else position)
+        # Compile (or load from numba's cache) the step kernel now, on a copy of the state:
+        # compiled on first use it would stall the first step for seconds (a cold cache
+        # after a fresh build), inside a loop whose peers time their answers by the wall.
+        advance(self._state.copy(), self._packed, 0.0, float(parameters.max_substep))
 
     @property
     def packed_parameters(self):
