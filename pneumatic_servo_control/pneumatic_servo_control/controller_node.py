@@ -23,7 +23,9 @@ step, the same the offline loop and the batch runner take. Fail-safe (its
 :class:`~pneumatic_servo_control.core.supervisor.FaultSupervisor`): a non-finite or
 out-of-stroke measurement, a failed step, or no measurement for
 ``watchdog.measurement_periods`` control periods of wall time (steady clock) latches a fault;
-the valve is then held at its centre (5 V) until ``~/reset_fault`` is called.
+the valve is then held at its centre (5 V) until ``~/reset_fault`` is called. On sim time the
+silence must show in sim time too: a lockstep simulation that stalls or has finished stops
+/clock with its samples, and that is no lost measurement.
 
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
@@ -195,7 +197,7 @@ class AbsmcControllerNode(Node):
 
     def _watchdog(self):
         with self._lock:
-            if not self.supervisor.check_silence(time.monotonic()):
+            if not self.supervisor.check_silence(time.monotonic(), self._sim_ahead()):
                 return
             # Stamped as the last answer: a lockstep plant takes it as that (already
             # applied) sample's and waits; a realtime plant applies the latest command.
@@ -204,6 +206,18 @@ class AbsmcControllerNode(Node):
                                          saturated=False, fault=True)
             self._last_command = cmd
         self._cmd_pub.publish(cmd)
+
+    def _sim_ahead(self):
+        """How far sim time has moved past the last answered sample, s (None off sim time).
+
+        The lockstep plant publishes /clock with each sample, so sim time that has not moved
+        on means the simulation itself stands still (stalled, for instance by a kernel
+        compiled on first use, or finished). Off sim time, or before the first answer, None.
+        """
+        clock = self.get_clock()
+        if not clock.ros_time_is_active or self._last_stamp_ns is None:
+            return None
+        return (clock.now().nanoseconds - self._last_stamp_ns) * 1e-9
 
     # -- loop -----------------------------------------------------------------------------
     def _on_measurement(self, raw):

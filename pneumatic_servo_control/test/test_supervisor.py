@@ -66,3 +66,16 @@ def test_watchdog_counts_again_from_a_reset_and_is_off_with_zero_periods():
     off = FaultSupervisor(watchdog_periods=0, period=0.01)
     off.arm(now=0.0)
     assert not off.check_silence(now=1e6) and off.faults == 0
+
+
+def test_on_sim_time_a_silence_counts_only_once_sim_time_has_moved_on_too():
+    """A stalled or finished lockstep simulation stops /clock with its samples: no fault."""
+    supervisor = FaultSupervisor(watchdog_periods=4, period=0.25)
+    supervisor.arm(now=0.0)
+    assert not supervisor.check_silence(now=5.0, sim_ahead=0.0)  # sim time stands still
+    assert not supervisor.check_silence(now=5.0, sim_ahead=1.0)  # moved, but within the span
+    assert supervisor.check_silence(now=5.0, sim_ahead=1.25)  # moved on past it: measurements lost
+    assert supervisor.faults == 1
+    wall = FaultSupervisor(watchdog_periods=4, period=0.25)
+    wall.arm(now=0.0)
+    assert wall.check_silence(now=5.0, sim_ahead=None)  # off sim time: the wall clock alone

@@ -7,7 +7,9 @@ A fault latches on
 - a control step that fails (the law refuses a non-finite command from diverged
   estimates, or a law that needs the chamber pressures does not get them),
 - no measurement for ``watchdog_periods`` control periods (the watchdog, armed by the
-  first step, on a clock the caller passes in: the node's steady clock, a test's fake one).
+  first step, on a clock the caller passes in: the node's steady clock, a test's fake one);
+  on sim time the silence must show in sim time too: a lockstep simulation that stalls or
+  has finished stops /clock with its samples, and that is no lost measurement.
 
 While it is latched the loop commands the valve centre (u = 0) and does not run the
 controller. :meth:`FaultSupervisor.reset` clears it; the controller then restarts from the
@@ -89,13 +91,19 @@ class FaultSupervisor:
         if self._last_measurement is not None:
             self._last_measurement = now
 
-    def check_silence(self, now):
-        """Latch a fault if no measurement came for too long; return True when it latched."""
+    def check_silence(self, now, sim_ahead=None):
+        """Latch a fault if no measurement came for too long; return True when it latched.
+
+        ``sim_ahead``: on sim time, how far (s) sim time has moved past the last answered
+        sample; while it is within the watchdog's span the simulation stands still and the
+        silence is not counted. None off sim time (the wall-clock watchdog alone).
+        """
         last = self._last_measurement
         if self.watchdog_periods <= 0 or last is None or self.reason:
             return False
         silent = now - last
-        if silent <= self.watchdog_periods * self.period:
+        span = self.watchdog_periods * self.period
+        if silent <= span or (sim_ahead is not None and 0.0 <= sim_ahead <= span):
             return False
         self.latch(f'no measurement for {silent:.3f} s (> {self.watchdog_periods} '
                    f'periods of {self.period:g} s)')
