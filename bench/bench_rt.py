@@ -5,7 +5,7 @@ as the board is its own hardware) and the rig's four nodes: ``rig_driver`` (seri
 10 ms sampling thread), the reference generator, the ABSMC controller (default preset) and
 the RMSE evaluator, in one of two layouts:
 
-- composed (``pneumatic_servo_bringup.rig.run_rig``, the way the README recommends for a
+- composed (``pneumatic_servo_bringup.rig.run_rig``, the way docs/rig.md recommends for a
   rig): the four nodes on one events executor in this process;
 - processes: ``rig_driver`` as its own process, the other three on the events executor in
   this process (the two DDS hops of the loop then cross processes).
@@ -313,7 +313,7 @@ def report(outcomes, suffix='', seconds=60.0, configuration=''):
 
 
 #: (suffix, mode, SCHED_FIFO priority of the controller side; 0 = normal scheduling). The
-#: unsuffixed figures are the configuration the README recommends for a rig.
+#: unsuffixed figures are the configuration docs/rig.md recommends for a rig.
 CONFIGURATIONS = (
     ('', 'composed', 50),
     ('_composed_normal', 'composed', 0),

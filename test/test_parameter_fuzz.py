@@ -189,7 +189,7 @@ def test_random_parameter_changes_never_break_the_running_loop(graph):
     # Bounded tracking over the whole fuzz. Theorem 1 does not promise performance: random
     # accepted sets near the default (the smooth preset, adaptation off, ...) were measured
     # at 11-32 mm; a diverging set such as the paper's printed adaptation gains reaches the
-    # order of the 167 mm amplitude (README: RMSE 118 mm).
+    # order of the 167 mm amplitude (docs/presets.md: RMSE 118 mm).
     during = [abs(e) for t, e in errors if t >= t_start]
     assert len(during) >= progress[-1] - progress[0] - 10
     max_error = max(during)
@@ -200,7 +200,7 @@ def test_random_parameter_changes_never_break_the_running_loop(graph):
     t_back = plant.k * 0.01
     assert ros.spin_until(lambda: plant.k * 0.01 > t_back + 5.0, timeout=60.0)
     settled = max(abs(e) for t, e in errors if t >= t_back + 2.0)
-    assert settled < 0.005, settled  # README: max |e| 4.2 mm with the default preset
+    assert settled < 0.005, settled  # docs/results: max |e| 4.2 mm with the default preset
     print(f"{CHANGES} changes in {elapsed:.1f} s while the loop ran "
           f"{(progress[-1] - progress[0]) * 0.01:.1f} s of sim time: {counts['accepted']} "
           f"accepted, {counts['refused']} refused ({sum(refused_kinds.values())} of them "

@@ -22,7 +22,12 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGES = ('pneumatic_servo_control', 'pneumatic_servo_sim', 'pneumatic_servo_bringup')
 #: Written by a tool, not by hand (``make tune``): checked by what generates it.
-GENERATED = ('pneumatic_servo_control/pneumatic_servo_control/core/tuned_presets.py',)
+GENERATED = ()
+#: pep257 codes added to ament's ignore list: the numpy-style section checks. The project's
+#: docstrings use Google-style sections (``Args:``, ``Returns:``, ``Attributes:``), which
+#: D406/D407/D413 read as malformed numpy sections; ament's convention has no Google variant.
+#: Every other ament check applies as ament configures it.
+PEP257_ADD_IGNORE = ('D406', 'D407', 'D413')
 #: One finding: ``path:line:col: CODE text`` (flake8), ``path:line in|at ...: CODE: text``
 #: (pep257).
 FINDING = re.compile(r'^(?P<path>[^\s:]+\.py):(?P<line>\d+)(?::\d+: | .*?: )'
@@ -39,7 +44,8 @@ def package_paths(package):
 
 def run_tool(tool, paths):
     """Run one ament linter; return (its output, [(path, code), ...]) or raise RuntimeError."""
-    command = [tool, '--exclude', *GENERATED, '--', *paths]
+    extra = ['--add-ignore', ','.join(PEP257_ADD_IGNORE)] if tool == 'ament_pep257' else []
+    command = [tool, *extra, '--exclude', *GENERATED, '--', *paths]
     try:
         result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     except FileNotFoundError as exc:

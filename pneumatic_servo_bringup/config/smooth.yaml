@@ -1,6 +1,6 @@
 # Generated from the parameter schemas by
 #   python -m pneumatic_servo_bringup.config --write pneumatic_servo_bringup/config
-# Do not edit by hand (a test compares). Units: SI (m, s, V); see the README parameter table.
+# Do not edit by hand (a test compares). Units: SI (m, s, V); see the parameter tables in docs/parameters.md.
 # Preset: smooth
 reference_generator:
   ros__parameters:

@@ -1,4 +1,5 @@
-"""Launch the closed loop: reference generator, ABSMC controller, plant simulator, evaluator.
+"""
+Launch the closed loop: reference generator, ABSMC controller, plant simulator, evaluator.
 
     ros2 launch pneumatic_servo_bringup closed_loop.launch.py signal:=sine preset:=default
     ros2 launch pneumatic_servo_bringup closed_loop.launch.py params_file:=/path/to/my.yaml

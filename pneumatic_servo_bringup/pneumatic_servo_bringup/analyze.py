@@ -1,4 +1,5 @@
-"""Analyse recorded runs: summary, RMSE recomputed from the bag, plots, comparison table.
+"""
+Analyse recorded runs: summary, RMSE recomputed from the bag, plots, comparison table.
 
     analyze BAG [BAG ...] [--window 5 20] [--plots DIR] [--json FILE]
 
@@ -26,9 +27,9 @@ _NS = 1e9
 CONTROLLER_NODE = 'absmc_controller'
 
 
-
 def bag_label(path):
-    """Short name of a bag for tables and plot files: its folder, or the run folder holding it.
+    """
+    Short name of a bag for tables and plot files: its folder, or the run folder holding it.
 
     The runner records each signal to ``runs/<run-id>/<signal>/bag``, so 'bag' alone would
     name every bag the same.
@@ -38,6 +39,7 @@ def bag_label(path):
     if name == 'bag' and path.parent.name:
         name = path.parent.name
     return name
+
 
 def _base(topic):
     return topic.rsplit('/', 1)[-1]
@@ -133,7 +135,7 @@ class RunData:
 
     @property
     def problems(self):
-        """What could not be read or computed (each names the file)."""
+        """Return what could not be read or computed (each names the file)."""
         return self.bag.problems
 
 
@@ -315,7 +317,7 @@ def analyze(paths, window=DEFAULT_WINDOW, plot_dir=None):
 
 def main(argv=None):
     """Command line entry point (installed as `analyze`)."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('bags', nargs='+', metavar='BAG', help='bag directory or .mcap file')
     parser.add_argument('--window', nargs=2, type=float, default=DEFAULT_WINDOW,
                         metavar=('START', 'END'), help='RMSE window [START, END) s')

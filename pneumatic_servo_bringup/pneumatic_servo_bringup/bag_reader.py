@@ -1,4 +1,5 @@
-"""Read rosbag2 MCAP bags, closed or not, with no ROS graph: a plain generator API.
+"""
+Read rosbag2 MCAP bags, closed or not, with no ROS graph: a plain generator API.
 
     bag = open_bag('runs/my_bag')            # BagError naming the file when it is no bag
     for m in bag.messages(topics=['/measurement']):
@@ -195,7 +196,8 @@ class Bag:
         return ok
 
     def messages(self, topics=None, decode=True):
-        """Yield BagMessage in file order (recording order), optionally only some topics.
+        """
+        Yield BagMessage in file order (recording order), optionally only some topics.
 
         A truncated file ends the iteration after the last complete chunk, with a problem
         recorded in ``self.problems``.

@@ -1,4 +1,5 @@
-"""A rosbag2 bag writer in pure Python: MCAP storage, metadata version 9, batched writes.
+"""
+A rosbag2 bag writer in pure Python: MCAP storage, metadata version 9, batched writes.
 
     writer = BagWriter('runs/my_bag')                # creates the directory (must not exist)
     channel = writer.add_connection('/measurement', 'pneumatic_servo_msgs/msg/Measurement',
@@ -141,7 +142,8 @@ class _Chunk:
 
 
 class BagWriter:
-    """Writes one rosbag2 bag (MCAP, metadata v9); see the module docs for the layout.
+    """
+    Writes one rosbag2 bag (MCAP, metadata v9); see the module docs for the layout.
 
     Args:
         bag_dir: the bag directory to create (must not exist); the MCAP file in it is
@@ -179,7 +181,8 @@ class BagWriter:
 
     def add_connection(self, topic, type_name, *, msgdef, rihs01, offered_qos=(),
                        serialization_format='cdr'):
-        """Add a connection (its schema and channel records go into the open chunk).
+        """
+        Add a connection (its schema and channel records go into the open chunk).
 
         ``msgdef``: the type's definition as rosbag2 stores it (``ros2msg`` text with its
         dependencies, or ``ros2idl``); ``rihs01``: its type hash; ``offered_qos``: the
@@ -205,7 +208,8 @@ class BagWriter:
         self.write_batch(((channel, data, log_time_ns),))
 
     def write_batch(self, items):
-        """Write messages in order: a sequence of (Channel, serialised data, log time ns).
+        """
+        Write messages in order: a sequence of (Channel, serialised data, log time ns).
 
         A log time of None is read from the message itself: its CDR starts with a
         builtin_interfaces/Time (a std_msgs/Header's stamp, or rosgraph_msgs/Clock's value).

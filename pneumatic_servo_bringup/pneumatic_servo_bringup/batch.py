@@ -1,4 +1,5 @@
-"""Many closed-loop runs at once, without ROS, on the same core objects the nodes use.
+"""
+Many closed-loop runs at once, without ROS, on the same core objects the nodes use.
 
 Each run is a :class:`Job`: a complete controller parameter set (built with
 ``build_controller``, as the controller node does), a reference signal, and a nonlinear
@@ -37,7 +38,8 @@ T_WINDOW = (5.0, 20.0)
 
 @dataclasses.dataclass(frozen=True)
 class Job:
-    """One closed-loop run.
+    """
+    One closed-loop run.
 
     Attributes:
         values: complete controller parameter set (``controller.type`` selects the law).
@@ -61,7 +63,8 @@ class Job:
 
 @dataclasses.dataclass
 class RunResult:
-    """Outcome of one :class:`Job` (arrays: one row per control step).
+    """
+    Outcome of one :class:`Job` (arrays: one row per control step).
 
     Figures over the RMSE window: ``rmse_mm``, ``max_error_mm``, ``saturated_fraction``
     (share of steps with the law's output clipped) and ``du_rms`` (rms change of the
@@ -82,7 +85,8 @@ class RunResult:
 
 
 def tuning_reference():
-    """The tuning signal: a 100 mm, 0.4 Hz sine about mid-stroke (none of the test signals).
+    """
+    Return the tuning signal: a 100 mm, 0.4 Hz sine about mid-stroke (none of the test signals).
 
     Faster than signals 1 and 3 (peak acceleration 0.63 m/s^2 against 0.41-0.42), with a
     different amplitude and frequency from all three.
@@ -92,13 +96,13 @@ def tuning_reference():
 
 
 def make_signal(name):
-    """A test signal by name, or the tuning signal for 'tuning'."""
+    """Return a test signal by name, or the tuning signal for 'tuning'."""
     from pneumatic_servo_control.core.references import make_reference
     return tuning_reference() if name == 'tuning' else make_reference(name)
 
 
 def plant_values(job):
-    """The plant node's parameters that build this job's rig (make_plant's schema)."""
+    """Return the plant node's parameters that build this job's rig (make_plant's schema)."""
     reference = make_signal(job.signal)
     start = reference.evaluate(0.0).position
     return {'model': 'nonlinear', 'seed': int(job.seed), 'rig.randomise': bool(job.randomise),
@@ -180,7 +184,8 @@ def _run_chunk_timed(jobs, keep_traces):
 
 
 def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None):
-    """Run every job; return the RunResults in the order of ``jobs``.
+    """
+    Run every job; return the RunResults in the order of ``jobs``.
 
     Args:
         jobs: sequence of :class:`Job`.

@@ -1,4 +1,5 @@
-"""The paper's comparison (Tables 1-3): six methods x three signals x five trials.
+"""
+The paper's comparison (Tables 1-3): six methods x three signals x five trials.
 
     python -m pneumatic_servo_bringup.compare [--preset tuned]      (or: make compare)
 
@@ -47,7 +48,7 @@ def trial_conditions(trial):
     """(seed, initial position offset in m) of trial ``trial`` (1-based)."""
     seed = TRIAL_SEED + int(trial)
     offset = float(np.random.default_rng([seed, 2]).uniform(-INITIAL_OFFSET_M,
-                                                           INITIAL_OFFSET_M))
+                                                            INITIAL_OFFSET_M))
     return seed, offset
 
 
@@ -60,7 +61,7 @@ def method_values(method, preset='tuned'):
 
 
 def cell_job(method, signal, trial, preset='tuned', duration=20.0):
-    """The :class:`Job` of one cell of the study."""
+    """Return the :class:`Job` of one cell of the study."""
     seed, offset = trial_conditions(trial)
     start = make_signal(signal).evaluate(0.0).position
     return Job(values=method_values(method, preset), signal=signal, seed=seed,
@@ -220,7 +221,7 @@ def plot(results, out_dir, methods=METHODS, signals=SIGNALS, trials=TRIALS):
 
 def main(argv=None):
     """Command line entry point (``make compare``)."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--preset', default='tuned',
                         choices=('tuned', 'tuned_smooth', 'paper', 'default'))
     parser.add_argument('--trials', type=int, default=TRIALS)

@@ -1,4 +1,5 @@
-"""Parameter files of the bringup, derived from the nodes' schemas (one source of truth).
+"""
+Parameter files of the bringup, derived from the nodes' schemas (one source of truth).
 
 `preset_parameters(preset)` is the node-keyed parameter tree of the whole graph with every
 parameter at its schema default and the controller at the named preset; the YAML files in
@@ -14,8 +15,6 @@ import argparse
 import pathlib
 import sys
 
-import yaml
-
 from pneumatic_servo_control.core.references import reference_from_values
 from pneumatic_servo_control.schema import tree as tree_util
 from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
@@ -23,11 +22,12 @@ from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
 from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
 from pneumatic_servo_control.schema.reference import REFERENCE_PARAMETERS
 from pneumatic_servo_control.schema.simulator import SIMULATOR_PARAMETERS
+import yaml
 
 HEADER = ('# Generated from the parameter schemas by\n'
           '#   python -m pneumatic_servo_bringup.config --write pneumatic_servo_bringup/config\n'
-          '# Do not edit by hand (a test compares). Units: SI (m, s, V); see the README '
-          'parameter table.\n')
+          '# Do not edit by hand (a test compares). Units: SI (m, s, V); see the parameter '
+          'tables in docs/parameters.md.\n')
 
 
 def _defaults(specs, values=None):
@@ -144,7 +144,7 @@ def markdown_table():
 
 
 def table_in(text):
-    """The generated part of a page: the text between TABLE_BEGIN and TABLE_END, stripped."""
+    """Return the generated part of a page: the text between the two markers, stripped."""
     if text.count(TABLE_BEGIN) != 1 or text.count(TABLE_END) != 1:
         raise ValueError(f'expected one {TABLE_BEGIN} and one {TABLE_END} marker')
     return text.split(TABLE_BEGIN)[1].split(TABLE_END)[0].strip()

@@ -1,4 +1,5 @@
-"""Experiment runner: the four-node closed loop, composed in one process or as four processes.
+"""
+Experiment runner: the four-node closed loop, composed in one process or as four processes.
 
     run_experiment --signals sine s_curve multi_sine --preset default --seed 0
 
@@ -26,17 +27,19 @@ import subprocess
 import sys
 import time
 
-import yaml
-
 from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, RECORDER, SIMULATED, SIMULATOR
 from pneumatic_servo_control.schema import tree
+import yaml
 
 SIGNALS = ('sine', 's_curve', 'multi_sine')
+#: The evaluator's output, relative (what the processes-mode runner follows).
+EVALUATOR_TOPIC = 'tracking_error'
 
 
 def _with_lockstep(params, **values):
-    """Copy the tree with the plant's lockstep settings changed and one more listener.
+    """
+    Copy the tree with the plant's lockstep settings changed and one more listener.
 
     The plant starts step 0 once ``lockstep.expected_subscribers`` nodes subscribe to the
     measurement; a recorder is one more.
@@ -50,7 +53,8 @@ def _with_lockstep(params, **values):
 def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                  share_clock=True, bag_dir=None, hooks=(), recorder_kwargs=None,
                  return_recorder=False, tap=True):
-    """Run the simulated graph on one executor in this process; return the run's figures.
+    """
+    Run the simulated graph on one executor in this process; return the run's figures.
 
     With ``bag_dir`` a recorder node joins the graph and the run is recorded there (the plant
     then waits for one more measurement subscriber, so nothing before step 0 is missed).
@@ -100,7 +104,8 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
 
 def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record=True,
                           hooks=(), tap=True, **recorder_kwargs):
-    """Run the loop composed with a recorder: ``run_composed`` with ``bag_dir``.
+    """
+    Run the loop composed with a recorder: ``run_composed`` with ``bag_dir``.
 
     Returns (figures, recorder). With ``record`` false the run is the same without the
     recorder (the benchmark's baseline) and the recorder is None. ``tap`` false records
@@ -121,7 +126,8 @@ def executable_path(package, executable):
 
 
 def gate_on_recorder(params):
-    """Parameters of a processes-mode run recorded by a recorder process (a copy).
+    """
+    Parameters of a processes-mode run recorded by a recorder process (a copy).
 
     The plant waits for the recorder's announcement that it has matched every publisher
     (``lockstep.wait_for_recorder``), and for one more measurement subscriber.
@@ -129,9 +135,65 @@ def gate_on_recorder(params):
     return _with_lockstep(params, wait_for_recorder=True)
 
 
+
+class _EvaluatorProgress:
+    """
+    Follow the evaluator's answers in processes mode, to stop it only once it has caught up.
+
+    The evaluator is the one node the lockstep plant does not wait for: on a loaded machine
+    its process can run behind the plant, and stopped when the plant is done it would never
+    answer the last samples (nor would a recorder see their tracking errors). A raw
+    subscription to ``tracking_error`` in this process tells how far it has got.
+    """
+
+    def __init__(self, domain_id):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        from pneumatic_servo_control.ros.cdr import get_codec
+        from pneumatic_servo_control.ros.qos import loop_qos
+        from pneumatic_servo_msgs.msg import TrackingError
+        self._rclpy = rclpy
+        self.context = Context()
+        kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
+        rclpy.init(context=self.context, args=['--ros-args', '--disable-rosout-logs'],
+                   **kwargs)
+        self.node = rclpy.create_node('run_experiment_progress', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        codec = get_codec(TrackingError)
+        self.last_ns = -1
+
+        def on_error(raw):
+            self.last_ns = max(self.last_ns, codec.decode(raw).stamp_ns)
+
+        self.node.create_subscription(TrackingError, EVALUATOR_TOPIC, on_error, loop_qos(),
+                                      raw=True)
+
+    def spin(self, seconds):
+        """Serve the subscription for up to ``seconds`` (s)."""
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def wait_for(self, stamp_ns, patience=5.0):
+        """Spin until an answer stamped ``stamp_ns`` or later came, or none for ``patience``."""
+        last, since = self.last_ns, time.monotonic()
+        while self.last_ns < stamp_ns and time.monotonic() - since < patience:
+            self.spin(0.05)
+            if self.last_ns != last:
+                last, since = self.last_ns, time.monotonic()
+        return self.last_ns >= stamp_ns
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
 def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=600.0,
                   log_dir=None, bag_dir=None):
-    """Run each node as its own process (the installed executables); return the figures.
+    """
+    Run each node as its own process (the installed executables); return the figures.
 
     With ``bag_dir`` a recorder process (``record``) starts first and records the run there;
     the parameters must then gate the plant on it (``gate_on_recorder``). It is stopped
@@ -153,6 +215,7 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
         commands[node.name] = [sys.executable, executable_path(node.package, node.executable),
                                '--ros-args', '--params-file', str(params_file),
                                '--disable-rosout-logs']
+    progress = _EvaluatorProgress(domain_id)
     try:
         for name, cmd in commands.items():
             out = subprocess.DEVNULL
@@ -170,12 +233,22 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
                 if proc.poll() not in (None, 0):
                     raise RuntimeError(f'{name} exited with code {proc.returncode}'
                                        + (f'; see {log_dir}/{name}.log' if log_dir else ''))
-            time.sleep(0.01)
+            progress.spin(0.01)
         wall = time.monotonic() - start
         if plant.returncode != 0:
             raise RuntimeError(f'{plant_name} exited with code {plant.returncode}')
-        time.sleep(0.2)  # let the evaluator take the last sample
+        # Stop the evaluator only once it has answered the plant's last sample (it runs open
+        # loop, possibly behind): on its progress, not after a guessed wall time.
+        with open(stats_file) as f:
+            steps = int(json.load(f).get('steps', 0))
+        values = tree.node_parameters(yaml.safe_load(pathlib.Path(params_file).read_text()),
+                                      SIMULATOR.name)
+        period_ns = round(float(values.get('period', 0.01)) * 1e9)
+        if steps and not progress.wait_for((steps - 1) * period_ns):
+            print(f'warning: the evaluator answered up to {progress.last_ns * 1e-9:.2f} s of '
+                  f'{(steps - 1) * period_ns * 1e-9:.2f} s', file=sys.stderr)
     finally:
+        progress.close()
         # The recorder last: it takes whatever the nodes published until they stopped.
         recorder = procs.pop(RECORDER.name, None)
         for group in (procs, {RECORDER.name: recorder} if recorder else {}):
@@ -209,7 +282,8 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
 
 def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='composed',
                run_dir, config_file=None, domain_id=None, overrides=None, record=False):
-    """Run one signal; write params.yaml (and the evaluator's result) into run_dir.
+    """
+    Run one signal; write params.yaml (and the evaluator's result) into run_dir.
 
     With ``record`` the run is recorded to ``run_dir/bag``, a rosbag2 MCAP directory, beside
     params.yaml: composed, by a recorder node tapping the nodes' publishers; as processes,
@@ -242,14 +316,14 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
 
 def main(argv=None):
     """Command line entry point (installed as `run_experiment`)."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--signals', nargs='+', default=list(SIGNALS), choices=SIGNALS)
     parser.add_argument('--preset', default='default', help='controller gain preset')
     parser.add_argument('--controller', default=None,
                         choices=('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21'),
                         help="controller.type (default: the preset's or --config's, absmc); "
-                        'nguyen14 also turns on the plant\'s pressure sensors')
+                        "nguyen14 also turns on the plant's pressure sensors")
     parser.add_argument('--config', default=None,
                         help='node-keyed params YAML applied on top of the preset')
     parser.add_argument('--seed', type=int, default=0)

@@ -1,4 +1,5 @@
-"""The closed loop's graph, described once: its nodes, their classes and executables, sim time.
+"""
+The closed loop's graph, described once: its nodes, their classes and executables, sim time.
 
     plant side --measurement--> reference_generator, absmc_controller, rmse_evaluator
     reference_generator --reference--> absmc_controller, rmse_evaluator
@@ -36,7 +37,7 @@ class GraphNode(NamedTuple):
 
     @property
     def module(self):
-        """The Python module of the node (``python -m`` runs it as the executable does)."""
+        """Return the Python module of the node (``python -m`` runs it as the executable does)."""
         return self.node_class.partition(':')[0]
 
     def load_class(self):
@@ -58,7 +59,7 @@ class Graph(NamedTuple):
 
     @property
     def plant_node(self):
-        """The plant side's node."""
+        """Return the plant side's node."""
         return self.nodes[-1]
 
     def names(self):

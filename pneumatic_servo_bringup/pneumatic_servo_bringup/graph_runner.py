@@ -1,4 +1,5 @@
-"""The composed-graph runner: a graph's nodes on one executor in this process, start to end.
+"""
+The composed-graph runner: a graph's nodes on one executor in this process, start to end.
 
     with ComposedGraph(graph.SIMULATED, params, domain_id=7) as run:
         recorder = run.add(make_recorder(run.context, bag_dir))     # optional extra nodes
@@ -24,13 +25,12 @@ theirs.
 import signal
 import time
 
+from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
+from pneumatic_servo_control.schema import tree
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
-
-from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
-from pneumatic_servo_control.schema import tree
 
 
 def node_overrides(params, node_name):
@@ -40,7 +40,8 @@ def node_overrides(params, node_name):
 
 
 def make_nodes(graph_nodes, params, context, namespace=None, into=None):
-    """Build the nodes (``graph.GraphNode``) in order; return {name: node}.
+    """
+    Build the nodes (``graph.GraphNode``) in order; return {name: node}.
 
     ``into``: the dict to fill, so that a caller can destroy the nodes already built when a
     constructor raises.
@@ -54,7 +55,8 @@ def make_nodes(graph_nodes, params, context, namespace=None, into=None):
 
 
 class ComposedGraph:
-    """One run of a graph (``graph.Graph``) composed in this process; a context manager.
+    """
+    One run of a graph (``graph.Graph``) composed in this process; a context manager.
 
     Args:
         graph: which nodes, in start order (the plant side last), and whether on sim time.
@@ -86,7 +88,7 @@ class ComposedGraph:
 
     @property
     def plant(self):
-        """The plant side's node (its ``k``, ``done`` and ``done_future`` drive the run)."""
+        """Return the plant side's node (its ``k``, ``done`` and ``done_future`` drive the run)."""
         return self.nodes[self.graph.plant_node.name]
 
     def __enter__(self):
@@ -128,7 +130,8 @@ class ComposedGraph:
         return self.executor
 
     def spin(self, hooks=(), timeout=None):
-        """Spin until the plant side's run is done, the context shuts down or `timeout` (s).
+        """
+        Spin until the plant side's run is done, the context shuts down or `timeout` (s).
 
         ``hooks``: [(k, fn(nodes))], each called once from the spinning thread as soon as the
         plant side has reached step (sample) k. Returns whether the run is done.

@@ -1,4 +1,5 @@
-"""Closed loop without ROS: the same controller and plant objects the nodes wrap.
+"""
+Closed loop without ROS: the same controller and plant objects the nodes wrap.
 
 The loop is the control core's (:func:`pneumatic_servo_control.core.loop.run_closed_loop`:
 its step order, fault policy and record are those of the controller node); this module only
@@ -15,7 +16,8 @@ __all__ = ['ClosedLoopResult', 'run_closed_loop']
 
 def run_closed_loop(controller, plant, reference, duration, dt=0.01, t_window=(5.0, 20.0),
                     initial_position=None, check_feasible=True):
-    """Run ``controller`` on ``plant`` tracking ``reference`` for ``duration`` seconds.
+    """
+    Run ``controller`` on ``plant`` tracking ``reference`` for ``duration`` seconds.
 
     :func:`pneumatic_servo_control.core.loop.run_closed_loop` with the simulated valve's
     centre (``COMMAND_CENTRE``, the 5 V of ``ValveCommand.CENTRE``; a test checks they

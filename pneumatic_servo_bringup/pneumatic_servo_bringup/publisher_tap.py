@@ -1,4 +1,5 @@
-"""Publisher taps: what an rclpy publisher in this process publishes, handed on in the same call.
+"""
+Publisher taps: what an rclpy publisher in this process publishes, handed on in the same call.
 
 A bag recorder composed with the loop's nodes in one process records their topics through
 taps instead of DDS subscriptions. Why: rclpy has no intra-process transport, so a

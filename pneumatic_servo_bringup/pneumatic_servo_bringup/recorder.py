@@ -1,4 +1,5 @@
-"""Bag recorder node: the experiment's topics into a rosbag2 bag (MCAP, metadata v9).
+"""
+Bag recorder node: the experiment's topics into a rosbag2 bag (MCAP, metadata v9).
 
     python -m pneumatic_servo_bringup.recorder -o runs/my_bag [--topics /measurement ...]
 
@@ -38,19 +39,18 @@ import signal
 import sys
 import time
 
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool, String
-
 from pneumatic_servo_bringup import publisher_tap
 from pneumatic_servo_bringup.bag_writer import BagWriter, qos_profile
 from pneumatic_servo_bringup.graph import RECORDER
 from pneumatic_servo_bringup.typestore import has_header, import_type, project_typestore
 from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos, READY_TOPIC
 from pneumatic_servo_control.ros.stamps import fq_node_name
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, String
 
 #: The experiment's topics and their types (relative names resolve in the node's namespace).
 EXPERIMENT_TOPICS = {
@@ -100,7 +100,8 @@ class _Topic:
 
 
 class BagRecorder(Node):
-    """Records topics into a rosbag2 MCAP directory, through raw subscriptions or taps.
+    """
+    Records topics into a rosbag2 MCAP directory, through raw subscriptions or taps.
 
     Every message goes into a buffer first (the CDR bytes, and the recorder clock's time when
     the type carries no stamp of its own); ``flush()``, on a steady-clock timer, writes it into
@@ -168,7 +169,8 @@ class BagRecorder(Node):
 
     # -- the ready handshake ------------------------------------------------------------------
     def all_matched(self):
-        """True when every recorded topic has all its publishers matched (or is tapped).
+        """
+        Return True when every recorded topic has all its publishers matched (or is tapped).
 
         DDS matching, not the graph: a publisher can be listed before this side has matched
         it, and its samples until then would be lost here. A subscription counts as matched
@@ -201,7 +203,7 @@ class BagRecorder(Node):
         return True
 
     def _match_report(self, node):
-        """The latest publishers_matched report of a node ({} before the first)."""
+        """Return the latest publishers_matched report of a node ({} before the first)."""
         if node not in self._reports:
             self._reports[node] = {}
 
@@ -284,7 +286,8 @@ class BagRecorder(Node):
 
     # -- in-process taps ----------------------------------------------------------------------
     def tap(self, nodes):
-        """Record what these nodes (in this process) publish straight from their publishers.
+        """
+        Record what these nodes (in this process) publish straight from their publishers.
 
         Each publisher of a recorded topic but ``/parameter_events`` (rare, and published by
         other processes too) gets a ``publisher_tap``, and messages only built for a listener
@@ -336,7 +339,8 @@ class BagRecorder(Node):
             offered_qos=self._offered_profiles(rec.name, rec.qos))
 
     def drain(self):
-        """Write the buffered messages into the bag, in arrival order.
+        """
+        Write the buffered messages into the bag, in arrival order.
 
         In composed mode this runs in the loop's thread, so its cost is loop time: one batch
         write (``BagWriter.write_batch``) for everything buffered since the last drain.
@@ -407,7 +411,7 @@ def main(argv=None):
     parser.add_argument('--flush-period', type=float, default=0.5, help='wall s')
     parser.add_argument('--confirm-publishers', action='store_true',
                         help='count a topic as matched only when its publishing nodes also '
-                        'report having matched this recorder (the project\'s nodes do)')
+                        "report having matched this recorder (the project's nodes do)")
     parser.add_argument('--no-sim-time', action='store_true',
                         help='stamp untimed messages with the wall clock')
     args = parser.parse_args(args_in)

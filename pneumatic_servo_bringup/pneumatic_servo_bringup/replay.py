@@ -1,4 +1,5 @@
-"""Replay a recorded bag: publish its topics with their recorded timing, /clock included.
+"""
+Replay a recorded bag: publish its topics with their recorded timing, /clock included.
 
     python -m pneumatic_servo_bringup.replay BAG [--rate 1.0] [--topics /measurement ...]
 
@@ -19,18 +20,18 @@ import signal
 import sys
 import time
 
+from pneumatic_servo_bringup.bag_reader import open_bag
+from pneumatic_servo_bringup.typestore import import_type
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from pneumatic_servo_bringup.bag_reader import open_bag
-from pneumatic_servo_bringup.typestore import import_type
-
 
 class BagPlayer(Node):
-    """Publishes the messages of one bag with their recorded timing.
+    """
+    Publishes the messages of one bag with their recorded timing.
 
     Args:
         bag_path: bag directory or .mcap file (an unclosed bag replays up to its last flush).
@@ -111,7 +112,7 @@ def main(argv=None):
     if '--ros-args' in args_in:
         i = args_in.index('--ros-args')
         args_in, ros_args = args_in[:i], args_in[i + 1:]
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('bag', metavar='BAG')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='speed factor (0: as fast as possible)')

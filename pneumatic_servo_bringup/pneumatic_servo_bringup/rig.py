@@ -1,7 +1,8 @@
-"""The rig's closed loop composed in one process: driver, reference, controller, evaluator.
+r"""
+The rig's closed loop composed in one process: driver, reference, controller, evaluator.
 
     python -m pneumatic_servo_bringup.rig --port /dev/ttyACM0 --signal sine --duration 60
-    python -m pneumatic_servo_bringup.rig --port /tmp/rig_tty --params-file rig.yaml \\
+    python -m pneumatic_servo_bringup.rig --port /tmp/rig_tty --params-file rig.yaml \
         --priority 50 --output run.json
 
 ``rig_driver``, ``reference_generator``, ``absmc_controller`` and ``rmse_evaluator`` run on
@@ -39,12 +40,11 @@ import json
 import os
 import sys
 
-import yaml
-
 from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup.graph import (CONTROL_SIDE, CONTROLLER, EVALUATOR, REFERENCE, RIG,
                                            RIG_DRIVER)
 from pneumatic_servo_control.schema import tree
+import yaml
 
 _REFERENCE_HORIZON = 3600.0  # s: the reference's feasibility check for a run with no end
 DEFAULT_SWITCH_INTERVAL = 2e-4  # s, sys.setswitchinterval during a run (module docstring)
@@ -92,7 +92,8 @@ def _set_fifo(priority):
 
 @contextlib.contextmanager
 def _scheduling(priority, switch_interval):
-    """SCHED_FIFO at `priority` (> 0) and the thread switch interval, for the block's time.
+    """
+    SCHED_FIFO at `priority` (> 0) and the thread switch interval, for the block's time.
 
     Yields whether SCHED_FIFO was granted; both are restored afterwards.
     """
@@ -111,7 +112,8 @@ def _scheduling(priority, switch_interval):
 def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
             handle_signals=False, hooks=(), timeout=None, on_started=None,
             switch_interval=DEFAULT_SWITCH_INTERVAL):
-    """Run the composed rig graph until the driver's run is over or the context shuts down.
+    """
+    Run the composed rig graph until the driver's run is over or the context shuts down.
 
     Returns the evaluator's figures with the driver's statistics (``stats``) and
     ``controller_steps``, ``controller_fault``, ``stopped_by_signal``, ``fifo``.
@@ -163,10 +165,10 @@ def _parse_value(text):
 
 def main(argv=None):
     """Command line entry point (installed as ``run_rig``)."""
-    parser = argparse.ArgumentParser(prog='run_rig', description=__doc__.split('\n\n')[0],
+    parser = argparse.ArgumentParser(prog='run_rig', description=__doc__.strip().split('\n\n')[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--port', default=None, help='serial port of the I/O board '
-                        '(serial.port; default: the parameter file\'s or /dev/ttyACM0)')
+                        "(serial.port; default: the parameter file's or /dev/ttyACM0)")
     parser.add_argument('--backend', default=None, choices=('serial', 'iio'))
     parser.add_argument('--signal', default='sine', choices=('sine', 's_curve', 'multi_sine'))
     parser.add_argument('--duration', type=float, default=60.0,

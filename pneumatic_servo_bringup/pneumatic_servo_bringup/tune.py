@@ -1,4 +1,5 @@
-"""Tune every method the same way: one bounded search with one budget, then save presets.
+"""
+Tune every method the same way: one bounded search with one budget, then save presets.
 
     python -m pneumatic_servo_bringup.tune [--write] [--variant smooth]     (or: make tune)
 
@@ -44,9 +45,8 @@ import sys
 import time
 
 import numpy as np
-from pneumatic_servo_control.schema import presets as preset_files
-
 from pneumatic_servo_bringup.batch import Job, run_jobs
+from pneumatic_servo_control.schema import presets as preset_files
 
 PENALTY_MM = 1000.0
 MAX_SATURATED = 0.05
@@ -106,7 +106,8 @@ def _encode(space, values):
 
 
 def _base_values(kind):
-    """Start of the search: ABSMC's hand-tuned default, the baselines' printed values.
+    """
+    Start of the search: ABSMC's hand-tuned default, the baselines' printed values.
 
     Never the result of an earlier tuning, so that the procedure does not depend on it.
     """
@@ -221,7 +222,8 @@ def tune(methods=None, workers=None, variant='rmse'):
 
 
 def write_presets(report, directory):
-    """Write the report's variant preset file into ``directory``; return its path.
+    """
+    Write the report's variant preset file into ``directory``; return its path.
 
     The methods the report did not tune keep their values and costs from the file already
     there.
@@ -244,7 +246,7 @@ def write_presets(report, directory):
 
 def main(argv=None):
     """Command line entry point."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--methods', nargs='+', choices=sorted(SEARCH_SPACES), default=None)
     parser.add_argument('--workers', type=int, default=None)
     parser.add_argument('--variant', choices=sorted(MAX_DU_RMS), default='rmse',

@@ -1,4 +1,5 @@
-"""The project's message types for rosbags, and rclpy message classes by their type names.
+"""
+The project's message types for rosbags, and rclpy message classes by their type names.
 
 ``project_typestore()`` is a rosbags typestore with ROS 2 Jazzy's types and the
 ``pneumatic_servo_msgs`` types parsed from their .msg files: it gives the recorder each

@@ -1,4 +1,5 @@
-"""Controller node: a thin ROS wrapper that owns one core controller object.
+"""
+Controller node: a thin ROS wrapper that owns one core controller object.
 
 The law is ABSMC (the paper's eqs. 16-17) or, with the read-only ``controller.type``, one
 of the paper's five comparison controllers (``core.baselines``: ren11, ren12, nguyen14,
@@ -37,12 +38,6 @@ import math
 import threading
 import time
 
-from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference, ValveCommand
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
-
 from pneumatic_servo_control.core.loop import ControlLoop
 from pneumatic_servo_control.core.parameters import (applicable_problems, build_controller,
                                                      live_gains_from_values,
@@ -55,12 +50,18 @@ from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
                                                        PRESET_PARAMETER, PRESETS)
+from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference, ValveCommand
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
 __all__ = ['AbsmcControllerNode', 'main', 'PRESET_PARAMETER']
 
 
 def _expand_gain_preset(parameters):
-    """Pre-set: `gain_preset = name` brings the preset's live values into the same change.
+    """
+    Pre-set: `gain_preset = name` brings the preset's live values into the same change.
 
     Values given explicitly in the same request win over the preset's.
     """
@@ -143,7 +144,7 @@ class AbsmcControllerNode(Node):
 
     @property
     def fault_reason(self):
-        """The latched fault ('' = none)."""
+        """Return the latched fault ('' = none)."""
         return self.supervisor.reason
 
     @property
@@ -208,7 +209,8 @@ class AbsmcControllerNode(Node):
         self._cmd_pub.publish(cmd)
 
     def _sim_ahead(self):
-        """How far sim time has moved past the last answered sample, s (None off sim time).
+        """
+        How far sim time has moved past the last answered sample, s (None off sim time).
 
         The lockstep plant publishes /clock with each sample, so sim time that has not moved
         on means the simulation itself stands still (stalled, for instance by a kernel
@@ -240,7 +242,7 @@ class AbsmcControllerNode(Node):
         self._try_step(stamp_ns)
 
     def _answer_duplicate(self, stamp_ns):
-        """A re-sent sample (the plant timed out waiting) gets the same answer again."""
+        """Answer a re-sent sample (the plant timed out waiting) with the same command again."""
         if self._last_stamp_ns is None or stamp_ns > self._last_stamp_ns:
             return False
         if stamp_ns == self._last_stamp_ns:

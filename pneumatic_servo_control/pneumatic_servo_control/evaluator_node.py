@@ -1,4 +1,5 @@
-"""RMSE evaluator node: tracking error and the running RMSE of paper eq. 31.
+"""
+RMSE evaluator node: tracking error and the running RMSE of paper eq. 31.
 
 Pairs measurement and reference by stamp, publishes e_k = y_k - y_m(t_k) with the RMSE over
 the window [window_start, window_end) accumulated so far. The window is in reference time
@@ -12,15 +13,14 @@ Topics (relative names):
 
 import json
 
-from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
-from rclpy.node import Node
-
 from pneumatic_servo_control.core.metrics import RunningRmse
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
+from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
+from rclpy.node import Node
 
 
 class RmseEvaluator(Node):

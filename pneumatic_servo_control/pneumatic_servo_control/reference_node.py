@@ -1,4 +1,5 @@
-"""Reference generator node: publishes y_m and its first three derivatives.
+"""
+Reference generator node: publishes y_m and its first three derivatives.
 
 It is driven by the measurement stream, not by a timer: for every measurement stamped t_k it
 publishes the reference for t_k with the same stamp. That is what lockstep sim time needs
@@ -10,17 +11,14 @@ Topics (relative, so they can be namespaced and remapped):
     publishes  ``reference`` (pneumatic_servo_msgs/Reference)
 """
 
-import math
-
-from pneumatic_servo_msgs.msg import Measurement, Reference
-from rclpy.node import Node
-
 from pneumatic_servo_control.core.references import reference_from_values
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.reference import REFERENCE_PARAMETERS
+from pneumatic_servo_msgs.msg import Measurement, Reference
+from rclpy.node import Node
 
 
 class ReferenceGenerator(Node):

@@ -1,4 +1,5 @@
-"""Rig driver node: the plant side of the loop on the real Festo rig (drop-in for the simulator).
+"""
+Rig driver node: the plant side of the loop on the real Festo rig (drop-in for the simulator).
 
 It has the simulator's topic interface, so the controller, the reference generator and the
 evaluator cannot tell the two apart: it publishes ``measurement`` (Measurement) and applies
@@ -71,25 +72,24 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from pneumatic_servo_msgs.msg import Measurement, ValveCommand
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.task import Future
-from std_srvs.srv import Trigger
-
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
 from pneumatic_servo_control.schema.spec import defaults
+from pneumatic_servo_msgs.msg import Measurement, ValveCommand
 from pneumatic_servo_sim.hardware.calibration import CalibrationRoutine
 from pneumatic_servo_sim.hardware.driver_loop import (live_settings, make_driver_loop,
                                                       validate_driver_parameters)
 from pneumatic_servo_sim.hardware.factory import make_backend
 from pneumatic_servo_sim.hardware.sampler import set_realtime_priority
 from pneumatic_servo_sim.hardware.timing import percentile
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from std_srvs.srv import Trigger
 
 __all__ = ['DRIVER_DEFAULTS', 'main', 'percentile', 'RigDriver', 'validate_driver_parameters']
 
@@ -99,7 +99,8 @@ _LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
 
 
 class RigDriver(Node):
-    """Plant side on the real rig: samples the potentiometer, applies valve commands.
+    """
+    Plant side on the real rig: samples the potentiometer, applies valve commands.
 
     The work is :class:`~pneumatic_servo_sim.hardware.driver_loop.DriverLoop`'s (``loop``):
     this node reads the parameters, runs the loop's sampling in a thread of its own, hands
@@ -153,12 +154,12 @@ class RigDriver(Node):
     # -- what the loop exposes ----------------------------------------------------------------
     @property
     def done(self):
-        """True once the run is over (``duration`` reached, or the sampling thread failed)."""
+        """Return True once the run is over (``duration`` reached, or the sampling thread died)."""
         return self.loop.done
 
     @property
     def k(self):
-        """Samples published so far."""
+        """Return the samples published so far."""
         return self.loop.k
 
     @property
@@ -168,22 +169,22 @@ class RigDriver(Node):
 
     @property
     def valve_volts(self):
-        """The valve voltage last applied, V."""
+        """Return the valve voltage last applied, V."""
         return self.loop.valve.volts
 
     @property
     def position(self):
-        """The latest position, m (NaN before the first sample)."""
+        """Return the latest position, m (NaN before the first sample)."""
         return self.loop.position
 
     @property
     def calibrating(self):
-        """True while the calibration routine drives the valve."""
+        """Return True while the calibration routine drives the valve."""
         return self.loop.calibrating
 
     @property
     def calibration_result(self):
-        """The latest successful calibration's result (None while none)."""
+        """Return the latest successful calibration's result (None while none)."""
         return self.loop.calibration_result
 
     def latch_fault(self, reason):

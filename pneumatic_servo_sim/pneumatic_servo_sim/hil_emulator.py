@@ -1,4 +1,5 @@
-"""Hardware-in-the-loop emulator: the rig's I/O board on a pseudo-terminal, the plant behind it.
+"""
+Hardware-in-the-loop emulator: the rig's I/O board on a pseudo-terminal, the plant behind it.
 
     hil_emulator --link /tmp/rig_tty            # then: rig_driver -p backend:=serial
                                                 #        -p serial.port:=/tmp/rig_tty
@@ -12,8 +13,9 @@ time a frame arrives, and whenever the line has been idle for ``idle_period`` (t
 ``time.monotonic()`` with the valve voltage held, in steps of at most 1 ms, so a command
 acts on the plant within the time it takes to arrive. Keeping the plant integrated while
 the line is idle keeps that work out of the replies, as a real board answers ``R`` at once
-(what integrating on the ``R`` cost: docs/simulator.md). The potentiometer is the plant's position sensor (its noise and 12-bit quantisation) seen
-through a linear characteristic, ``V = pot_offset + pot_direction * pot_gain * y``.
+(what integrating on the ``R`` cost: docs/simulator.md). The potentiometer is the plant's
+position sensor (its noise and 12-bit quantisation) seen through a linear characteristic,
+``V = pot_offset + pot_direction * pot_gain * y``.
 
 The board logic (:class:`BoardEmulator`) is separate from the pty plumbing
 (:class:`HilEmulator`), and both can run inside a test process; the fault switches
@@ -36,7 +38,8 @@ from pneumatic_servo_sim.plant_factory import make_plant
 
 
 class BoardEmulator:
-    """The I/O board's side of the protocol, on top of a plant stepped in real time.
+    """
+    The I/O board's side of the protocol, on top of a plant stepped in real time.
 
     Args:
         plant: a :class:`~pneumatic_servo_sim.core.base.Plant` (u in V from its 5 V centre).
@@ -120,7 +123,7 @@ class BoardEmulator:
             self._t = self.clock()
 
     def position_volts(self):
-        """The potentiometer voltage of the current (measured) position, V."""
+        """Return the potentiometer voltage of the current (measured) position, V."""
         return self.pot_offset + self.pot_direction * self.pot_gain * self.plant.measure()
 
     # -- protocol -----------------------------------------------------------------------------
@@ -184,7 +187,8 @@ class BoardEmulator:
 
 
 class HilEmulator:
-    """A :class:`BoardEmulator` served on a pseudo-terminal by a background thread.
+    """
+    A :class:`BoardEmulator` served on a pseudo-terminal by a background thread.
 
     ``port`` is the slave end's path (what the driver opens); ``link``, if given, is made a
     symlink to it. Use as a context manager, or :meth:`start` / :meth:`stop`.
@@ -264,7 +268,7 @@ class HilEmulator:
 
 def make_board(seed=0, initial_position=0.225, model='nonlinear', pot_offset=0.0,
                pot_gain=10.0 / 0.45, pot_direction=1):
-    """A board emulator in front of a freshly built plant (``plant_factory`` parameters)."""
+    """Return a board emulator in front of a freshly built plant (``plant_factory`` parameters)."""
     plant = make_plant({'model': model, 'seed': seed, 'initial_position': initial_position})
     plant.step(0.0, 1e-4)  # load or compile the compiled kernels now, not at the first frame
     board = BoardEmulator(plant, pot_offset=pot_offset, pot_gain=pot_gain,
@@ -273,7 +277,8 @@ def make_board(seed=0, initial_position=0.225, model='nonlinear', pot_offset=0.0
 
 
 def start_process(link, *args, timeout=30.0):
-    """Start ``hil_emulator --link link [args]`` as a child process; return it once serving.
+    """
+    Start ``hil_emulator --link link [args]`` as a child process; return it once serving.
 
     For tests and benches; the caller terminates it (SIGTERM) when done.
     """
@@ -290,7 +295,8 @@ def start_process(link, *args, timeout=30.0):
 
 def main(argv=None):
     """Run the emulator as its own process until SIGINT/SIGTERM."""
-    parser = argparse.ArgumentParser(prog='hil_emulator', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='hil_emulator',
+                                     description=__doc__.strip().split('\n')[0])
     parser.add_argument('--link', help='make this path a symlink to the pty slave')
     parser.add_argument('--model', default='nonlinear', choices=('nonlinear', 'linear'))
     parser.add_argument('--seed', type=int, default=0)
@@ -303,7 +309,7 @@ def main(argv=None):
                         'idle, so that replies do not wait for it')
     parser.add_argument('--priority', type=int, default=0,
                         help='SCHED_FIFO priority of this process (0: normal scheduling); a '
-                        'board is its own hardware, unaffected by the host\'s load')
+                        "board is its own hardware, unaffected by the host's load")
     args = parser.parse_args(argv)
     if args.priority > 0:
         try:

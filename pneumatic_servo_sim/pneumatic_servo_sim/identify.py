@@ -1,4 +1,5 @@
-"""Identify the third-order linear model (a1, a2, a3, b of paper eq. 2) from input-output data.
+"""
+Identify the third-order linear model (a1, a2, a3, b of paper eq. 2) from input-output data.
 
     identify_plant                          # excite the nonlinear simulator, fit, report
     identify_plant --mass 10 --seed 3       # another payload / noise seed
@@ -32,7 +33,7 @@ def _load_csv(path):
 
 def main(argv=None):
     """Command line entry point (installed as `identify_plant`)."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--csv', help='recorded data instead of the simulator')
     parser.add_argument('--seed', type=int, default=0, help='simulator noise seed')
     parser.add_argument('--mass', type=float, default=None, help='simulator moving mass, kg')

@@ -1,4 +1,5 @@
-"""Plant selection: one parameter schema for the plant side, and the factory built on it.
+"""
+Plant selection: one parameter schema for the plant side, and the factory built on it.
 
 Pure Python (no ROS): the plant simulator node, the offline closed loop and the tests all
 build their plant here, so the same parameters give the same plant everywhere.
@@ -14,7 +15,8 @@ PLANT_DEFAULTS = defaults(PLANT_PARAMETERS)
 
 
 def make_rig_parameters(values=None):
-    """The nonlinear rig's RigParameters that a (possibly partial) parameter set describes.
+    """
+    Return the nonlinear rig's RigParameters that a (possibly partial) parameter set describes.
 
     The one place that turns ``sensor.*``, ``rig.*`` and ``seed`` into a rig: the plant
     node, the offline loop and the batch runner of the comparison study all build it here.
@@ -43,7 +45,7 @@ def make_plant(values=None):
         raise ValueError(f"plant model {v['model']!r} is unknown; valid models: "
                          + ', '.join(PLANT_MODELS))
     if v['sensor.pressures'] and v['model'] != 'nonlinear':
-        raise ValueError(f"sensor.pressures = True needs the nonlinear model (model "
+        raise ValueError(f'sensor.pressures = True needs the nonlinear model (model '
                          f"{v['model']!r} has no chambers)")
     seed = int(v['seed'])
     if v['model'] == 'linear':

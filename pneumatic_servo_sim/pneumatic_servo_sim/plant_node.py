@@ -1,4 +1,5 @@
-"""Plant simulator node: the plant side of the loop, in lockstep sim time or paced by the wall.
+"""
+Plant simulator node: the plant side of the loop, in lockstep sim time or paced by the wall.
 
 Lockstep (default): the node owns ``/clock``. For step k it publishes ``/clock = t_k``, the
 measurement stamped t_k and the true state; it then waits for the valve command stamped t_k
@@ -29,20 +30,19 @@ import json
 import time
 
 from builtin_interfaces.msg import Time
-from pneumatic_servo_msgs.msg import Measurement, PlantState, ValveCommand
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.task import Future
-from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Bool
-
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos, ready_qos, READY_TOPIC
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
 from pneumatic_servo_control.schema.simulator import SIMULATOR_PARAMETERS
+from pneumatic_servo_msgs.msg import Measurement, PlantState, ValveCommand
 from pneumatic_servo_sim.plant_factory import make_plant
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Bool
 
 
 class PlantSimulator(Node):
@@ -141,7 +141,8 @@ class PlantSimulator(Node):
             self.get_logger().info('bag recorder ready')
 
     def _recorder_connected(self):
-        """The recorder has matched its publishers, and this node's have matched it.
+        """
+        Tell whether the recorder has matched its publishers, and this node's have matched it.
 
         Matching is per side: the recorder's announcement says its readers have matched
         every writer; this side's writers must also have matched the readers (the graph's

@@ -1,4 +1,5 @@
-"""Control core of the pneumatic servo: the laws, estimators, references, metrics, the loop.
+"""
+Control core of the pneumatic servo: the laws, estimators, references, metrics, the loop.
 
 Pure numpy/scipy; importing it never imports ROS.
 """

@@ -22,7 +22,8 @@ _GAIN_UNITS = {
 
 @dataclasses.dataclass(frozen=True)
 class AbsmcGains:
-    """Design parameters of the law (SI units, derived so that s is in m/s^2, u in V).
+    """
+    Design parameters of the law (SI units, derived so that s is in m/s^2, u in V).
 
     Attributes:
         c1: backstepping gain of eq. 7, 1/s.
@@ -70,7 +71,8 @@ def q_matrix(gains):
 
 
 def theorem1_violations(gains):
-    """List every violated condition of Theorem 1 (eq. 18) and of gain positivity.
+    """
+    List every violated condition of Theorem 1 (eq. 18) and of gain positivity.
 
     Eq. 18 is Sylvester's criterion for Q (eq. 26) > 0: the leading principal minors
     ``c1 + c3 k1^2``, ``c1 c2 + c1 c3 k2^2 + c2 c3 k1^2`` and
@@ -125,7 +127,8 @@ class AbsmcEvaluation(NamedTuple):
 
 
 class AbsmcLaw(ControlLaw):
-    """Adaptive backstepping sliding-mode controller (paper §3, eqs. 3-17).
+    """
+    Adaptive backstepping sliding-mode controller (paper §3, eqs. 3-17).
 
     Plant model (eq. 2), only x1 = y measured; x2, x3 come from an estimator::
 

@@ -1,4 +1,5 @@
-"""The paper's five comparison controllers, behind the same interface as :class:`AbsmcLaw`.
+"""
+The paper's five comparison controllers, behind the same interface as :class:`AbsmcLaw`.
 
 The CJME paper compares ABSMC with refs. [11], [12], [14], [16] and [21] and prints only
 their parameter lists. None of the five original papers was available, so **every law
@@ -35,7 +36,8 @@ _NAN = math.nan
 
 @dataclasses.dataclass(frozen=True)
 class BaselineGains:
-    """Gains of one baseline law, as a frozen name -> float mapping (SI units).
+    """
+    Gains of one baseline law, as a frozen name -> float mapping (SI units).
 
     Attributes:
         law: the law's name ('ren11', ...).
@@ -64,7 +66,8 @@ class BaselineGains:
 
 
 class BaselineLaw(ControlLaw):
-    """A baseline on the template of :class:`~.law.ControlLaw`, with named gains.
+    """
+    A baseline on the template of :class:`~.law.ControlLaw`, with named gains.
 
     Subclasses define ``name``, ``GAINS`` (gain names in order), ``_evaluate()`` (a named
     tuple) and, if they adapt, ``_initial()``, ``_rates()`` and ``_project_rho()``. Structural
@@ -137,7 +140,8 @@ class PidEvaluation(NamedTuple):
 
 
 def _backstepping(c1, c2, c3, x, r):
-    """Errors and virtual controls of the three-step backstepping of refs. [11], [12].
+    """
+    Errors and virtual controls of the three-step backstepping of refs. [11], [12].
 
     Returns (z1, z2, z3, alpha2_dot) for the chain x1' = x2, x2' = x3 (notes §3.2).
     """
@@ -155,7 +159,8 @@ def _backstepping(c1, c2, c3, x, r):
 
 
 class Ren11Law(BaselineLaw):
-    """Ref. [11]: adaptive state-feedback backstepping that estimates b directly.
+    """
+    Ref. [11]: adaptive state-feedback backstepping that estimates b directly.
 
     Law (Krstic-Kanellakopoulos-Kokotovic adaptive backstepping for x3' = theta^T phi + u/b,
     theta = (a1, a2, a3), phi = x; reference notes §3.2, all **reconstructed**)::
@@ -205,7 +210,8 @@ class Ren11Law(BaselineLaw):
 
 
 class Ren12Law(BaselineLaw):
-    """Ref. [12]: adaptive backstepping with a certainty-equivalence estimate of g = 1/b.
+    """
+    Ref. [12]: adaptive backstepping with a certainty-equivalence estimate of g = 1/b.
 
     Same z1..z3 and alpha2' as :class:`Ren11Law`; the model is written 0-based,
     x3' = theta0 x1 + theta1 x2 + theta2 x3 + g u, each parameter with its own gain
@@ -251,7 +257,8 @@ class Ren12Law(BaselineLaw):
 
 
 class Nguyen14Law(BaselineLaw):
-    """Ref. [14]: sliding mode on position and chamber pressures, a three-level relay.
+    """
+    Ref. [14]: sliding mode on position and chamber pressures, a three-level relay.
 
     The original (on/off solenoid valves) picks the valve state that makes s s' < 0. On the
     paper's proportional valve, with one voltage parameter given, the consistent emulation
@@ -277,7 +284,7 @@ class Nguyen14Law(BaselineLaw):
     def __init__(self, gains, options=None, *, acceleration_source='pressure', mass=2.0,
                  piston_area=math.pi * 0.025 ** 2 / 4.0, viscous=60.0, **kwargs):
         if acceleration_source not in ('pressure', 'estimator'):
-            raise ValueError(f"acceleration_source = {acceleration_source!r} must be "
+            raise ValueError(f'acceleration_source = {acceleration_source!r} must be '
                              "'pressure' or 'estimator'")
         for key, value in {'mass': mass, 'piston_area': piston_area}.items():
             if not (math.isfinite(value) and value > 0.0):
@@ -307,7 +314,8 @@ class Nguyen14Law(BaselineLaw):
 
 
 class Bone16Law(BaselineLaw):
-    """Ref. [16] (Bone & Ning 2007): sliding mode with boundary layer on a third-order model.
+    """
+    Ref. [16] (Bone & Ning 2007): sliding mode with boundary layer on a third-order model.
 
     On Y/U = m0 / (s^3 + n2 s^2 + n1 s + n0) (reference notes §3.5, Slotine-type SMC,
     **reconstructed**)::
@@ -360,7 +368,8 @@ class Bone16Law(BaselineLaw):
 
 
 class Boubakir21Law(BaselineLaw):
-    """Ref. [21] (Boubakir et al.): a model-free self-tuning PID with a Lyapunov update.
+    """
+    Ref. [21] (Boubakir et al.): a model-free self-tuning PID with a Lyapunov update.
 
     The pneumatic paper was not found; two related papers by the same authors describe a
     PID whose gains are updated on-line by a Lyapunov-based law with sigma-modification,
@@ -417,7 +426,7 @@ class Boubakir21Law(BaselineLaw):
                       eta * (s * de - sigma * theta[2])), 0.0)
 
     def _advance(self, x, r, dt, saturated, options):
-        """The error integral advances after the command (held while frozen and saturated)."""
+        """Advance the error integral after the command (held while frozen and saturated)."""
         if not (options.freeze_on_saturation and saturated):
             self._xi += dt * (r[0] - x[0])
 

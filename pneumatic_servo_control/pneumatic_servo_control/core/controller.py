@@ -1,4 +1,5 @@
-"""Output-feedback control: an estimator plus a law, the one object every front end drives.
+"""
+Output-feedback control: an estimator plus a law, the one object every front end drives.
 
 The ROS controller node, the offline loop and the batch runner all step it through
 :class:`~.loop.ControlLoop`, in the same order, so they agree bit for bit.
@@ -11,7 +12,8 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class ControlOutput:
-    """Result of one control step (SI; voltages relative to the 5 V valve centre).
+    """
+    Result of one control step (SI; voltages relative to the 5 V valve centre).
 
     Attributes:
         u: applied (saturated) command, V.
@@ -40,7 +42,8 @@ class ControlOutput:
 
 
 class OutputFeedbackController:
-    """A control law (:class:`AbsmcLaw` or a baseline) fed by a :class:`StateEstimator`.
+    """
+    A control law (:class:`AbsmcLaw` or a baseline) fed by a :class:`StateEstimator`.
 
     Per step: ``x_hat = estimator.update(y, u_prev, dt)``, where ``u_prev`` is the command
     applied over the interval that just ended (0 after a reset); then
@@ -76,11 +79,12 @@ class OutputFeedbackController:
 
     @property
     def name(self):
-        """Controller type: 'absmc' or the baseline's name."""
+        """Return the controller type: 'absmc' or the baseline's name."""
         return self.law.name
 
     def step(self, y_measured, ref, dt, pressures=None):
-        """Run one control period for the measurement ``y_measured`` (m) and ``ref``.
+        """
+        Run one control period for the measurement ``y_measured`` (m) and ``ref``.
 
         ``pressures`` (p_A, p_B in Pa) is passed to a law that uses them (ref. [14]).
         """

@@ -1,4 +1,5 @@
-"""State estimators: [position, velocity, acceleration] from sampled position only.
+"""
+State estimators: [position, velocity, acceleration] from sampled position only.
 
 A raw double difference of a 12-bit, 10 ms position signal is useless (one ADC step of
 0.11 mm is 1.1 m/s^2 of acceleration), so the law's x2 and x3 come from one of these. The
@@ -106,7 +107,8 @@ _MODEL_DISCRETISATIONS = {}
 
 
 class ModelKalmanFilter(_KalmanBase):
-    """Kalman filter on the third-order model of eq. 2, driven by the applied command.
+    """
+    Kalman filter on the third-order model of eq. 2, driven by the applied command.
 
     Continuous model ``x' = A x + B u + [0, 0, 1]^T w`` with
     ``A = [[0, 1, 0], [0, 0, 1], [a1, a2, a3]]``, ``B = [0, 0, g]^T`` and white jerk noise
@@ -157,7 +159,8 @@ class ModelKalmanFilter(_KalmanBase):
 
 
 class KinematicKalmanFilter(_KalmanBase):
-    """Kalman filter on a white-jerk kinematic chain; ignores the command.
+    """
+    Kalman filter on a white-jerk kinematic chain; ignores the command.
 
     ``F = [[1, T, T^2/2], [0, 1, T], [0, 0, 1]]`` and
     ``Qd = q [[T^5/20, T^4/8, T^3/6], [T^4/8, T^3/3, T^2/2], [T^3/6, T^2/2, T]]``.
@@ -187,7 +190,8 @@ class KinematicKalmanFilter(_KalmanBase):
 
 
 class HighGainObserver(StateEstimator):
-    """Linear high-gain observer with binomial gains, discretised exactly.
+    """
+    Linear high-gain observer with binomial gains, discretised exactly.
 
     ``x_hat' = A0 x_hat + L (y - x_hat1)``, A0 the triple integrator,
     ``L = [3/eps, 3/eps^2, 1/eps^3]`` (triple pole at -1/eps). Since 1/eps is comparable to
@@ -280,7 +284,8 @@ ESTIMATORS = {
 
 
 def make_estimator(name, **options):
-    """Build an estimator by name ('model_kf', 'kinematic_kf', 'hgo').
+    """
+    Build an estimator by name ('model_kf', 'kinematic_kf', 'hgo').
 
     Raises:
         ValueError: for an unknown name, naming it and the valid names.

@@ -1,4 +1,5 @@
-"""What every control law shares: the step template, its snapshot, bumpless transfer, options.
+"""
+What every control law shares: the step template, its snapshot, bumpless transfer, options.
 
 ABSMC (:mod:`.absmc`) and the five baselines (:mod:`.baselines`) are written as
 :class:`ControlLaw` subclasses. The template's :meth:`ControlLaw.step` does, in this order::
@@ -44,7 +45,8 @@ class GainError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class AdaptationOptions:
-    """How the estimates of eq. 17 are updated; the robust options are not in the paper.
+    """
+    How the estimates of eq. 17 are updated; the robust options are not in the paper.
 
     Attributes:
         enabled: integrate eq. 17 at all (False = estimates stay at their initial values).
@@ -107,7 +109,8 @@ class AdaptationOptions:
 
 @dataclasses.dataclass(frozen=True)
 class LawOutput:
-    """Everything a law computed at one step (SI; u in V relative to the valve centre).
+    """
+    Everything a law computed at one step (SI; u in V relative to the valve centre).
 
     ``tau_hat`` and ``b_hat`` are the estimates used to compute ``u`` at this step, i.e.
     before this step's adaptation update, so ``u`` can be recomputed from a recording. The
@@ -139,7 +142,8 @@ class Rates(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class LawConfig:
-    """One immutable snapshot of what a law runs with; swapped as a whole.
+    """
+    One immutable snapshot of what a law runs with; swapped as a whole.
 
     Attributes:
         gains: the law's gains (:class:`~.absmc.AbsmcGains` satisfying Theorem 1, or a
@@ -159,7 +163,8 @@ class LawConfig:
 
 
 class BumplessTransfer:
-    """The blend from one parameter snapshot to the next.
+    """
+    The blend from one parameter snapshot to the next.
 
     A step asks :meth:`replaced` whether the snapshot changed since the last step; if so it
     evaluates the previous snapshot from the same estimates and hands that command to
@@ -176,7 +181,7 @@ class BumplessTransfer:
         self._n = 0
 
     def replaced(self, config):
-        """The snapshot the last step ran with if ``config`` replaces it, else None."""
+        """Return the snapshot the last step ran with if ``config`` replaces it, else None."""
         previous = self.stepped
         return previous if previous is not None and config is not previous else None
 
@@ -186,11 +191,12 @@ class BumplessTransfer:
         return self._offset * self.left / self._n
 
     def command_from(self, u_old):
-        """What the previous snapshot would apply now, given its unclipped command, V."""
+        """Return what the previous snapshot would apply now, given its unclipped command, V."""
         return self._clip(self._clip(u_old) + self._remaining())
 
     def settle(self, config, changed, u_from, u_law):
-        """Record this step's snapshot; return the applied command for ``u_law``, V.
+        """
+        Record this step's snapshot; return the applied command for ``u_law``, V.
 
         ``u_from`` is :meth:`command_from` of the previous snapshot (None: no blend).
         """
@@ -211,7 +217,8 @@ class BumplessTransfer:
 
 
 class ControlLaw:
-    """The step template of every law: checks, snapshot, blend, clipping, adaptation.
+    """
+    The step template of every law: checks, snapshot, blend, clipping, adaptation.
 
     Subclasses set ``name`` and implement ``_checked``, ``_initial`` and ``_evaluate``;
     adaptive ones also ``_rates``. See the module docstring for the order of one step.
@@ -269,25 +276,25 @@ class ControlLaw:
         """Raise ValueError when ``options`` cannot hold the initial estimates."""
 
     def _evaluate(self, gains, x, r, theta, rho, pressures):
-        """The law for one gain set and one set of estimates, as a named tuple; pure."""
+        """Return the law for one gain set and one set of estimates, as a named tuple; pure."""
         raise NotImplementedError
 
     def _rates(self, gains, x, r, theta, rho, evaluation, u):
-        """The adaptive laws as :class:`Rates`, or None when the law does not adapt."""
+        """Return the adaptive laws as :class:`Rates`, or None when the law does not adapt."""
         return None
 
     def _project(self, theta, rho, options):
-        """The estimates moved into the bounds of ``options``; returns (theta, rho)."""
+        """Return the estimates moved into the bounds of ``options``; returns (theta, rho)."""
         return theta, rho
 
     def _b_report(self, rho):
-        """The input-gain estimate reported as b_hat (V s^3/m) for ``rho``."""
+        """Return the input-gain estimate reported as b_hat (V s^3/m) for ``rho``."""
         return _NAN
 
     # -- snapshot and estimates ------------------------------------------------------------
     @property
     def config(self):
-        """The snapshot the next step runs with."""
+        """Return the snapshot the next step runs with."""
         return self._config
 
     @property
@@ -302,17 +309,17 @@ class ControlLaw:
 
     @property
     def blending(self):
-        """Steps left of a bumpless transfer in progress (0 = none)."""
+        """Return the steps left of a bumpless transfer in progress (0 = none)."""
         return self._transfer.left
 
     @property
     def tau_hat(self):
-        """The law's three reported estimates, as an array."""
+        """Return the law's three reported estimates, as an array."""
         return np.array(self._theta)
 
     @property
     def b_hat(self):
-        """The law's input-gain estimate, reported as b, V s^3/m."""
+        """Return the law's input-gain estimate, reported as b, V s^3/m."""
         return self._b_report(self._rho)
 
     def reset_estimates(self):
@@ -321,7 +328,8 @@ class ControlLaw:
         self._rho = self._rho0
 
     def configure(self, gains, options, blend_steps=0):
-        """Check and swap in a complete new snapshot; on any problem keep the old one.
+        """
+        Check and swap in a complete new snapshot; on any problem keep the old one.
 
         The estimates are kept; the next step projects them into the new bounds and, with
         ``blend_steps`` > 0, starts a bumpless transfer from the previous snapshot.
@@ -354,7 +362,8 @@ class ControlLaw:
 
     # -- one step --------------------------------------------------------------------------
     def step(self, x, ref, dt, pressures=None):
-        """Compute the command for the estimated state ``x`` and ``ref``, then adapt over dt.
+        """
+        Compute the command for the estimated state ``x`` and ``ref``, then adapt over dt.
 
         Args:
             x: (x1, x2, x3) estimated state, m, m/s, m/s^2.

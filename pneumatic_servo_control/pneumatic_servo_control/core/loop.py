@@ -1,4 +1,5 @@
-"""The control loop, written once: one period's step order, the per-run record, a closed loop.
+"""
+The control loop, written once: one period's step order, the per-run record, a closed loop.
 
 Every front end runs one control period the same way, through :meth:`ControlLoop.step`::
 
@@ -39,12 +40,13 @@ def sample_time(k, dt_ns):
 
 
 def period_ns(dt):
-    """The control period ``dt`` (s) in integer nanoseconds."""
+    """Return the control period ``dt`` (s) in integer nanoseconds."""
     return int(round(dt * 1e9))
 
 
 class LoopStep(NamedTuple):
-    """What one control period produced.
+    """
+    What one control period produced.
 
     ``u`` is the law's applied command (0 with a fault), V from the valve centre;
     ``voltage`` = centre + u is what goes on the wire and ``command`` = voltage - centre what
@@ -61,7 +63,8 @@ class LoopStep(NamedTuple):
 
 
 class ControlLoop:
-    """One controller, its fault supervisor, and the valve centre of the wire.
+    """
+    One controller, its fault supervisor, and the valve centre of the wire.
 
     Args:
         controller: an :class:`~.controller.OutputFeedbackController`.
@@ -81,11 +84,12 @@ class ControlLoop:
 
     @property
     def uses_pressures(self):
-        """True when the controller needs the chamber pressures at every step."""
+        """Return True when the controller needs the chamber pressures at every step."""
         return self.controller.uses_pressures
 
     def step(self, y, ref, pressures=None, now=None):
-        """Run one control period for the measurement ``y`` (m) and the reference ``ref``.
+        """
+        Run one control period for the measurement ``y`` (m) and the reference ``ref``.
 
         ``pressures`` (p_A, p_B in Pa) reach a law that uses them; ``now`` (s, the caller's
         steady clock) arms the supervisor's watchdog at the first step.
@@ -114,7 +118,8 @@ class ControlLoop:
 
 
 class RunRecord:
-    """The per-step record of one run; arrays of one row per step k (NaN where no step ran).
+    """
+    The per-step record of one run; arrays of one row per step k (NaN where no step ran).
 
     Attributes:
         t: t_k, s. reference: y_m(t_k), m. measured: y_k, m.
@@ -170,7 +175,8 @@ class RunRecord:
 
 @dataclasses.dataclass(frozen=True)
 class ClosedLoopResult:
-    """Record of a closed-loop run; arrays have one row per control step k.
+    """
+    Record of a closed-loop run; arrays have one row per control step k.
 
     Attributes:
         t: t_k = k dt, s, shape (K,).
@@ -223,7 +229,8 @@ class ClosedLoopResult:
 
 def run_closed_loop(controller, plant, reference, duration, dt, centre, t_window=(5.0, 20.0),
                     initial_position=None, check_feasible=True):
-    """Run ``controller`` on ``plant`` tracking ``reference`` for ``duration`` seconds.
+    """
+    Run ``controller`` on ``plant`` tracking ``reference`` for ``duration`` seconds.
 
     Per step k: y_k = plant.measure(), p_k = plant.measure_pressures() (only for a law that
     uses them), r_k = reference.evaluate(t_k), :meth:`ControlLoop.step`, then

@@ -1,4 +1,5 @@
-"""Tracking-accuracy metric of the paper (eq. 31) and the other figures over its window.
+"""
+Tracking-accuracy metric of the paper (eq. 31) and the other figures over its window.
 
 Eq. 31 writes RMSE = sqrt(sum_{k=N1..N2} e_k^2 / N) with N = N2 - N1, which sums N + 1
 samples but divides by N. Here the window is half-open, [t_start, t_end): it holds exactly
@@ -40,7 +41,8 @@ def window_mask(times, t_start=None, t_end=None):
 
 
 class RunningRmse:
-    """Online RMSE over the window [t_start, t_end) (None = open end).
+    """
+    Online RMSE over the window [t_start, t_end) (None = open end).
 
     The sum of squares is accumulated in float64, in the order the samples arrive; batch
     :func:`rmse` uses this class, so both give bit-identical figures for the same samples.
@@ -78,7 +80,8 @@ class RunningRmse:
 
 
 def rmse(errors, times=None, t_start=None, t_end=None):
-    """Root mean square of ``errors`` over the window [t_start, t_end) of ``times`` (eq. 31).
+    """
+    Root mean square of ``errors`` over the window [t_start, t_end) of ``times`` (eq. 31).
 
     Args:
         errors: tracking errors e_k = y_k - y_m(t_k), m.
@@ -121,13 +124,16 @@ class WindowFigures(NamedTuple):
 
 
 def window_figures(times, errors, commands, saturated, t_start=None, t_end=None):
-    """The :class:`WindowFigures` of one run (arrays of one value per step).
+    """
+    Return the :class:`WindowFigures` of one run (arrays of one value per step).
 
     Args:
-        times: t_k, s. errors: e_k = measured - reference, m.
+        times: t_k, s.
+        errors: e_k = measured - reference, m.
         commands: the command the valve got at each step, V from its centre.
         saturated: whether the law's output was clipped at each step.
-        t_start, t_end: the window [t_start, t_end), s.
+        t_start: start of the window [t_start, t_end), s.
+        t_end: its end (excluded), s.
 
     """
     times = np.asarray(times, dtype=np.float64)

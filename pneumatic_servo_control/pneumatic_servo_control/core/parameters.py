@@ -1,4 +1,5 @@
-"""Validating a controller parameter set and building the controller it describes.
+"""
+Validating a controller parameter set and building the controller it describes.
 
 The parameters themselves (names, types, defaults, units, ranges) and the presets are data:
 :mod:`pneumatic_servo_control.schema.controller`, re-exported here. This module checks a
@@ -10,9 +11,9 @@ stability conditions) and builds the law, the estimator and the
 
 from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
                                                        CONTROLLER_TYPES,
-                                                       LIVE_LAW_PARAMETERS, PAPER_VALUES,
-                                                       PARAMETERS_BY_NAME, preset_values,
-                                                       PRESETS, live_preset_values)
+                                                       LIVE_LAW_PARAMETERS, live_preset_values,
+                                                       PAPER_VALUES, PARAMETERS_BY_NAME,
+                                                       preset_values, PRESETS)
 from pneumatic_servo_control.schema.spec import check_value, ParamSpec
 
 from .absmc import AbsmcGains, AbsmcLaw, AdaptationOptions, theorem1_violations
@@ -43,7 +44,8 @@ _RATE_NAMES = {
 
 
 def validate_controller_parameters(values):
-    """Check a whole proposed parameter set; return one message per problem (empty = ok).
+    """
+    Check a whole proposed parameter set; return one message per problem (empty = ok).
 
     Checks names (missing, unknown), types, finiteness, ranges and choices of each value,
     then the cross-parameter rules: Theorem 1 (eq. 18) on the gains, u_min < 0 < u_max,
@@ -110,7 +112,8 @@ def validate_controller_parameters(values):
 
 
 def baseline_violations(values):
-    """Problems of the selected baseline's parameters that would break its loop.
+    """
+    Problems of the selected baseline's parameters that would break its loop.
 
     Checks, for ``controller.type`` only: the rates that must be > 0 for the law to
     converge (backstepping c_i, surface bandwidths), the sampling limit (each designed rate
@@ -139,7 +142,7 @@ def baseline_violations(values):
             problems.append(f'nguyen14.ks2 = {ks2!r} V must be > 0 and within the command '
                             f'limits [{u_min!r}, {u_max!r}] V')
         if values['nguyen14.acceleration_source'] not in ('pressure', 'estimator'):
-            problems.append("nguyen14.acceleration_source = "
+            problems.append('nguyen14.acceleration_source = '
                             f"{values['nguyen14.acceleration_source']!r} must be 'pressure' "
                             "or 'estimator'")
         if not values['nguyen14.xi'] > 0.0:
@@ -162,7 +165,8 @@ def baseline_violations(values):
 
 
 def applicable_problems(values):
-    """:func:`validate_controller_parameters`, then building the live objects it would apply.
+    """
+    :func:`validate_controller_parameters`, then building the live objects it would apply.
 
     A set with no problems here can be swapped into a running law without an error.
     """
@@ -202,7 +206,8 @@ def live_gains_from_values(values):
 
 
 def options_from_values(values):
-    """Return the :class:`AdaptationOptions` named by ``adaptation.*`` in ``values``.
+    """
+    Return the :class:`AdaptationOptions` named by ``adaptation.*`` in ``values``.
 
     With projection, tau_hat is bounded to its initial value (b_hat0 a_i of the nominal
     model) plus or minus ``adaptation.tau<i>_radius``.
@@ -237,7 +242,8 @@ def estimator_from_values(values):
 
 
 def law_from_values(values):
-    """Build the law of a parameter set (not validated): ABSMC or a baseline.
+    """
+    Build the law of a parameter set (not validated): ABSMC or a baseline.
 
     A baseline's read-only parameters (``bone16.m0``, ``nguyen14.mass``, ...) are passed to
     its class as keyword arguments of the same names.
@@ -259,7 +265,8 @@ def law_from_values(values):
 
 
 def build_controller(values):
-    """Validate ``values`` and build the :class:`OutputFeedbackController` they describe.
+    """
+    Validate ``values`` and build the :class:`OutputFeedbackController` they describe.
 
     Raises:
         ValueError: listing every problem found by :func:`validate_controller_parameters`.

@@ -1,4 +1,5 @@
-"""The paper's three reference signals (eqs. 28-30) with analytic derivatives up to jerk.
+"""
+The paper's three reference signals (eqs. 28-30) with analytic derivatives up to jerk.
 
 All positions are absolute carriage positions in metres (0 at the A-end of the 450 mm
 stroke); the paper's signals are written about zero, so each one here carries the offset
@@ -47,7 +48,8 @@ class InfeasibleReferenceError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class ReferenceSample:
-    """Reference y_m and its derivatives at time ``t`` (floats, or arrays of equal shape).
+    """
+    Reference y_m and its derivatives at time ``t`` (floats, or arrays of equal shape).
 
     Attributes:
         t: time since the start of the reference, s.
@@ -89,7 +91,8 @@ class ReferenceSignal(abc.ABC):
 
     def check_feasible(self, duration, stroke_min=STROKE_MIN, stroke_max=STROKE_MAX,
                        margin=DEFAULT_MARGIN):
-        """Check that the reference stays inside the usable stroke over [0, duration].
+        """
+        Check that the reference stays inside the usable stroke over [0, duration].
 
         The position is evaluated on a 1 ms grid (plus the end point). The usable stroke is
         ``[stroke_min + margin, stroke_max - margin]``.
@@ -132,7 +135,8 @@ class ReferenceSignal(abc.ABC):
 
 
 class SineReference(ReferenceSignal):
-    """Signal 1, paper eq. 28: ``y_m = centre + A1 sin(omega1 t)``.
+    """
+    Signal 1, paper eq. 28: ``y_m = centre + A1 sin(omega1 t)``.
 
     Args:
         amplitude: A1, m (default 0.167475 m).
@@ -162,7 +166,8 @@ class SineReference(ReferenceSignal):
 
 
 class SCurveReference(ReferenceSignal):
-    """Signal 2, paper eq. 29: the cycloidal rise ``-(A2/w2^2) sin(w2 t) + (A2/w2) t``.
+    """
+    Signal 2, paper eq. 29: the cycloidal rise ``-(A2/w2^2) sin(w2 t) + (A2/w2) t``.
 
     The paper's "A" is undefined and read as A2, the peak acceleration (m/s^2). Over one
     period T = 2 pi/w2 = 4 s the cycloid rises h = 2 pi A2/w2^2 = 142.16 mm with zero
@@ -234,7 +239,8 @@ class SCurveReference(ReferenceSignal):
 
 
 class MultiSineReference(ReferenceSignal):
-    """Signal 3, paper eq. 30: a sum of five sines about the centre.
+    """
+    Signal 3, paper eq. 30: a sum of five sines about the centre.
 
     ``y_m = centre + A3 [sin(pi t) + sin(pi t/2) + sin(2 pi t/7) + sin(2 pi t/12)
     + sin(2 pi t/17)]``.
@@ -285,7 +291,8 @@ REFERENCE_TYPES = {
 
 
 def make_reference(name, **options):
-    """Build a reference signal by name ('sine', 's_curve', 'multi_sine').
+    """
+    Build a reference signal by name ('sine', 's_curve', 'multi_sine').
 
     Raises:
         ValueError: for an unknown name, naming it and the valid names.
@@ -307,7 +314,8 @@ def _check_finite(**values):
 
 
 def reference_from_values(values):
-    """Build the reference signal a parameter set of the reference generator describes.
+    """
+    Build the reference signal a parameter set of the reference generator describes.
 
     ``values`` is keyed by the node's ROS names (``signal``, ``sine.amplitude``, ...).
     """

@@ -1,4 +1,5 @@
-"""The control loop's fault policy: what latches a fault, and what clears it.
+"""
+The control loop's fault policy: what latches a fault, and what clears it.
 
 A fault latches on
 
@@ -26,7 +27,8 @@ STROKE_MARGIN = 0.01
 
 
 class FaultSupervisor:
-    """The fault latch of one control loop.
+    """
+    The fault latch of one control loop.
 
     Args:
         watchdog_periods: control periods without a measurement after which a fault
@@ -63,12 +65,13 @@ class FaultSupervisor:
             self.latch(f'measurement {y!r} m is not finite or outside the stroke')
 
     def take_restart(self):
-        """True once after a reset: the controller must restart from this measurement."""
+        """Return True once after a reset: the controller must restart from this measurement."""
         restart, self._restart = self._restart, False
         return restart
 
     def reset(self, now=None):
-        """Clear a latched fault; return its reason ('' when none was latched).
+        """
+        Clear a latched fault; return its reason ('' when none was latched).
 
         The watchdog, if armed, counts again from ``now``.
         """
@@ -87,12 +90,13 @@ class FaultSupervisor:
             self._last_measurement = now
 
     def measurement_arrived(self, now):
-        """A measurement arrived at ``now`` (s); feeds the watchdog once it is armed."""
+        """Note a measurement arriving at ``now`` (s); it feeds the watchdog once armed."""
         if self._last_measurement is not None:
             self._last_measurement = now
 
     def check_silence(self, now, sim_ahead=None):
-        """Latch a fault if no measurement came for too long; return True when it latched.
+        """
+        Latch a fault if no measurement came for too long; return True when it latched.
 
         ``sim_ahead``: on sim time, how far (s) sim time has moved past the last answered
         sample; while it is within the watchdog's span the simulation stands still and the

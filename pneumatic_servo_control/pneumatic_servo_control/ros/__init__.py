@@ -1,4 +1,5 @@
-"""The project's shared ROS toolkit: what every node and runner of the four packages uses.
+"""
+The project's shared ROS toolkit: what every node and runner of the four packages uses.
 
 - :mod:`.parameters`: declaring a schema's parameters with descriptors and whole-set checks;
 - :mod:`.cdr`: the raw CDR codec of the flat loop messages;

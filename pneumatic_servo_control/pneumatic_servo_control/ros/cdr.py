@@ -1,4 +1,5 @@
-"""Direct CDR codec for flat ROS 2 messages, for raw (``bytes``) subscriptions and publishes.
+"""
+Direct CDR codec for flat ROS 2 messages, for raw (``bytes``) subscriptions and publishes.
 
 rclpy spends most of a same-process message delivery in Python: the generated ``__init__``
 builds the ``Header`` and ``Time`` objects and every setter checks its value, both on receive
@@ -65,7 +66,8 @@ class _Field:
 
 
 class _Segment:
-    """Fields laid out back to back between two strings, compiled once per alignment phase.
+    """
+    Fields laid out back to back between two strings, compiled once per alignment phase.
 
     A segment that follows a string starts at that string's NUL terminator, so that the NUL
     is one pad byte of the Struct (written as zero, skipped on read). A segment followed by
@@ -168,7 +170,8 @@ def _segments(fields):
 
 
 class FlatCodec:
-    """Encode and decode the CDR bytes of one flat message type without message objects.
+    """
+    Encode and decode the CDR bytes of one flat message type without message objects.
 
     Built from the message class's rosidl introspection; raises TypeError naming the first
     field it cannot handle. Attributes:
@@ -211,7 +214,8 @@ class FlatCodec:
         self.encode = namespace['encode']
 
     def decode(self, data):  # replaced per instance in __init__; here for the docs
-        """Return the record of the serialized message `data` (bytes, CDR little-endian).
+        """
+        Return the record of the serialized message `data` (bytes, CDR little-endian).
 
         Raises ValueError when the encapsulation is not CDR little-endian and struct.error
         when `data` is too short.
@@ -219,7 +223,8 @@ class FlatCodec:
         raise NotImplementedError
 
     def encode(self, *values, **fields):  # replaced per instance in __init__
-        """Return the serialized bytes, ready for ``publisher.publish``.
+        """
+        Return the serialized bytes, ready for ``publisher.publish``.
 
         With a header: ``encode(stamp, frame_id='', *values, **fields)``, where `stamp` is
         integer nanoseconds (seconds floor-divided, so nanosec is always in [0, 1e9)), a

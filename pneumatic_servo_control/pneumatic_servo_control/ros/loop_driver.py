@@ -1,4 +1,5 @@
-"""A test stand-in for the plant and the reference generator of one controller node.
+"""
+A test stand-in for the plant and the reference generator of one controller node.
 
     with RosHarness() as ros:
         controller = ros.add(AbsmcControllerNode(context=ros.context))
@@ -12,13 +13,12 @@ its ControllerState); every command and state is kept in arrival order.
 
 import typing
 
+from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.stamps import ns_to_stamp, stamp_to_ns
 from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference, ValveCommand
 from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
-
-from pneumatic_servo_control.ros.qos import loop_qos
-from pneumatic_servo_control.ros.stamps import ns_to_stamp, stamp_to_ns
 
 PERIOD_NS = 10_000_000
 
@@ -35,7 +35,8 @@ class Answer(typing.NamedTuple):
 
 
 class LoopDriver:
-    """Plays plant and reference generator for the controller node ``controller``.
+    """
+    Plays plant and reference generator for the controller node ``controller``.
 
     Args:
         ros: a :class:`~pneumatic_servo_control.ros.testing.RosHarness`.
@@ -83,7 +84,8 @@ class LoopDriver:
         return stamp_ns
 
     def step(self, position=None, timeout=5.0):
-        """Send sample k, wait for its answer, move on to k + 1; return the :class:`Answer`.
+        """
+        Send sample k, wait for its answer, move on to k + 1; return the :class:`Answer`.
 
         A re-sent sample (``k`` moved back) is answered by a new copy of its command; its
         state is the one already received.
@@ -101,7 +103,7 @@ class LoopDriver:
         return [self.step() for _ in range(n)]
 
     def state_at(self, k):
-        """The controller state of sample ``k`` (the last one received)."""
+        """Return the controller state of sample ``k`` (the last one received)."""
         return self._state(k * self.period_ns)
 
     def trigger(self, service):
@@ -111,7 +113,7 @@ class LoopDriver:
         return self.ros.wait(client.call_async(Trigger.Request()))
 
     def parameter_client(self, timeout=10.0):
-        """A parameter client of the controller node, its services ready."""
+        """Return a parameter client of the controller node, its services ready."""
         client = AsyncParameterClient(self.node, self.controller)
         assert client.wait_for_services(timeout_sec=timeout)
         return client

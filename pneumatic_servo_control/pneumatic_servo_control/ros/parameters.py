@@ -1,4 +1,5 @@
-"""ROS side of the parameter schema: descriptors, declaration and whole-set validation.
+"""
+ROS side of the parameter schema: descriptors, declaration and whole-set validation.
 
 The schema itself (:mod:`pneumatic_servo_control.schema`) knows nothing of ROS. This module turns a
 tuple of specs into declared ROS parameters with descriptors (description with the SI unit,
@@ -63,7 +64,8 @@ def _coerce(spec, value):
 
 
 class DeclaredParameters:
-    """Declare `specs` on `node` and keep them validated as a whole set.
+    """
+    Declare `specs` on `node` and keep them validated as a whole set.
 
     `defaults` overrides the specs' defaults (a preset); values from a params file or `-p`
     still win, as usual in ROS. `validate(values) -> list of problems` checks a complete

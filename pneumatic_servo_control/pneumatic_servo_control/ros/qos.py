@@ -4,7 +4,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 
 def loop_qos(depth=1000):
-    """QoS of the closed-loop topics: reliable, keep last `depth` (lockstep must lose nothing).
+    """
+    Return the loop topics' QoS: reliable, keep last `depth` (lockstep must lose nothing).
 
     The depth is also the writer's history that a lost sample is re-sent from. With 50
     (0.5 s of sim time, about 30 ms of wall time at 15 times real time) a recorder process
@@ -22,7 +23,7 @@ READY_TOPIC = 'recorder_ready'
 
 
 def ready_qos():
-    """QoS of the recorder's ready topic: reliable, transient local, so a late joiner gets it."""
+    """Return the ready topic's QoS: reliable, transient local, so a late joiner gets it."""
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -5,17 +5,17 @@ import signal
 import sys
 import time
 
+from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos
+from pneumatic_servo_control.ros.stamps import fq_node_name
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
-from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos
-from pneumatic_servo_control.ros.stamps import fq_node_name
-
 
 class MatchReporter:
-    """Reports, for each of a node's publishers, which subscribing nodes it has matched.
+    """
+    Reports, for each of a node's publishers, which subscribing nodes it has matched.
 
     DDS matching is per side: a subscriber in another process (a bag recorder) can see its
     reader matched to a writer while that writer has not matched the reader yet, and the
@@ -53,7 +53,8 @@ class MatchReporter:
 
 
 def make_executor(context=None, kind='events'):
-    """Return an executor: rclpy's experimental EventsExecutor (default) or the stock one.
+    """
+    Return an executor: rclpy's experimental EventsExecutor (default) or the stock one.
 
     The EventsExecutor does a same-process publish/receive round trip about ten times faster
     than the SingleThreadedExecutor here, and the lockstep loop is a chain of such trips.
@@ -68,7 +69,8 @@ def make_executor(context=None, kind='events'):
 
 
 def share_sim_time(nodes):
-    """Let nodes composed in one process follow /clock through one subscription.
+    """
+    Let nodes composed in one process follow /clock through one subscription.
 
     Each rclpy node with ``use_sim_time`` subscribes to /clock on its own, and in lockstep
     every /clock message then costs one delivery per node (about a quarter of a lockstep
@@ -96,7 +98,8 @@ def share_sim_time(nodes):
 
 
 def spin_until_done(executor, future=None, context=None, timeout=None):
-    """Spin until `future` completes (never, if None), the context shuts down or `timeout`.
+    """
+    Spin until `future` completes (never, if None), the context shuts down or `timeout`.
 
     Spins in slices: the experimental EventsExecutor's spin_until_future_complete without a
     timeout does not return here even when the future completes.

@@ -1,4 +1,5 @@
-"""Helpers for tests that run nodes: a private rclpy context on its own domain, and spinning.
+"""
+Helpers for tests that run nodes: a private rclpy context on its own domain, and spinning.
 
     with RosHarness() as ros:
         node = ros.add(MyNode(context=ros.context))
@@ -13,11 +14,10 @@ import tempfile
 import threading
 import time
 
+from pneumatic_servo_control.ros.runner import make_executor
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-
-from pneumatic_servo_control.ros.runner import make_executor
 
 
 #: Domain IDs 1-200 in slots of 40; each process that runs nodes holds one slot.
@@ -51,7 +51,8 @@ def _process_slot():
 
 
 def unique_domain_id():
-    """A ROS_DOMAIN_ID that no concurrent test run uses and this one did not use just now.
+    """
+    Return a ROS_DOMAIN_ID that no concurrent test run uses and this one did not use just now.
 
     Two test runs on one host (two checkouts, or CI beside a developer) used to pick from
     the same 100 IDs at random, and a collision mixed their graphs. Each process now holds

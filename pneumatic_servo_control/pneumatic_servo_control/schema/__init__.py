@@ -1,4 +1,5 @@
-"""The parameter schemas of every node, as data, and the spec type they are made of.
+"""
+The parameter schemas of every node, as data, and the spec type they are made of.
 
 - :mod:`.spec`: :class:`~.spec.ParamSpec` and its two constructors, ``live`` and ``read_only``;
 - :mod:`.tree`: node-keyed parameter trees (load a file, merge, flatten, nest);

@@ -1,4 +1,5 @@
-"""The controller's parameters, described once, and its presets, read from data files.
+"""
+The controller's parameters, described once, and its presets, read from data files.
 
 :data:`CONTROLLER_PARAMETERS` gives every parameter of the controller node: ABSMC's gains
 and options, the estimator, the limits, and the five baselines' parameters under each law's
@@ -177,7 +178,7 @@ _BASELINE_PARAMETERS = (
           0.0, 5.0),
     _live('nguyen14.delta', 'double', 'm/s^2', '[14] relay dead band on s (not printed)',
           0.0, 1.0e4),
-    _fixed('nguyen14.acceleration_source', 'string', '', "[14] acceleration from the chamber "
+    _fixed('nguyen14.acceleration_source', 'string', '', '[14] acceleration from the chamber '
            "'pressure' sensors (the plant must publish them) or from the 'estimator'",
            choices=('pressure', 'estimator')),
     _fixed('nguyen14.mass', 'double', 'kg', '[14] moving mass M of the pressure-to-'

@@ -23,7 +23,7 @@ DRIVER_PARAMETERS = (
               'anyway, with a warning)', 0.0, 3600.0),
     read_only('command_timeout', 'double', 0.05, 's', 'With no command for this long the '
               'valve goes to its centre (until the next command)', 1e-3, 10.0),
-    read_only('valve.centre', 'double', 5.0, 'V', "Valve voltage of the closed centre (the "
+    read_only('valve.centre', 'double', 5.0, 'V', 'Valve voltage of the closed centre (the '
               "rig's null; the MPYE's nominal is 5 V)", 0.0, 10.0),
     read_only('valve.u_min', 'double', 0.0, 'V', 'Lowest valve voltage ever written', 0.0,
               10.0),
@@ -65,7 +65,7 @@ DRIVER_PARAMETERS = (
               'and pseudo-terminals)', 1200, 20000000),
     read_only('serial.timeout', 'double', 0.008, 's', 'Wait this long for a reply before the '
               'transaction counts as failed', 1e-4, 1.0),
-    read_only('serial.board_watchdog', 'double', 0.1, 's', "The board centres the valve by "
+    read_only('serial.board_watchdog', 'double', 0.1, 's', 'The board centres the valve by '
               'itself after this long without a valid frame (sent at the handshake)',
               0.0, 10.0),
     read_only('daqmx.ai_channel', 'string', 'Dev1/ai0', '', 'NI-DAQmx physical channel of '

@@ -1,4 +1,5 @@
-"""Parameters of the plant model and its sensor (simulator, offline loop, batch runner).
+"""
+Parameters of the plant model and its sensor (simulator, offline loop, batch runner).
 
 All read-only: the plant is built once per run from them (``pneumatic_servo_sim.plant_factory``).
 """

@@ -1,4 +1,5 @@
-"""The parameter-spec type: one description per parameter, from which everything is derived.
+"""
+The parameter-spec type: one description per parameter, from which everything is derived.
 
 A spec gives a parameter's name, type, default, SI unit, range, description and whether it
 may change while the node runs. ROS descriptors (:mod:`pneumatic_servo_control.ros.parameters`),
@@ -23,7 +24,8 @@ TYPES = ('double', 'integer', 'bool', 'string')
 
 @dataclasses.dataclass(frozen=True)
 class ParamSpec:
-    """One parameter of a node.
+    """
+    One parameter of a node.
 
     Attributes:
         name: full ROS parameter name, e.g. 'gains.c1'.
@@ -40,12 +42,12 @@ class ParamSpec:
     """
 
     name: str
-    type: str
+    type: str  # noqa: A003 (the ROS descriptor's field names)
     default: object
     unit: str
     description: str
-    min: float = None
-    max: float = None
+    min: float = None  # noqa: A003
+    max: float = None  # noqa: A003
     read_only: bool = False
     choices: tuple = None
 
@@ -77,7 +79,7 @@ def defaults(specs):
 
 
 def check_value(spec, value):
-    """Return the problem with one value of ``spec`` (type, finiteness, range, choices), or None."""
+    """Return the problem of one value of ``spec`` (type, finiteness, range, choices), or None."""
     if spec.type == 'double':
         ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
         if ok and not math.isfinite(value):

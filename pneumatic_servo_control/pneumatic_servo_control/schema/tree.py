@@ -1,4 +1,5 @@
-"""Node-keyed parameter trees, as ROS parameter files hold them.
+"""
+Node-keyed parameter trees, as ROS parameter files hold them.
 
 A tree maps a node name to ``{'ros__parameters': {...}}`` with nested mappings for dotted
 names (``gains: {c1: 60.0}`` for ``gains.c1``). These helpers load, merge, flatten and nest
@@ -55,5 +56,5 @@ def load(path):
 
 
 def node_parameters(tree, node_name):
-    """The flat parameters of one node in a tree (``{}`` when the node has none)."""
+    """Return the flat parameters of one node in a tree (``{}`` when the node has none)."""
     return flatten(tree.get(node_name, {}).get('ros__parameters', {}))

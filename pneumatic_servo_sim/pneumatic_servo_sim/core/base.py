@@ -7,7 +7,8 @@ import math
 
 @dataclasses.dataclass(frozen=True)
 class PlantSample:
-    """True plant state at one instant (SI units; NaN where the model has no such quantity).
+    """
+    True plant state at one instant (SI units; NaN where the model has no such quantity).
 
     Attributes:
         t: plant time, s.
@@ -28,7 +29,8 @@ class PlantSample:
 
 
 class Plant(abc.ABC):
-    """A sampled pneumatic axis driven by a valve voltage held over each interval.
+    """
+    A sampled pneumatic axis driven by a valve voltage held over each interval.
 
     The command ``u`` is always in volts relative to the 5 V valve centre
     (``u = u_V - 5``, so ``u > 0`` moves the carriage towards +y). Measurements go through

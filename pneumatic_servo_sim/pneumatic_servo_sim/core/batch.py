@@ -1,4 +1,5 @@
-"""Many independent rigs stepped together, for Monte-Carlo comparison studies.
+"""
+Many independent rigs stepped together, for Monte-Carlo comparison studies.
 
 :class:`BatchPlant` holds N plants as rows of one state array and one packed-parameter
 array and advances them with the same compiled :func:`etdrk4.advance` that
@@ -43,7 +44,8 @@ def advance_batch(states, packed, commands, dt):
 
 @dataclasses.dataclass(frozen=True)
 class BatchSample:
-    """True states of all plants at one instant; every field is an array of shape (N,).
+    """
+    True states of all plants at one instant; every field is an array of shape (N,).
 
     Same meaning and units as :class:`base.PlantSample`.
     """
@@ -57,7 +59,8 @@ class BatchSample:
 
 
 class BatchPlant:
-    """N independent nonlinear rigs, each with its own parameters, seed and command.
+    """
+    N independent nonlinear rigs, each with its own parameters, seed and command.
 
     Args:
         parameters: sequence of N :class:`RigParameters`.

@@ -1,4 +1,5 @@
-"""Festo DGPL-25-450 rodless cylinder: chamber pressures, piston force and end stops.
+"""
+Festo DGPL-25-450 rodless cylinder: chamber pressures, piston force and end stops.
 
 Chamber pressures (the paper's eq. 1 generalised; reference notes plant_and_baselines.md
 §4.1 [KNOWN/FOUND])::
@@ -40,7 +41,8 @@ def piston_area(bore):
 
 @njit(cache=True)
 def chamber_volumes(y, area, stroke, dead_volume_a, dead_volume_b):
-    """Chamber volumes ``(V_A, V_B)``, m^3, at carriage position ``y`` (m from the A-end).
+    """
+    Chamber volumes ``(V_A, V_B)``, m^3, at carriage position ``y`` (m from the A-end).
 
     Not clipped at the stops: the contact penetration is below 1 mm (below 5 % of the dead
     volume), and an unclipped volume keeps ``V' = A y'`` exact, hence mass bookkeeping.
@@ -51,14 +53,22 @@ def chamber_volumes(y, area, stroke, dead_volume_a, dead_volume_b):
 @njit(cache=True)
 def chamber_pressure_rates(p_a, p_b, y, v, m_a, m_b, area, stroke, dead_volume_a,
                            dead_volume_b, n, rt):
-    """Pressure rates ``(p_A', p_B')`` in Pa/s.
+    """
+    Pressure rates ``(p_A', p_B')`` in Pa/s.
 
     Args:
-        p_a, p_b: absolute chamber pressures, Pa.
-        y, v: carriage position (m from the A-end) and velocity, m/s.
-        m_a, m_b: net mass flows into A and B, kg/s.
-        area: piston area, m^2. stroke: L, m. dead_volume_a, dead_volume_b: m^3.
-        n: polytropic exponent. rt: R T, J/kg.
+        p_a: absolute pressure of chamber A, Pa.
+        p_b: absolute pressure of chamber B, Pa.
+        y: carriage position, m from the A-end.
+        v: carriage velocity, m/s.
+        m_a: net mass flow into A, kg/s.
+        m_b: net mass flow into B, kg/s.
+        area: piston area, m^2.
+        stroke: L, m.
+        dead_volume_a: dead volume of chamber A, m^3.
+        dead_volume_b: dead volume of chamber B, m^3.
+        n: polytropic exponent.
+        rt: R T, J/kg.
 
     """
     vol_a, vol_b = chamber_volumes(y, area, stroke, dead_volume_a, dead_volume_b)
@@ -69,11 +79,15 @@ def chamber_pressure_rates(p_a, p_b, y, v, m_a, m_b, area, stroke, dead_volume_a
 
 @njit(cache=True)
 def end_stop_force(y, v, stroke, stiffness, damping):
-    """Contact force of the end stops on the carriage, N (positive towards +y).
+    """
+    Contact force of the end stops on the carriage, N (positive towards +y).
 
     Args:
-        y, v: position (m from the A-end) and velocity (m/s).
-        stroke: L, m. stiffness: k, N/m. damping: Hunt-Crossley alpha, s/m.
+        y: position, m from the A-end.
+        v: velocity, m/s.
+        stroke: L, m.
+        stiffness: k, N/m.
+        damping: Hunt-Crossley alpha, s/m.
 
     """
     if y < 0.0:

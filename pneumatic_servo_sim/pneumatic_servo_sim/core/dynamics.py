@@ -1,4 +1,5 @@
-"""The nonlinear rig model's right-hand side: valve, chambers and carriage assembled.
+"""
+The nonlinear rig model's right-hand side: valve, chambers and carriage assembled.
 
 :func:`derivatives` is the time derivative of the dynamic states (layout.py), from the
 physics of valve.py (spool, metering edges, flow), cylinder.py (chamber pressures, end
@@ -53,7 +54,8 @@ def derivatives(x, set_point, prm, dx):
 
 @njit(cache=True)
 def stiff_rates(x, prm):
-    """Decay rates (1/s) of z, p_A and p_B frozen at ``x`` for the exponential part.
+    """
+    Decay rates (1/s) of z, p_A and p_B frozen at ``x`` for the exponential part.
 
     z: the LuGre bristle rate sigma_0 |v| / g(v). p: ``-(n / V) R T d m'/d p`` (the flow's
     own-pressure slope, largest in the laminar segment of a small chamber); the
@@ -80,7 +82,8 @@ def acceleration_at(state, prm):
 
 
 def state_derivative(packed, state, set_point):
-    """Time derivative of the dynamic states (array of length N_DYNAMIC), for analysis.
+    """
+    Time derivative of the dynamic states (array of length N_DYNAMIC), for analysis.
 
     Args:
         packed: output of :func:`pack_parameters`.

@@ -1,4 +1,5 @@
-"""Integration of the rig model: the fourth-order exponential Runge-Kutta scheme ETDRK4.
+"""
+Integration of the rig model: the fourth-order exponential Runge-Kutta scheme ETDRK4.
 
 Within each ``advance(state, packed, u, dt)`` the command is held (zero-order hold, as the
 DAC does) and ``ceil(dt / max_substep)`` fixed steps (default 0.2 ms, 50 per 10 ms sample)
@@ -44,7 +45,8 @@ _INV_FACTORIAL = np.array([1.0 / math.factorial(k) for k in range(14)])
 
 @njit(cache=True)
 def _phi123(x):
-    """phi_1, phi_2, phi_3 of ETDRK4: phi_k(x) = sum_j x^j / (j + k)!.
+    """
+    phi_1, phi_2, phi_3 of ETDRK4: phi_k(x) = sum_j x^j / (j + k)!.
 
     Closed forms for |x| >= 0.1; below that they cancel badly, and ten Taylor terms
     (Horner) are exact to rounding (0.1^10 / 11! < 1e-17).
@@ -82,7 +84,8 @@ def _set_etd_weights(j, rate, h, e_full, e_half, q_half, w1, w23, w4):
 
 @njit(cache=True)
 def advance(state, prm, u, dt):
-    """Integrate one plant over ``dt`` s with the command ``u`` (V from centre) held.
+    """
+    Integrate one plant over ``dt`` s with the command ``u`` (V from centre) held.
 
     Updates ``state`` (length :data:`N_STATE`) in place; see the module docstring.
     """

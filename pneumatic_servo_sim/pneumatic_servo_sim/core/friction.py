@@ -1,4 +1,5 @@
-"""Friction of the carriage: LuGre (default), static Stribeck with stick band, or viscous.
+"""
+Friction of the carriage: LuGre (default), static Stribeck with stick band, or viscous.
 
 Selected by the rig parameter ``friction_model`` (reference notes plant_and_baselines.md
 §4.1 and §4.2; all numbers there are [RECON] typical ranges).
@@ -59,7 +60,8 @@ def lugre_stiff_rate(v, coulomb, static, stribeck_velocity, sigma_0):
 
 @njit(cache=True)
 def lugre(v, z, coulomb, static, stribeck_velocity, sigma_0, sigma_1, sigma_2):
-    """Return the LuGre friction force and bristle rate.
+    """
+    Return the LuGre friction force and bristle rate.
 
     Args:
         v: sliding velocity, m/s. z: bristle deflection, m.
@@ -81,12 +83,18 @@ def lugre(v, z, coulomb, static, stribeck_velocity, sigma_0, sigma_1, sigma_2):
 @njit(cache=True)
 def static_friction(v, applied_force, coulomb, static, stribeck_velocity, sigma_2, mass,
                     stick_velocity, stick_time_constant):
-    """Stribeck + viscous friction with a Karnopp stick band, N.
+    """
+    Stribeck + viscous friction with a Karnopp stick band, N.
 
     Args:
-        v: velocity, m/s. applied_force: sum of the other forces on the carriage, N.
-        coulomb, static, stribeck_velocity, sigma_2: as in :func:`lugre`.
-        mass: moving mass, kg. stick_velocity: half-width of the stick band, m/s.
+        v: velocity, m/s.
+        applied_force: sum of the other forces on the carriage, N.
+        coulomb: Coulomb friction, N (as in :func:`lugre`).
+        static: static friction, N (as in :func:`lugre`).
+        stribeck_velocity: Stribeck velocity, m/s (as in :func:`lugre`).
+        sigma_2: viscous coefficient, N s/m (as in :func:`lugre`).
+        mass: moving mass, kg.
+        stick_velocity: half-width of the stick band, m/s.
         stick_time_constant: decay of the residual velocity while sticking, s.
 
     """

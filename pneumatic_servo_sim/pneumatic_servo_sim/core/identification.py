@@ -1,4 +1,5 @@
-"""Identify the paper's third-order linear model (eq. 2) from sampled input-output data.
+"""
+Identify the paper's third-order linear model (eq. 2) from sampled input-output data.
 
 Model (paper eq. 2)::
 
@@ -47,7 +48,8 @@ import scipy.optimize
 
 @dataclasses.dataclass(frozen=True)
 class IdentifiedModel:
-    """Third-order model of paper eq. 2 identified from data.
+    """
+    Third-order model of paper eq. 2 identified from data.
 
     Attributes:
         a1: 1/s^3. a2: 1/s^2. a3: 1/s. g: input gain 1/b, m s^-3 V^-1. b: 1/g, V s^3/m.
@@ -145,7 +147,8 @@ def _delayed(u, delay):
 
 
 def _arx_start(u, y, dt, delay):
-    """Least-squares ARX estimate (a1 = 0) as continuous (0, a2, a3, g), or None.
+    """
+    Least-squares ARX estimate (a1 = 0) as continuous (0, a2, a3, g), or None.
 
     The ZOH model of eq. 2 with a1 = 0 has a pole at z = 1, so the differences dy obey a
     second-order ARX model with three input terms; its two poles give ``s = ln(z) / dt``
@@ -167,7 +170,8 @@ def _arx_start(u, y, dt, delay):
 
 
 def _window_errors(ad, bd, y_w, u_w):
-    """Window errors with each window's initial state fitted by least squares.
+    """
+    Window errors with each window's initial state fitted by least squares.
 
     For fixed (Ad, Bd) the windows' positions are linear in their initial states,
     ``y_w = O x0_w + T u_w`` (O: observability matrix), so the best x0_w is a linear
@@ -192,7 +196,8 @@ def _nrmse_fit(error, reference_deviation):
 
 
 def identify_linear_model(t, u, y, fit_a1=False, window=1.0, delay_samples=0, initial=None):
-    """Fit a1, a2, a3, g (= 1/b) of paper eq. 2 to a record; see the module docstring.
+    """
+    Fit a1, a2, a3, g (= 1/b) of paper eq. 2 to a record; see the module docstring.
 
     Args:
         t: sample times, s (uniform). u: command, V from centre, held from t_k to t_k+1.
@@ -260,7 +265,8 @@ def identify_linear_model(t, u, y, fit_a1=False, window=1.0, delay_samples=0, in
 
 @dataclasses.dataclass(frozen=True)
 class ExperimentRecord:
-    """Closed-loop identification record; arrays of shape (K,).
+    """
+    Closed-loop identification record; arrays of shape (K,).
 
     Attributes:
         t: sample times, s. u: applied command, V from centre. y: measured position, m.
@@ -278,7 +284,8 @@ class ExperimentRecord:
 def run_identification_experiment(plant, duration=30.0, dt=0.01, gain=10.0, centre=0.225,
                                   amplitude=0.1, dither=0.3, dither_hold=3, seed=0,
                                   u_limit=5.0):
-    """Excite ``plant`` in closed loop and record (t, u, y) for identification.
+    """
+    Excite ``plant`` in closed loop and record (t, u, y) for identification.
 
     The loop is ``u_k = sat(gain (r_k - y_k) + d_k)``: a P controller (V/m) on the measured
     position tracking ``r = centre + amplitude/3 (sin(2 pi 0.13 t) + sin(2 pi 0.31 t +

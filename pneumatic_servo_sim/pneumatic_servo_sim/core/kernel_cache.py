@@ -1,4 +1,5 @@
-"""Keep numba's on-disk cache of the composed physics kernels in step with their sources.
+"""
+Keep numba's on-disk cache of the composed physics kernels in step with their sources.
 
 numba's ``cache=True`` keys a compiled function on its own file only, but the kernels
 compose across files: ``dynamics.py`` inlines valve.py, cylinder.py and friction.py (and

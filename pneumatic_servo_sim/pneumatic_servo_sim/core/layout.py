@@ -1,4 +1,5 @@
-"""Memory layout of the nonlinear rig model: the state vector and the packed parameters.
+"""
+Memory layout of the nonlinear rig model: the state vector and the packed parameters.
 
 The compiled kernels (``dynamics.py``, ``etdrk4.py``, ``batch.py``) take plain float64
 vectors, so the meaning of each entry is fixed here, once. State (:data:`STATE_NAMES`)::
@@ -39,7 +40,8 @@ N_PACKED = 33
 
 
 def pack_parameters(params):
-    """Turn :class:`RigParameters` into the float64 vector the compiled kernel reads.
+    """
+    Turn :class:`RigParameters` into the float64 vector the compiled kernel reads.
 
     Derived here, once: piston area, ``R T``, ``rho_0 sqrt(T_0 / T)``, the sonic
     conductance ``C_max`` from q_nN and b (valve.py), and ``C_lk = leakage_fraction C_max``.

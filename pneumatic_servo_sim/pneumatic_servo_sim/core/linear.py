@@ -10,7 +10,8 @@ from .sensor import PositionSensor
 
 
 class LinearPlant(Plant):
-    """Linear pneumatic axis, paper eq. 2, with end stops and valve saturation.
+    """
+    Linear pneumatic axis, paper eq. 2, with end stops and valve saturation.
 
     Model::
 

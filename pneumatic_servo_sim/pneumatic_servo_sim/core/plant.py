@@ -1,4 +1,5 @@
-"""Nonlinear model of the rig: valve + two chambers + carriage with friction + sensors.
+"""
+Nonlinear model of the rig: valve + two chambers + carriage with friction + sensors.
 
 :class:`NonlinearPlant` is the rig as the controller sees it. Its pieces, one concept per
 file: valve.py (command, spool, edges, ISO 6358 flow), cylinder.py (pressures, end stops),
@@ -44,7 +45,8 @@ __all__ = [
 
 
 def chamber_equilibrium_pressure(packed, spool_position, chamber):
-    """Pressure (Pa) at which chamber ``'a'`` or ``'b'`` has zero net flow, carriage at rest.
+    """
+    Pressure (Pa) at which chamber ``'a'`` or ``'b'`` has zero net flow, carriage at rest.
 
     The net flow into a chamber falls monotonically from >= 0 at p_atm to < 0 at p_s, so the
     root is bracketed; at the centred spool this is the null (leakage) equilibrium.
@@ -75,7 +77,8 @@ def null_equilibrium_pressures(params=None):
 
 
 def initial_state(packed, position, velocity=0.0, pressure_a=None, pressure_b=None):
-    """State vector at time 0: at rest in the bristles, spool centred, chambers balanced.
+    """
+    State vector at time 0: at rest in the bristles, spool centred, chambers balanced.
 
     Pressures default to each chamber's equilibrium with the spool at the 0 V set point
     (the null). A moving start puts the bristles at their steady sliding deflection.
@@ -117,7 +120,8 @@ def check_step_arguments(u, dt):
 
 
 class NonlinearPlant(Plant):
-    """The rig: MPYE valve, DGPL-25-450 chambers, LuGre carriage, potentiometer.
+    """
+    The rig: MPYE valve, DGPL-25-450 chambers, LuGre carriage, potentiometer.
 
     Equations and sources: valve.py, cylinder.py, friction.py; parameters with units,
     ranges and sources: ``config/rig_parameters.yaml``; integration: etdrk4.py. ``u`` is
@@ -163,7 +167,8 @@ class NonlinearPlant(Plant):
         return self._state.copy()
 
     def reset(self, position, velocity=0.0, pressure_a=None, pressure_b=None):
-        """Place the carriage at ``position`` (m) with ``velocity`` (m/s), time 0.
+        """
+        Place the carriage at ``position`` (m) with ``velocity`` (m/s), time 0.
 
         Chamber pressures default to the null equilibrium (valve at its 5 V centre);
         ``pressure_a`` / ``pressure_b`` (Pa absolute) override them. Sensors keep their

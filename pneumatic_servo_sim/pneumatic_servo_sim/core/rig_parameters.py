@@ -1,4 +1,5 @@
-"""Rig parameters of the nonlinear plant: one YAML file, read here, used everywhere.
+"""
+Rig parameters of the nonlinear plant: one YAML file, read here, used everywhere.
 
 The file ``pneumatic_servo_sim/config/rig_parameters.yaml`` holds, for every parameter, its
 default, SI unit, Monte-Carlo range, distribution, source and meaning. This module reads it
@@ -27,7 +28,8 @@ PACKAGE_NAME = 'pneumatic_servo_sim'
 
 @dataclasses.dataclass(frozen=True)
 class ParameterSpec:
-    """Description of one rig parameter, as written in the YAML file.
+    """
+    Description of one rig parameter, as written in the YAML file.
 
     Attributes:
         name: parameter name (the YAML key).
@@ -43,19 +45,20 @@ class ParameterSpec:
     name: str
     default: float
     unit: str
-    range: tuple
+    range: tuple  # noqa: A003 (the name of the field in rig_parameters.yaml)
     distribution: str
     source: str
     description: str
 
     @property
     def integer(self):
-        """True for counts and switches (written without a decimal point in the file)."""
+        """Return True for counts and switches (written without a decimal point in the file)."""
         return isinstance(self.default, int) and not isinstance(self.default, bool)
 
 
 def find_parameter_file():
-    """Return the path of ``rig_parameters.yaml`` (see the module docstring for the order).
+    """
+    Return the path of ``rig_parameters.yaml`` (see the module docstring for the order).
 
     Raises:
         FileNotFoundError: naming every place that was searched.
@@ -118,7 +121,8 @@ def _strip_comment(line):
 
 
 def parse_simple_yaml(text):
-    """Parse the YAML subset of ``rig_parameters.yaml`` without PyYAML.
+    """
+    Parse the YAML subset of ``rig_parameters.yaml`` without PyYAML.
 
     Supported: nested block mappings by indentation, ``#`` comments, plain and single-quoted
     scalars (a quoted scalar may continue on following lines and is folded with spaces, as
@@ -210,7 +214,8 @@ def load_parameter_specs(path=None):
 
 
 class RigParameters:
-    """Immutable set of rig parameter values (SI units), validated on construction.
+    """
+    Immutable set of rig parameter values (SI units), validated on construction.
 
     Values are read as attributes (``params.moving_mass``) or by name
     (``params['moving_mass']``). Every name of the YAML file must be present and no other.
@@ -356,7 +361,8 @@ def _draw(rng, spec, low=None, high=None):
 
 
 def sample_parameters(rng, base=None):
-    """Draw one random rig: every parameter with a range, inside that range.
+    """
+    Draw one random rig: every parameter with a range, inside that range.
 
     Parameters are drawn in the YAML order, one variate each, so the same generator state
     gives the same rig. Two draws depend on earlier ones so that the model stays physical,

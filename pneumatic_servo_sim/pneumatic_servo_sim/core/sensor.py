@@ -6,7 +6,8 @@ import numpy as np
 
 
 class PositionSensor:
-    """Position sensor: Gaussian noise, smooth linearity error, ADC quantisation, span clip.
+    """
+    Position sensor: Gaussian noise, smooth linearity error, ADC quantisation, span clip.
 
     The measured value is ``Q(y + n + e_lin(y))`` clipped to the span, where
     ``n ~ N(0, noise_std^2)``, ``e_lin(y) = linearity_error * sin(pi * (y - y_lo) / L)`` and
@@ -51,7 +52,8 @@ class PositionSensor:
         return (self.span[1] - self.span[0]) / 2 ** self.adc_bits
 
     def measure(self, position):
-        """Return one measurement of the true ``position`` (m).
+        """
+        Return one measurement of the true ``position`` (m).
 
         Exactly one normal variate is drawn per call, whatever the noise level, so two
         sensors with the same seed stay aligned sample for sample.
@@ -70,7 +72,8 @@ class PositionSensor:
 
 
 class PressureSensor:
-    """Chamber pressure transducer: Gaussian noise, ADC quantisation, span clip.
+    """
+    Chamber pressure transducer: Gaussian noise, ADC quantisation, span clip.
 
     Measured value ``Q(p + n)`` clipped to ``[0, span]``, ``n ~ N(0, noise_std^2)``; ``Q``
     rounds to the nearest of ``2^adc_bits`` codes over the span (0 bits = no quantisation).
@@ -104,7 +107,8 @@ class PressureSensor:
 
 
 def make_sensors(params, seed):
-    """Position sensor and the two pressure sensors of one rig, seeded from ``seed``.
+    """
+    Position sensor and the two pressure sensors of one rig, seeded from ``seed``.
 
     Three independent streams are spawned from ``numpy.random.SeedSequence(seed)``, so
     reading pressures never shifts the position noise.

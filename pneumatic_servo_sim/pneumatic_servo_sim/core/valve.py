@@ -1,4 +1,5 @@
-"""Festo MPYE-5-1/8-HF proportional valve: command, spool, metering edges, ISO 6358 flow.
+"""
+Festo MPYE-5-1/8-HF proportional valve: command, spool, metering edges, ISO 6358 flow.
 
 Model (reference notes plant_and_baselines.md §4.1, §4.3; tags there: spool bandwidth
 [KNOWN approximately], edges and leakage [RECON], flow form [FOUND]):
@@ -80,7 +81,8 @@ def flow_function_and_slope(r, b, r_lam):
 
 @njit(cache=True)
 def edge_mass_flow(p_1, p_2, conductance, b, r_lam, rho_t):
-    """Signed mass flow (kg/s) through one edge, positive from port 1 to port 2.
+    """
+    Signed mass flow (kg/s) through one edge, positive from port 1 to port 2.
 
     Args:
         p_1: absolute pressure at port 1, Pa.
@@ -98,7 +100,8 @@ def edge_mass_flow(p_1, p_2, conductance, b, r_lam, rho_t):
 
 @njit(cache=True)
 def edge_flow_and_slopes(p_1, p_2, conductance, b, r_lam, rho_t):
-    """Edge flow and its partial derivatives ``(m', d m'/d p_1, d m'/d p_2)``.
+    """
+    Edge flow and its partial derivatives ``(m', d m'/d p_1, d m'/d p_2)``.
 
     The flow is :func:`edge_mass_flow`; the derivatives (kg/(s Pa)) give the integrator
     the stiff part of the pressure equations.
@@ -116,7 +119,8 @@ def edge_flow_and_slopes(p_1, p_2, conductance, b, r_lam, rho_t):
 
 @njit(cache=True)
 def spool_set_point(u, offset, dac_bits):
-    """Normalised spool set point in [-1, 1] for the command ``u`` (V from centre).
+    """
+    Normalised spool set point in [-1, 1] for the command ``u`` (V from centre).
 
     ``dac_bits > 0`` rounds the 0-10 V output to codes of ``10 V / 2^bits`` (so 5 V is an
     exact code and the closed valve stays closed), top code ``2^bits - 1``.
@@ -155,7 +159,8 @@ def edge_conductances(x_s, overlap, c_max, c_leak):
 
 @njit(cache=True)
 def chamber_mass_flows(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, b, r_lam, rho_t):
-    """Net mass flows into chambers A and B and out of the supply, kg/s.
+    """
+    Net mass flows into chambers A and B and out of the supply, kg/s.
 
     Returns:
         ``(m_a, m_b, m_supply)``: flow into A, into B, and drawn from the supply (the last
@@ -173,7 +178,8 @@ def chamber_mass_flows(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, b, r_l
 @njit(cache=True)
 def chamber_flow_self_slopes(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, b, r_lam,
                              rho_t):
-    """``(d m_a / d p_a, d m_b / d p_b)`` in kg/(s Pa), both <= 0.
+    """
+    ``(d m_a / d p_a, d m_b / d p_b)`` in kg/(s Pa), both <= 0.
 
     The integrator uses them as the stiff linear part of the pressure equations (near
     r = 1 a small chamber's pressure relaxes at up to ~2e4 1/s). Kept apart from
@@ -188,11 +194,13 @@ def chamber_flow_self_slopes(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, 
 
 
 def sonic_conductance(nominal_flow, p_1, p_2, b, r_lam=0.999999):
-    """Sonic conductance C (m^3/(s Pa)) from a standard nominal flow rating.
+    """
+    Sonic conductance C (m^3/(s Pa)) from a standard nominal flow rating.
 
     Args:
         nominal_flow: ANR volume flow at full opening, m^3/s (700 l/min = 1.1667e-2).
-        p_1, p_2: absolute up- and downstream pressures of the rating, Pa.
+        p_1: absolute upstream pressure of the rating, Pa.
+        p_2: absolute downstream pressure of the rating, Pa.
         b: critical pressure ratio.
         r_lam: laminar threshold of the flow function (the rating must lie below it).
 
@@ -204,7 +212,8 @@ def sonic_conductance(nominal_flow, p_1, p_2, b, r_lam=0.999999):
 
 
 def flow_gain_at_null(c_max, overlap, pressure, rho_t):
-    """Closed-form mass-flow gain K_q (kg/s per V) of one chamber at the null, beyond d0.
+    """
+    Closed-form mass-flow gain K_q (kg/s per V) of one chamber at the null, beyond d0.
 
     At the leakage equilibrium both edges of a chamber give the same gain (the supply edge
     ``rho_t C_max p_s psi(p0/p_s)`` equals the choked exhaust edge ``rho_t C_max p0`` by the

@@ -1,4 +1,5 @@
-"""Hardware side of the plant: the rig's I/O and the rig driver's work, free of ROS.
+"""
+Hardware side of the plant: the rig's I/O and the rig driver's work, free of ROS.
 
 I/O backends (Linux IIO, serial I/O board, NI-DAQmx) and calibration; the driver's
 sampler, fault supervisor, valve output, timing statistics and per-sample loop.

@@ -1,4 +1,5 @@
-"""The small interface every rig I/O backend implements (the factory is ``factory.py``).
+"""
+The small interface every rig I/O backend implements (the factory is ``factory.py``).
 
 A backend moves volts, not metres: it reads the potentiometer voltage and writes the valve
 voltage (absolute, 0-10 V for the MPYE). Calibration (volts <-> metres) and limits are the
@@ -17,7 +18,8 @@ class BackendError(RuntimeError):
 
 
 class Backend(abc.ABC):
-    """Potentiometer input and valve output of the rig.
+    """
+    Potentiometer input and valve output of the rig.
 
     Args:
         centre: valve voltage that closes the valve (the MPYE's 5 V centre, or the rig's
@@ -37,7 +39,7 @@ class Backend(abc.ABC):
         self.centre = float(centre)
 
     @abc.abstractmethod
-    def open(self):
+    def open(self):  # noqa: A003 (a device is opened, as a file is)
         """Open the device (and check it is the one expected); raise BackendError if not."""
 
     @abc.abstractmethod
@@ -49,7 +51,7 @@ class Backend(abc.ABC):
         """Apply ``volts`` (absolute) to the valve; return the voltage actually applied, V."""
 
     def take_write_error(self):
-        """A failure of an unconfirmed write found since the last call (BackendError or None)."""
+        """Return a failed unconfirmed write found since the last call (BackendError or None)."""
         return None
 
     def safe(self):

@@ -1,4 +1,5 @@
-"""Potentiometer calibration (volts <-> metres) and the routine that measures it on the rig.
+"""
+Potentiometer calibration (volts <-> metres) and the routine that measures it on the rig.
 
 Mapping (:class:`PositionCalibration`)::
 
@@ -48,7 +49,8 @@ class PositionCalibration:
 
 @dataclasses.dataclass(frozen=True)
 class CalibrationResult:
-    """What the routine measured and the calibration it implies.
+    """
+    What the routine measured and the calibration it implies.
 
     Attributes:
         volts_a_end: potentiometer voltage on the A-end stop (y = 0), V.
@@ -69,7 +71,8 @@ class CalibrationError(RuntimeError):
 
 
 class CalibrationRoutine:
-    """Drive to both end stops and record the potentiometer range.
+    """
+    Drive to both end stops and record the potentiometer range.
 
     Args:
         centre: valve centre voltage, V.
@@ -108,7 +111,7 @@ class CalibrationRoutine:
 
     @property
     def done(self):
-        """True once both ends are recorded (the result is in ``result``)."""
+        """Return True once both ends are recorded (the result is in ``result``)."""
         return self.phase == 'done'
 
     def step(self, t, volts):

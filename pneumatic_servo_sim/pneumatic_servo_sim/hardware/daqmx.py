@@ -1,4 +1,5 @@
-"""NI-DAQmx backend: the potentiometer on an analogue input, the valve on an analogue output.
+"""
+NI-DAQmx backend: the potentiometer on an analogue input, the valve on an analogue output.
 
 Optional: it needs NI's ``nidaqmx`` Python package (``pip install nidaqmx``) and the NI-DAQmx
 driver behind it, and neither is a dependency of this project; without them, opening the
@@ -28,7 +29,8 @@ _MISSING = ("backend 'nidaqmx' needs NI's nidaqmx Python package (pip install ni
 
 
 class DaqmxBackend(Backend):
-    """Potentiometer and valve on an NI-DAQmx device.
+    """
+    Potentiometer and valve on an NI-DAQmx device.
 
     Args:
         ai_channel: physical channel of the potentiometer, e.g. ``Dev1/ai0``.
@@ -61,7 +63,7 @@ class DaqmxBackend(Backend):
         self._ai = self._ao = None
         self._lock = threading.Lock()
 
-    def open(self):
+    def open(self):  # noqa: A003
         daqmx = self._module
         if daqmx is None:
             try:

@@ -1,4 +1,5 @@
-"""What the rig driver does each sample and for each command, free of ROS.
+"""
+What the rig driver does each sample and for each command, free of ROS.
 
 Per sample (:meth:`DriverLoop.sample`, on the :class:`~.sampler.Sampler`'s deadlines):
 read the potentiometer, count a failed read (the sample is then skipped), account for
@@ -94,7 +95,8 @@ def make_driver_loop(values, backend, *, log, stamp, encode, publish, apply_cali
 
 
 class DriverLoop:
-    """One driver run: the sample step, the command path and the calibration routine.
+    """
+    One driver run: the sample step, the command path and the calibration routine.
 
     Args:
         backend: the opened backend (reads; its late write acknowledgements).
@@ -149,7 +151,8 @@ class DriverLoop:
 
     # -- the sampling thread ----------------------------------------------------------------
     def run(self, wait_ready=None, shutting_down=None):
-        """Sample until the run is over or ``stop()``; centre the valve when stopped.
+        """
+        Sample until the run is over or ``stop()``; centre the valve when stopped.
 
         ``wait_ready()`` runs first (the node waits for its graph there);
         ``shutting_down()`` tells an exception caused by the process going down (not a
@@ -222,7 +225,8 @@ class DriverLoop:
 
     # -- the command path -------------------------------------------------------------------
     def command(self, voltage, stamp_ns, received_ns):
-        """Apply ``voltage`` (V about the nominal centre), the answer to sample ``stamp_ns``.
+        """
+        Apply ``voltage`` (V about the nominal centre), the answer to sample ``stamp_ns``.
 
         Returns True when it reached the valve.
         """
@@ -246,7 +250,7 @@ class DriverLoop:
     # -- calibration ------------------------------------------------------------------------
     @property
     def calibrating(self):
-        """True while the calibration routine drives the valve."""
+        """Return True while the calibration routine drives the valve."""
         return self._routine is not None
 
     def start_calibration(self, routine):
@@ -307,7 +311,8 @@ class DriverLoop:
 
     # -- figures ----------------------------------------------------------------------------
     def report(self):
-        """(level 'ok' / 'warn' / 'error', message, figures) for the periodic diagnostics.
+        """
+        (level 'ok' / 'warn' / 'error', message, figures) for the periodic diagnostics.
 
         The jitter and latency figures cover the time since the previous report.
         """

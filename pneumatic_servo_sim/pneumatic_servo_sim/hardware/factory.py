@@ -1,4 +1,5 @@
-"""The backend factory: the one place that maps the driver's parameters to a backend.
+"""
+The backend factory: the one place that maps the driver's parameters to a backend.
 
 The backends' base class (:mod:`.backend`) knows none of them; this module knows all three
 and reads the driver's ROS parameter names (``pneumatic_servo_control.schema.driver``). The

@@ -1,4 +1,5 @@
-"""Linux IIO backend: potentiometer on an ADC channel, valve on a DAC channel, via sysfs.
+"""
+Linux IIO backend: potentiometer on an ADC channel, valve on a DAC channel, via sysfs.
 
 The kernel's IIO ABI (Documentation/ABI/testing/sysfs-bus-iio) gives, per channel N of a
 device directory ``<root>/<device>/``:
@@ -69,7 +70,7 @@ class IioBackend(Backend):
         self._lock = threading.Lock()
         self.adc_scale_mv = self.adc_offset = self.dac_scale_mv = None
 
-    def open(self):
+    def open(self):  # noqa: A003
         try:
             raw_in = _channel_attribute(self.adc_dir, 'in', self.adc_channel, 'raw')
             self.adc_scale_mv = _read_number(
@@ -154,7 +155,8 @@ def read_fake_raw(path):
 def write_fake_tree(root, adc_device='iio:device0', adc_channel=0, dac_device='iio:device1',
                     dac_channel=0, adc_scale_mv=10000.0 / 4096, dac_scale_mv=10000.0 / 4096,
                     adc_raw=2048, dac_raw=2048):
-    """Create an IIO-like sysfs tree under ``root``; return (adc raw path, dac raw path).
+    """
+    Create an IIO-like sysfs tree under ``root``; return (adc raw path, dac raw path).
 
     Defaults: a 12-bit ADC and a 12-bit DAC, both spanning 0-10 V with no conditioning.
     """

@@ -1,4 +1,5 @@
-"""The rig driver's sampling clock: absolute deadlines every period on a steady clock.
+"""
+The rig driver's sampling clock: absolute deadlines every period on a steady clock.
 
 Deadlines are absolute (start + k * period), so a late wake-up does not shift the samples
 after it. A wake-up a whole period or more after its deadline is an overrun: the deadlines
@@ -20,7 +21,8 @@ OVERRUN_SPANS = 100
 
 
 class Tick(collections.namedtuple('Tick', 't_ns jitter_ns missed')):
-    """One sampling instant.
+    """
+    One sampling instant.
 
     Attributes:
         t_ns: when the sample is taken (the clock just after waking), ns.
@@ -33,7 +35,8 @@ class Tick(collections.namedtuple('Tick', 't_ns jitter_ns missed')):
 
 
 class Sampler:
-    """Wakes every ``period_ns`` on absolute deadlines; counts the deadlines it misses.
+    """
+    Wakes every ``period_ns`` on absolute deadlines; counts the deadlines it misses.
 
     Args:
         period_ns: sampling period, ns (> 0).
@@ -89,7 +92,8 @@ class Sampler:
         return Tick(now, jitter, missed)
 
     def run(self, sample, stop):
-        """Call ``sample(tick)`` on every deadline from now until ``stop()`` or it returns True.
+        """
+        Call ``sample(tick)`` on every deadline from now until ``stop()`` or it returns True.
 
         ``stop`` is checked before each wait, so a stop takes effect within one period.
         """
@@ -100,7 +104,8 @@ class Sampler:
 
 
 def set_realtime_priority(priority):
-    """Run the calling thread under SCHED_FIFO at ``priority`` (0: leave it); None or the error.
+    """
+    Run the calling thread under SCHED_FIFO at ``priority`` (0: leave it); None or the error.
 
     SCHED_FIFO needs CAP_SYS_NICE (or an rtprio limit); without it the thread keeps normal
     scheduling and the refusal is returned for the caller to report.

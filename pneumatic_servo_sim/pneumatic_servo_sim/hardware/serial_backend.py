@@ -1,4 +1,5 @@
-"""Serial backend: the rig's microcontroller I/O board over a serial line (pyserial).
+"""
+Serial backend: the rig's microcontroller I/O board over a serial line (pyserial).
 
 One request, one reply (protocol: ``serial_protocol.py`` and ``docs/serial_protocol.md``).
 The port is opened in raw mode by pyserial; each transaction writes one frame and waits up
@@ -58,7 +59,7 @@ class SerialBackend(Backend):
         self.writes_acknowledged = 0
 
     # -- connection -------------------------------------------------------------------------
-    def open(self):
+    def open(self):  # noqa: A003
         try:
             import serial
         except ImportError as exc:
@@ -131,7 +132,7 @@ class SerialBackend(Backend):
         return volts  # what was sent; the board's acknowledgement is checked later
 
     def take_write_error(self):
-        """The failure of a pipelined write found since the last call (BackendError or None)."""
+        """Return a failed pipelined write found since the last call (BackendError or None)."""
         with self._lock:
             error, self._write_error = self._write_error, None
         return error

@@ -1,10 +1,11 @@
-"""Line protocol between the driver and the rig's microcontroller I/O board: the codec.
+r"""
+Line protocol between the driver and the rig's microcontroller I/O board: the codec.
 
 Pure functions, no I/O; the full specification (message table, timeouts, handshake, board
 watchdog) is ``docs/serial_protocol.md`` in this package. In short, a frame is one ASCII
 line::
 
-    <TYPE> <field> <field> ... *<CRC>\\n
+    <TYPE> <field> <field> ... *<CRC>\n
 
 ``TYPE`` is an upper-case word, fields are decimal integers separated by single spaces, and
 ``CRC`` is the CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no reflection,
@@ -57,7 +58,7 @@ class VersionError(ProtocolError):
 class Frame:
     """One decoded frame: its type and its integer fields."""
 
-    type: str
+    type: str  # noqa: A003 (the frame type of the protocol)
     fields: tuple
 
     def __str__(self):
@@ -76,7 +77,8 @@ def encode(frame_type, *fields):
 
 
 def decode(line):
-    """Decode one line (bytes, with or without the newline) into a :class:`Frame`.
+    """
+    Decode one line (bytes, with or without the newline) into a :class:`Frame`.
 
     Raises :class:`ChecksumError` for a CRC mismatch and :class:`ProtocolError` for
     anything else malformed (no ``*``, bad hex, unknown type, wrong field count, a field
@@ -124,7 +126,8 @@ def uv_to_volts(microvolts):
 
 
 def check_hello_reply(frame):
-    """Accept a board's answer to HELLO; return its board id, or raise.
+    """
+    Accept a board's answer to HELLO; return its board id, or raise.
 
     A board with another protocol version answers ``HELLO <its version> ...`` or
     ``E 0 5``; both raise :class:`VersionError`.
@@ -140,7 +143,8 @@ def check_hello_reply(frame):
 
 
 class LineBuffer:
-    """Collects bytes from a stream and returns complete lines (newline stripped).
+    """
+    Collects bytes from a stream and returns complete lines (newline stripped).
 
     An unterminated run longer than :data:`MAX_FRAME` is dropped up to the next newline
     (noise on the line, or a peer speaking another protocol), and counted in ``dropped``.

@@ -1,4 +1,5 @@
-"""The rig driver's fault policy: when the valve goes to its centre, and what keeps it there.
+"""
+The rig driver's fault policy: when the valve goes to its centre, and what keeps it there.
 
 Two kinds of safe state, both with the valve at its centre (closed, the carriage holds):
 
@@ -24,7 +25,8 @@ from .backend import BackendError
 
 
 class FaultSupervisor:
-    """Latch, reasons, error counting, soft limits and command timeout of one driver.
+    """
+    Latch, reasons, error counting, soft limits and command timeout of one driver.
 
     Args:
         valve: the :class:`~pneumatic_servo_sim.hardware.valve_output.ValveOutput` it
@@ -125,7 +127,8 @@ class FaultSupervisor:
         self._write_errors = 0
 
     def unconfirmed_writes(self, error, acknowledged):
-        """Account for writes the device confirms later.
+        """
+        Account for writes the device confirms later.
 
         Args:
             error: the failure of such a write found since the last call, or None.

@@ -1,4 +1,5 @@
-"""Timing statistics of the rig driver: period jitter and the latency with its parts.
+"""
+Timing statistics of the rig driver: period jitter and the latency with its parts.
 
 All times are integer nanoseconds on the steady clock (``time.monotonic_ns``). For sample k,
 requested at t_k:
@@ -43,7 +44,8 @@ def figures_ms(name, values_ns, quantiles=(50, 99), with_max=True):
 
 
 class TimingStatistics:
-    """Jitter and latency of one driver run (see the module docstring).
+    """
+    Jitter and latency of one driver run (see the module docstring).
 
     The sampling thread calls :meth:`sampled` and :meth:`sample_published`; the thread that
     receives commands calls :meth:`command_written`. Each appends to its own deques, so no
@@ -69,7 +71,8 @@ class TimingStatistics:
             self.jitter_ns.append(jitter_ns)
 
     def sample_published(self, stamp_ns, t_ns, read_ns, published_ns):
-        """Record a sample: requested at t_ns, read at read_ns, published at published_ns.
+        """
+        Record a sample: requested at t_ns, read at read_ns, published at published_ns.
 
         Call it before the measurement goes out: in one process the command answering it
         may arrive before the publish call returns.
@@ -81,7 +84,8 @@ class TimingStatistics:
         self.publish_ns.append(published_ns - read_ns)
 
     def command_written(self, stamp_ns, received_ns, clock):
-        """Record a command for sample ``stamp_ns`` written now (``clock()``), if paired.
+        """
+        Record a command for sample ``stamp_ns`` written now (``clock()``), if paired.
 
         Returns False for a command whose sample is unknown (not one of the latest
         :data:`PAIRING_DEPTH`, or stamped by another clock).

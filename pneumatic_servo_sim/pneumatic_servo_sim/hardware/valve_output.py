@@ -1,4 +1,5 @@
-"""The one way to the rig's valve: every write is clipped to the valve limits under one lock.
+"""
+The one way to the rig's valve: every write is clipped to the valve limits under one lock.
 
 Whoever moves the valve (a controller command, the calibration routine, the fault policy
 centring it, the shutdown) goes through a :class:`ValveOutput`, so a limit on what reaches
@@ -17,7 +18,8 @@ from .backend import BackendError
 
 
 class ValveOutput:
-    """Valve writes through one backend, clipped to ``[u_min, u_max]``.
+    """
+    Valve writes through one backend, clipped to ``[u_min, u_max]``.
 
     Args:
         backend: an opened :class:`~pneumatic_servo_sim.hardware.backend.Backend`.
