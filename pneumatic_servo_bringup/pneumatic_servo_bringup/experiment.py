@@ -135,7 +135,6 @@ def gate_on_recorder(params):
     return _with_lockstep(params, wait_for_recorder=True)
 
 
-
 class _EvaluatorProgress:
     """
     Follow the evaluator's answers in processes mode, to stop it only once it has caught up.
