@@ -13,17 +13,15 @@ for, independent of the order deliveries happen in), the value itself for ``/clo
 recorder's clock otherwise (``/parameter_events``; with ``use_sim_time`` true, which is the
 default here, that is sim time, as ``ros2 bag record --use-sim-time`` does).
 
-How messages reach it. Stand-alone (``record``, any graph): one raw DDS subscription per
-topic, as ``ros2 bag record`` does. Composed with the loop in one process: ``tap(nodes)``
-wraps the nodes' publishers of the recorded topics (``publisher_tap`` says why), and
-``/parameter_events`` still comes through a subscription. The bag is the same either way:
-topics, types, schemas, offered QoS, stamps and bytes (tested).
+How messages reach it. Stand-alone (``record``): one raw DDS subscription per topic, as
+``ros2 bag record`` does. Composed with the loop: ``tap(nodes)`` wraps the nodes' publishers
+(``publisher_tap`` says why); ``/parameter_events`` still comes through a subscription. The
+bag is the same either way (topics, types, schemas, offered QoS, stamps, bytes; tested).
 
-Writes are batched, and the MCAP summary, footer and metadata.yaml are written at close. So
-that a SIGKILL loses at most ``flush_period`` (default 0.5 s wall) of data, a steady-clock
-timer writes the batch, closes the MCAP chunk and flushes the file to the kernel; the file
-up to the last flush is readable without a footer (``bag_reader`` reads it and reports the
-bag as not closed). SIGINT and SIGTERM close the bag properly.
+Writes are batched; the MCAP summary, footer and metadata.yaml are written at close. So that
+a SIGKILL loses at most ``flush_period`` (default 0.5 s wall), a steady-clock timer writes the
+batch, closes the MCAP chunk and flushes the file; the file up to the last flush is readable
+without a footer (``bag_reader`` says the bag was not closed). SIGINT/SIGTERM close it.
 
 Composed with the loop (``graph_runner``): ``make_recorder(context, bag_dir)`` once the loop's
 nodes exist, optionally ``recorder.tap(nodes)``, add it to the executor, spin the run, then
