@@ -111,6 +111,12 @@ class ComposedGraph:
 
     def _stop(self, signum, _frame):
         self.stopped_by_signal = True
+        # Nodes with threads of their own (the rig driver's sampling thread) hear of the stop
+        # before the context goes, so that a publish failing on it is known to be the stop.
+        for node in list(self.nodes.values()) + self.extras:
+            request_stop = getattr(node, 'request_stop', None)
+            if request_stop is not None:
+                request_stop()
         rclpy.try_shutdown(context=self.context)
 
     def add(self, node):

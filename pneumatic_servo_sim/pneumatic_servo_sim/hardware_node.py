@@ -290,6 +290,10 @@ class RigDriver(Node):
         if error is not None:
             self.get_logger().error(f'could not centre the valve at shutdown: {error}')
 
+    def request_stop(self):
+        """Ask the sampling thread to stop (it centres the valve); safe from a signal handler."""
+        self._stop.set()
+
     def close(self):
         """Stop sampling, centre the valve, release the device, write the statistics."""
         if self.loop.valve.closed:

@@ -123,9 +123,17 @@ def run_node(node_class, args=None, executor_kind='events'):
     executor = None
     exit_code = 0
     # SIGTERM (as sent by process managers) ends the spin like SIGINT does.
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    holder = {}
+
+    def on_sigterm(*_):
+        request_stop = getattr(holder.get('node'), 'request_stop', None)
+        if request_stop is not None:  # a node with its own thread hears of the stop first
+            request_stop()
+        rclpy.try_shutdown()
+
+    signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        node = node_class()
+        node = holder['node'] = node_class()
         # A node process tells a recorder process when its publishers have matched it.
         MatchReporter(node)
         executor = make_executor(kind=executor_kind)
