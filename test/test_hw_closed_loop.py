@@ -72,6 +72,7 @@ def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
     assert stats['latency_samples'] > 0.9 * stats['samples']  # the controller answered them
     assert result['window_samples'] > 200
     # Measured 1.3-1.6 mm here (lockstep: about 1.1 mm; real time adds up to a sample of
-    # delay, and on a loaded machine the odd late command). The bound is for liveness: it
-    # fails a loop that does not control (the sine's amplitude is 167 mm).
-    assert result['rmse_mm'] < 10.0, (result, stats)
+    # delay, and on a loaded machine the odd late command, or a host stall's transient:
+    # 19.8 mm seen once on the composed rig). The bound is for liveness: it fails a loop
+    # that does not control (the sine's amplitude is 167 mm, RMSE 118 mm).
+    assert result['rmse_mm'] < 50.0, (result, stats)

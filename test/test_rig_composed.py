@@ -53,8 +53,10 @@ def test_composed_rig_tracks_in_real_time_on_the_emulated_rig(tmp_path):
     assert stats['latency_samples'] > 0.9 * stats['samples']  # the controller answered them
     assert result['controller_steps'] > 0.9 * stats['samples']
     assert result['window_samples'] > 200
-    # Liveness bound: it fails a loop that does not control (the sine's amplitude is 167 mm).
-    assert result['rmse_mm'] < 10.0, result
+    # Liveness bound: it fails a loop that does not control (the sine's amplitude is 167 mm,
+    # RMSE 118 mm). Not a performance figure (bench_rt measures that): a host stall in real
+    # time costs a transient, up to 19.8 mm RMSE seen on an idle 2-core VM.
+    assert result['rmse_mm'] < 50.0, result
     assert nodes['rig_driver'].valve_volts == pytest.approx(CENTRE)  # centred at the end
 
 
