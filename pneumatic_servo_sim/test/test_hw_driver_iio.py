@@ -118,9 +118,10 @@ def test_exception_in_the_sampling_thread_centres_the_valve(rig):
     def broken():
         raise RuntimeError('ADC driver bug')
     rig.driver.backend.read_position_volts = broken
-    assert rig.ros.spin_until(lambda: rig.driver.fault_reason, timeout=2.0)
+    # The fault latches (valve centred) first, then the thread ends the run: wait for both.
+    assert rig.ros.spin_until(lambda: rig.driver.fault_reason and rig.driver.done, timeout=2.0)
     assert 'ADC driver bug' in rig.driver.fault_reason
-    assert rig.valve_code() == CENTRE_CODE and rig.driver.done
+    assert rig.valve_code() == CENTRE_CODE
 
 
 def test_diagnostics_report_timing_and_state(rig):
