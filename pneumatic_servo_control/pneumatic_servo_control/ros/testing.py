@@ -20,9 +20,10 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 
-#: Domain IDs 1-200 in slots of 40; each process that runs nodes holds one slot.
-DOMAIN_SLOTS = 5
-DOMAINS_PER_SLOT = 40
+#: Domain IDs 1-225 in slots of 25 (232 is the highest a DDS port mapping allows); each
+#: process that runs nodes holds one slot, so nine test runs on one host stay apart.
+DOMAIN_SLOTS = 9
+DOMAINS_PER_SLOT = 25
 _slot_lock = threading.Lock()
 _slot = {}
 _next = itertools.count()
@@ -56,7 +57,7 @@ def unique_domain_id():
 
     Two test runs on one host (two checkouts, or CI beside a developer) used to pick from
     the same 100 IDs at random, and a collision mixed their graphs. Each process now holds
-    a slot of 40 IDs (a lock file in the temp directory) and walks through it in turn, so
+    a slot of 25 IDs (a lock file in the temp directory) and walks through it in turn, so
     a node left over from the previous test is not on the next test's domain either.
     """
     index, offset = _process_slot()
