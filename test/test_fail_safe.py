@@ -41,9 +41,11 @@ def test_no_measurement_for_n_periods_centres_the_valve_and_latches(loop):
     ros.spin_for(0.5)  # not armed before the first measurement (the plant may wait)
     assert not controller.fault_reason
     for _ in range(3):
+        # The node's silence counts from when it took the last measurement, which is after
+        # it was sent: the wait measured from before the send can never be shorter.
+        start = time.monotonic()
         assert not driver.step().command.fault
     sent = len(driver.commands)
-    start = time.monotonic()
     assert ros.spin_until(lambda: len(driver.commands) > sent, timeout=2.0)
     waited = time.monotonic() - start
     cmd = driver.commands[-1]
