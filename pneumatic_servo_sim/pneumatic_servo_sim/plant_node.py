@@ -44,6 +44,9 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
+#: A lockstep watchdog tick this late (s; it runs every 5 ms) means the process was stalled.
+STALL_GAP = 0.05
+
 
 class PlantSimulator(Node):
     """Simulated plant side: publishes measurements, applies valve commands."""
@@ -94,7 +97,7 @@ class PlantSimulator(Node):
             self.create_subscription(Bool, READY_TOPIC, self._on_recorder_ready, ready_qos())
         if self.mode == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', loop_qos(depth=10))
-            self._wait_started = time.monotonic()
+            self._wait_started = self._last_watch = time.monotonic()
             self._timer = self.create_timer(0.005, self._lockstep_watchdog, clock=self._steady)
         else:
             self._clock_pub = None
@@ -108,6 +111,7 @@ class PlantSimulator(Node):
         if self.done:
             return
         now = time.monotonic()
+        gap, self._last_watch = now - self._last_watch, now
         if self._sent_wall is None:  # not started: wait for the graph to be connected
             # Matched endpoints, not the graph's list: a node can appear in the graph before
             # DDS has connected it, and a sample sent then would be lost to it.
@@ -127,6 +131,11 @@ class PlantSimulator(Node):
                 self._sample()
                 self._publish_sample()
             return
+        # The wait counts the time this node was running: after a stall of the process
+        # itself (this tick late by far more than its 5 ms), an answer that came meanwhile
+        # is still queued behind this tick, and the stalled time is no wait for it.
+        if gap > STALL_GAP:
+            self._sent_wall = min(now, self._sent_wall + gap)
         if now - self._sent_wall > self._values['lockstep.step_timeout']:
             self.missed_answers += 1
             self.get_logger().warning(

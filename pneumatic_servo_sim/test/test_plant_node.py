@@ -91,6 +91,28 @@ def test_missing_answer_resends_the_same_sample_and_counts_it(rig):
     assert plant.k == 1
 
 
+def test_a_stall_of_the_process_itself_is_no_missed_answer(rig, monkeypatch):
+    ros, plant, pub, got = rig
+    assert ros.spin_until(lambda: len(got['meas']) >= 1)
+    sent = plant._sent_wall
+    now = [sent]
+    monkeypatch.setattr(time, 'monotonic', lambda: now[0])
+    plant._last_watch = sent
+    # The process stalled for 10 step timeouts: the first tick after it is not a miss.
+    now[0] = sent + 1.0
+    plant._lockstep_watchdog()
+    assert plant.missed_answers == 0
+    # Waiting while running is: ticks every 5 ms past the timeout (0.1 s) count one.
+    for _ in range(19):
+        now[0] += 0.005
+        plant._lockstep_watchdog()
+    assert plant.missed_answers == 0
+    for _ in range(3):
+        now[0] += 0.005
+        plant._lockstep_watchdog()
+    assert plant.missed_answers == 1
+
+
 def test_realtime_plant_centres_the_valve_when_the_controller_stops():
     with RosHarness() as ros:
         driver = ros.node('driver')
