@@ -18,12 +18,15 @@ position sensor (its noise and 12-bit quantisation) seen through a linear charac
 ``V = pot_offset + pot_direction * pot_gain * y``.
 
 The board logic (:class:`BoardEmulator`) is separate from the pty plumbing
-(:class:`HilEmulator`), and both can run inside a test process; the fault switches
-(``silent``, ``corrupt_replies``, ``version``) let tests break the link on purpose.
+(:class:`HilEmulator`), and both can run inside a test process; the fault switches of
+:class:`~pneumatic_servo_sim.hil_faults.BoardFaults` (``silent``, ``corrupt_replies``,
+``flood``, ``wrong_ack_uv``, ``chaos`` ...) and ``version`` let tests break the link on
+purpose (the process: ``--chaos``).
 """
 
 import argparse
 import os
+import random
 import select
 import signal
 import subprocess
@@ -34,10 +37,11 @@ import tty
 
 from pneumatic_servo_sim.core.valve import COMMAND_CENTRE as PLANT_CENTRE
 from pneumatic_servo_sim.hardware import serial_protocol as proto
+from pneumatic_servo_sim.hil_faults import BoardFaults, FLOOD_FRAMES
 from pneumatic_servo_sim.plant_factory import make_plant
 
 
-class BoardEmulator:
+class BoardEmulator(BoardFaults):
     """
     The I/O board's side of the protocol, on top of a plant stepped in real time.
 
@@ -49,12 +53,13 @@ class BoardEmulator:
         max_step: longest plant integration step, s.
         board_id: number the board reports in its HELLO reply.
         clock: monotonic time source, s.
+        dac_bits: resolution of the valve DAC over 0-10 V (None: the voltage asked for is
+            applied exactly); the board acknowledges the voltage of the DAC code it set.
 
     Attributes:
         valve_volts: valve voltage being applied, V.
-        silent: when True, frames are read and acted on but never answered.
-        corrupt_replies: that many next replies are sent with a wrong checksum.
         version: protocol version the board speaks.
+        (and the fault switches of :class:`~pneumatic_servo_sim.hil_faults.BoardFaults`)
         watchdog_trips: times the board's watchdog centred the valve.
         frames, bad_frames: frames received, and those refused (CRC, format).
         history: (monotonic time, valve voltage) of every change of the valve voltage.
@@ -62,7 +67,8 @@ class BoardEmulator:
     """
 
     def __init__(self, plant, pot_offset=0.0, pot_gain=10.0 / 0.45, pot_direction=1,
-                 max_step=1e-3, board_id=1, clock=time.monotonic):
+                 max_step=1e-3, board_id=1, clock=time.monotonic, dac_bits=None):
+        super().__init__()
         self.plant = plant
         self.pot_offset = pot_offset
         self.pot_gain = pot_gain
@@ -71,8 +77,7 @@ class BoardEmulator:
         self.board_id = board_id
         self.clock = clock
         self.version = proto.PROTOCOL_VERSION
-        self.silent = False
-        self.corrupt_replies = 0
+        self.dac_bits = dac_bits
         self.centre = PLANT_CENTRE
         self.watchdog = None  # s; set by HELLO
         self.hello = False
@@ -130,60 +135,71 @@ class BoardEmulator:
     def handle(self, line, now=None):
         """Act on one received line; return the reply bytes (b'' when there is none)."""
         now = self.clock() if now is None else now
+        if self.lose_request():
+            return b''
         with self._lock:
             self._advance_locked(now)
             self.frames += 1
             reply = self._reply(line, now)
-        if self.silent or not reply:
-            return b''
-        if self.corrupt_replies > 0:
-            self.corrupt_replies -= 1
-            body, _, crc = reply.rstrip(b'\n').rpartition(b'*')
-            reply = b'%s*%04X\n' % (body, (int(crc, 16) + 1) % 0x10000)
-        return reply
+        return self.emit(*reply) if reply else b''
 
     def _reply(self, line, now):
+        """Act on one line; return the reply as (frame type, fields), or None."""
         try:
             frame = proto.decode(line)
         except proto.ChecksumError:
             self.bad_frames += 1
-            return proto.encode(proto.ERROR, 0, proto.ERR_CRC)
+            return proto.ERROR, (0, proto.ERR_CRC)
         except proto.ProtocolError:
             self.bad_frames += 1
-            return proto.encode(proto.ERROR, 0, proto.ERR_FORMAT)
+            return proto.ERROR, (0, proto.ERR_FORMAT)
         self._last_frame = now
         if frame.type == proto.HELLO:
             return self._on_hello(frame, now)
-        seq = frame.fields[0] if frame.fields else 0
+        seq = frame.fields[0]
         if frame.type not in (proto.READ, proto.WRITE, proto.CENTRE):
-            return proto.encode(proto.ERROR, seq, proto.ERR_UNKNOWN)
+            return proto.ERROR, (seq, proto.ERR_UNKNOWN)
         if not self.hello:
-            return proto.encode(proto.ERROR, seq, proto.ERR_NO_HELLO)
+            return proto.ERROR, (seq, proto.ERR_NO_HELLO)
         status = proto.STATUS_WATCHDOG if self._watchdog_flag else 0
         self._watchdog_flag = False
         if frame.type == proto.READ:
             volts = self.position_volts()
-            return proto.encode(proto.POSITION, seq, proto.volts_to_uv(volts), status)
+            return proto.POSITION, (seq, proto.volts_to_uv(volts), status)
         if frame.type == proto.WRITE:
-            volts = proto.uv_to_volts(frame.fields[1])
-            if not 0.0 <= volts <= 10.0:
-                return proto.encode(proto.ERROR, seq, proto.ERR_RANGE)
-            self._set_valve(volts, now)
+            if not 0 <= frame.fields[1] <= proto.VALVE_MAX_UV:
+                return proto.ERROR, (seq, proto.ERR_RANGE)
+            self._set_valve(self._dac(proto.uv_to_volts(frame.fields[1])), now)
         else:
             self._set_valve(self.centre, now)
-        return proto.encode(proto.ACK, seq, proto.volts_to_uv(self.valve_volts), status)
+        return proto.ACK, (seq, proto.volts_to_uv(self.valve_volts), status)
+
+    def _dac(self, volts):
+        """The voltage of the DAC code nearest to ``volts``."""
+        if self.dac_bits is None:
+            return volts
+        step = 10.0 / (2 ** self.dac_bits - 1)
+        return round(volts / step) * step
 
     def _on_hello(self, frame, now):
         if len(frame.fields) != 3 or frame.fields[0] != self.version:
             self.hello = False
             self._set_valve(self.centre, now)
-            return proto.encode(proto.ERROR, 0, proto.ERR_VERSION)
+            return proto.ERROR, (0, proto.ERR_VERSION)
+        if not 0 <= frame.fields[2] <= proto.VALVE_MAX_UV:
+            self.hello = False
+            self._set_valve(self.centre, now)
+            return proto.ERROR, (0, proto.ERR_RANGE)
         self.hello = True
         self.watchdog = frame.fields[1] * 1e-3 if frame.fields[1] > 0 else None
-        self.centre = proto.uv_to_volts(frame.fields[2])
+        self.centre = self._dac(proto.uv_to_volts(frame.fields[2]))
         self._set_valve(self.centre, now)
         self._watchdog_flag = False
-        return proto.encode(proto.HELLO, self.version, self.board_id)
+        return proto.HELLO, (self.version, self.board_id)
+
+    def chatter(self):
+        """Bytes the board sends unprompted now: stale frames while ``flooding``, else b''."""
+        return self.stale_frames(FLOOD_FRAMES) if self.flooding else b''
 
 
 class HilEmulator:
@@ -223,7 +239,11 @@ class HilEmulator:
         buffer = proto.LineBuffer()
         board = self.board
         while not self._stop.is_set():
-            ready, _, _ = select.select([self._master], [], [], self.idle_period)
+            flood = board.chatter()
+            if flood:
+                self._write(flood)
+            ready, _, _ = select.select([self._master], [], [],
+                                        0.0 if flood else self.idle_period)
             if not ready:
                 board.advance()
                 continue
@@ -237,10 +257,15 @@ class HilEmulator:
             for line in buffer.feed(data):
                 reply = board.handle(line)
                 if reply:
-                    try:
-                        os.write(self._master, reply)
-                    except BlockingIOError:
-                        pass  # no reader is draining the line: the reply is lost, as on a UART
+                    self._write(reply)
+
+    def _write(self, data):
+        try:
+            os.write(self._master, data)
+        except BlockingIOError:
+            pass  # no reader is draining the line: the data is lost, as on a UART
+        except OSError:
+            pass  # EIO while no one has the slave open on some kernels
 
     def stop(self):
         """Stop serving and close the pty pair."""
@@ -307,6 +332,11 @@ def main(argv=None):
     parser.add_argument('--idle-period', type=float, default=0.001,
                         help='s: integrate the plant at least this often while the line is '
                         'idle, so that replies do not wait for it')
+    parser.add_argument('--chaos', type=float, default=0.0,
+                        help='probability that a reply suffers a random fault (lost, stale, '
+                        'corrupt, cut short, flooded, garbage, wrong acknowledgement ...; '
+                        'hil_faults.py)')
+    parser.add_argument('--chaos-seed', type=int, default=0, help='seed of those faults')
     parser.add_argument('--priority', type=int, default=0,
                         help='SCHED_FIFO priority of this process (0: normal scheduling); a '
                         "board is its own hardware, unaffected by the host's load")
@@ -318,6 +348,8 @@ def main(argv=None):
             print(f'hil_emulator: SCHED_FIFO {args.priority} refused ({exc})', file=sys.stderr)
     board = make_board(args.seed, args.initial_position, args.model, args.pot_offset,
                        args.pot_gain, -1 if args.pot_reversed else 1)
+    if args.chaos > 0.0:
+        board.chaos = (random.Random(args.chaos_seed), args.chaos)
     board.resync()
     emulator = HilEmulator(board, link=args.link, idle_period=args.idle_period)
     emulator.start()

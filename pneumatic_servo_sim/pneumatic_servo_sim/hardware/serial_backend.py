@@ -4,9 +4,14 @@ Serial backend: the rig's microcontroller I/O board over a serial line (pyserial
 One request, one reply (protocol: ``serial_protocol.py`` and ``docs/serial_protocol.md``).
 The port is opened in raw mode by pyserial; each transaction writes one frame and waits up
 to ``timeout`` seconds for the reply carrying the same sequence number. Replies to earlier,
-timed-out requests are recognised by their sequence number and skipped. A transaction that
-times out, gets a bad checksum or an ``E`` frame raises :class:`BackendError`; how many
-failures in a row are tolerated is the driver's choice.
+timed-out requests are recognised by their sequence number and skipped, but only until the
+deadline: however many lines keep arriving, a transaction ends at its deadline (the
+handshake at ``handshake_timeout``). A transaction that times out, gets a frame that does
+not decode (bad checksum, not canonical, a field out of range, unknown status bits), an
+``E`` frame, or an acknowledgement of another voltage than the one requested (beyond the
+DAC's resolution, ``serial_protocol.DAC_RESOLUTION_UV``) raises :class:`BackendError`, as
+does a voltage that cannot be sent (not finite, beyond a 32-bit field); how many failures
+in a row are tolerated is the driver's choice.
 
 With ``pipelined_writes`` (the driver's choice) :meth:`SerialBackend.write_valve_volts`
 returns once the ``W`` frame is written, without waiting for its ``A``: the acknowledgement
@@ -20,6 +25,7 @@ board its watchdog time and the valve centre: if the board hears no valid frame 
 long (the host crashed, the cable came out) it puts the valve at the centre by itself.
 """
 
+import collections
 import os
 import select
 import threading
@@ -27,6 +33,10 @@ import time
 
 from . import serial_protocol as proto
 from .backend import Backend, BackendError
+
+
+#: Lines a transaction still looks at once its deadline has passed.
+LAST_LOOK_LINES = 16
 
 
 class SerialBackend(Backend):
@@ -48,13 +58,13 @@ class SerialBackend(Backend):
         self._port = None
         self._fd = None
         self._buffer = proto.LineBuffer()
-        self._pending = []  # lines read but not yet consumed
+        self._pending = collections.deque()  # lines read but not yet consumed
         self._seq = 0
         self._lock = threading.Lock()
         self.pipelined_writes = bool(pipelined_writes)
         self.write_confirmed = not self.pipelined_writes
         self.applied_volts = None  # last valve voltage the board acknowledged
-        self._unacked = None  # (seq, monotonic send time) of a W not yet acknowledged
+        self._unacked = None  # (seq, monotonic send time, uV) of a W not yet acknowledged
         self._write_error = None
         self.writes_acknowledged = 0
 
@@ -71,7 +81,10 @@ class SerialBackend(Backend):
             raise BackendError(f'serial port {self.port_name}: {exc}') from exc
         self._fd = self._port.fileno()
         try:
-            self._port.reset_input_buffer()
+            try:
+                self._port.reset_input_buffer()
+            except (serial.SerialException, OSError) as exc:
+                raise BackendError(f'serial port {self.port_name}: {exc}') from exc
             self.board_id = self._handshake()
         except Exception:
             self.close()
@@ -82,15 +95,10 @@ class SerialBackend(Backend):
             self._buffer.clear()
             self._pending.clear()
             self._unacked = None
-            self._send(proto.encode(proto.HELLO, proto.PROTOCOL_VERSION,
+            self._send(self._encode(proto.HELLO, proto.PROTOCOL_VERSION,
                                     round(self.board_watchdog * 1e3),
                                     proto.volts_to_uv(self.centre)))
-            deadline = time.monotonic() + self.handshake_timeout
-            while True:
-                line = self._next_line(deadline)
-                if line is None:
-                    raise BackendError(f'serial port {self.port_name}: no answer to HELLO '
-                                       f'within {self.handshake_timeout:g} s')
+            for line in self._lines(time.monotonic() + self.handshake_timeout):
                 try:
                     frame = proto.decode(line)
                 except proto.ProtocolError:
@@ -100,6 +108,8 @@ class SerialBackend(Backend):
                         return proto.check_hello_reply(frame)
                     except proto.ProtocolError as exc:
                         raise BackendError(f'serial handshake: {exc}') from exc
+            raise BackendError(f'serial port {self.port_name}: no answer to HELLO within '
+                               f'{self.handshake_timeout:g} s')
 
     def close(self):
         port, self._port, self._fd = self._port, None, None
@@ -118,8 +128,9 @@ class SerialBackend(Backend):
         return proto.uv_to_volts(fields[0])
 
     def write_valve_volts(self, volts):
+        uv = self._valve_uv(volts)
         if not self.pipelined_writes:
-            fields = self._transact(proto.WRITE, proto.ACK, proto.volts_to_uv(volts))
+            fields = self._transact(proto.WRITE, proto.ACK, uv, expect_uv=uv)
             self.applied_volts = proto.uv_to_volts(fields[0])
             return self.applied_volts
         with self._lock:
@@ -127,8 +138,8 @@ class SerialBackend(Backend):
                 raise BackendError('serial port is not open')
             self._collect_ack()
             seq = self._next_seq()
-            self._send(proto.encode(proto.WRITE, seq, proto.volts_to_uv(volts)))
-            self._unacked = (seq, time.monotonic())
+            self._send(self._encode(proto.WRITE, seq, uv))
+            self._unacked = (seq, time.monotonic(), uv)
         return volts  # what was sent; the board's acknowledgement is checked later
 
     def take_write_error(self):
@@ -138,86 +149,114 @@ class SerialBackend(Backend):
         return error
 
     def safe(self):
-        fields = self._transact(proto.CENTRE, proto.ACK)
+        fields = self._transact(proto.CENTRE, proto.ACK, expect_uv=self._valve_uv(self.centre))
         return proto.uv_to_volts(fields[0])
+
+    @staticmethod
+    def _valve_uv(volts):
+        try:
+            return proto.volts_to_uv(volts)
+        except proto.ProtocolError as exc:
+            raise BackendError(f'cannot send the valve voltage: {exc}') from exc
+
+    @staticmethod
+    def _encode(frame_type, *fields):
+        try:
+            return proto.encode(frame_type, *fields)
+        except proto.ProtocolError as exc:
+            raise BackendError(str(exc)) from exc
 
     def _next_seq(self):
         self._seq = (self._seq + 1) % proto.SEQ_MODULO
         return self._seq
 
-    def _transact(self, request, reply_type, *fields):
+    def _transact(self, request, reply_type, *fields, expect_uv=None):
         """Send one request; return the reply's fields after the sequence number."""
         with self._lock:
             if self._fd is None:
                 raise BackendError('serial port is not open')
             self._collect_ack()
             seq = self._next_seq()
-            self._send(proto.encode(request, seq, *fields))
-            return self._await_reply(request, seq, reply_type, time.monotonic() + self.timeout)
+            self._send(self._encode(request, seq, *fields))
+            return self._await_reply(request, seq, reply_type, time.monotonic() + self.timeout,
+                                     expect_uv)
 
     def _collect_ack(self):
         """Take the acknowledgement of a pipelined W (caller holds the lock)."""
         if self._unacked is None:
             return
-        seq, sent = self._unacked
+        seq, sent, uv = self._unacked
         self._unacked = None
         try:
             # Normally long arrived; else wait out what is left of its timeout.
-            fields = self._await_reply(proto.WRITE, seq, proto.ACK,
-                                       max(sent + self.timeout, time.monotonic()))
+            fields = self._await_reply(proto.WRITE, seq, proto.ACK, sent + self.timeout, uv)
         except BackendError as exc:
             self._write_error = exc
         else:
             self.applied_volts = proto.uv_to_volts(fields[0])
             self.writes_acknowledged += 1
 
-    def _await_reply(self, request, seq, reply_type, deadline):
-        while True:
-            line = self._next_line(deadline)
-            if line is None:
-                raise BackendError(f'no reply to {request} {seq} within {self.timeout:g} s')
+    def _await_reply(self, request, seq, reply_type, deadline, expect_uv=None):
+        for line in self._lines(deadline):
             try:
                 frame = proto.decode(line)
             except proto.ProtocolError as exc:
                 raise BackendError(f'bad reply to {request} {seq}: {exc}') from exc
-            if not frame.fields or frame.fields[0] != seq:
+            if frame.type == proto.HELLO or frame.fields[0] != seq:
                 self.stale_replies += 1  # the answer to an earlier, timed-out request
                 continue
             if frame.type == proto.ERROR:
                 code = frame.fields[1]
                 raise BackendError(f'board refused {request} {seq}: error {code} '
-                                   f'({proto.ERROR_CODES.get(code, "?")})')
+                                   f'({proto.ERROR_CODES[code]})')
             if frame.type != reply_type:
                 raise BackendError(f'expected {reply_type} to {request} {seq}, got {frame}')
             if frame.fields[-1] & proto.STATUS_WATCHDOG:
                 self.board_watchdog_trips += 1
+            if expect_uv is not None:
+                try:
+                    proto.check_applied(request, seq, expect_uv, frame.fields[1])
+                except proto.ProtocolError as exc:
+                    raise BackendError(str(exc)) from exc
             return frame.fields[1:]
+        raise BackendError(f'no reply to {request} {seq} within {self.timeout:g} s')
 
     def _send(self, data):
         try:
             os.write(self._fd, data)
-        except OSError as exc:
+        except (OSError, TypeError) as exc:  # TypeError: closed meanwhile (no descriptor)
             raise BackendError(f'serial write failed: {exc}') from exc
 
-    def _next_line(self, deadline):
-        """Return the next complete line, or None at the deadline."""
-        if self._pending:
-            return self._pending.pop(0)
+    def _lines(self, deadline):
+        """
+        Yield the lines that arrive until ``deadline`` (monotonic s), then stop.
+
+        Lines are taken only while the deadline has not passed, however fast they come;
+        at the deadline there is one last look, at a bounded number of lines already
+        received (a reply may be waiting unread when the thread was late to look).
+        """
         while True:
-            # At the deadline one last look (a reply may be waiting unread), then give up.
             remaining = deadline - time.monotonic()
-            try:
-                ready, _, _ = select.select([self._fd], [], [], max(0.0, remaining))
-                if not ready:
-                    return None
-                data = os.read(self._fd, 4096)
-            except OSError as exc:
-                raise BackendError(f'serial read failed: {exc}') from exc
-            if not data:
-                raise BackendError('serial port closed by the other end')
-            lines = self._buffer.feed(data)
-            if lines:
-                self._pending.extend(lines[1:])
-                return lines[0]
-            if remaining <= 0:
-                return None
+            if remaining <= 0.0:
+                break
+            if self._pending:
+                yield self._pending.popleft()
+            else:
+                self._read(remaining)
+        if not self._pending:
+            self._read(0.0)
+        for _ in range(min(len(self._pending), LAST_LOOK_LINES)):
+            yield self._pending.popleft()
+
+    def _read(self, timeout):
+        """Wait up to ``timeout`` s for input; add the complete lines it brings to pending."""
+        try:
+            ready, _, _ = select.select([self._fd], [], [], timeout)
+            if not ready:
+                return
+            data = os.read(self._fd, 4096)
+        except (OSError, TypeError, ValueError) as exc:  # also: closed meanwhile
+            raise BackendError(f'serial read failed: {exc}') from exc
+        if not data:
+            raise BackendError('serial port closed by the other end')
+        self._pending.extend(self._buffer.feed(data))

@@ -5,10 +5,10 @@ Pure functions, no I/O; the full specification (message table, timeouts, handsha
 watchdog) is ``docs/serial_protocol.md`` in this package. In short, a frame is one ASCII
 line::
 
-    <TYPE> <field> <field> ... *<CRC>\n
+    <TYPE> <field> ... <field>*<CRC>\n
 
-``TYPE`` is an upper-case word, fields are decimal integers separated by single spaces, and
-``CRC`` is the CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no reflection,
+``TYPE`` is an upper-case word, fields are canonical decimal integers (no ``+``, no leading
+zeros) separated by single spaces, each in its documented range, and ``CRC`` is the CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no reflection,
 no final XOR; check value 0x29B1 for ``123456789``) of every byte before the ``*``, as four
 upper-case hex digits. Voltages travel as integer microvolts, so that neither end needs
 floating-point formatting and no resolution of a 16-bit converter is lost.
@@ -16,10 +16,20 @@ floating-point formatting and no resolution of a 16-bit converter is lost.
 
 import binascii
 import dataclasses
+import math
+import numbers
+import re
 
 PROTOCOL_VERSION = 1
 MAX_FRAME = 80  # bytes including the newline; longer input is garbage and is dropped
 SEQ_MODULO = 65536
+#: Highest valve voltage a board applies, uV (0-10 V; a W outside it is refused, E RANGE).
+VALVE_MAX_UV = 10_000_000
+#: One code of the board's 16-bit DAC over 0-10 V (152.6 uV), rounded up: an acknowledgement
+#: may report the applied voltage this far from the requested one, and no farther.
+DAC_RESOLUTION_UV = 153
+#: Every field fits the board's signed 32-bit integers.
+INT32_MAX = 2 ** 31 - 1
 
 # Host -> board
 HELLO = 'HELLO'   # HELLO <version> <watchdog_ms> <centre_uV>
@@ -37,9 +47,31 @@ ERR_CRC, ERR_FORMAT, ERR_UNKNOWN, ERR_RANGE, ERR_VERSION, ERR_NO_HELLO = range(1
 
 #: Status bits of ``P`` and ``A`` frames.
 STATUS_WATCHDOG = 0x1  # the board's watchdog centred the valve since the previous reply
+#: Every status bit version 1 defines; a frame with any other bit set is refused.
+STATUS_BITS = STATUS_WATCHDOG
 
-#: Number of integer fields each frame type carries.
-FIELD_COUNTS = {HELLO: None, READ: 1, WRITE: 2, CENTRE: 1, POSITION: 3, ACK: 3, ERROR: 2}
+_SEQ = ('seq', 0, SEQ_MODULO - 1)
+_INT32 = (-INT32_MAX, INT32_MAX)
+_STATUS = ('status', 0, STATUS_BITS)
+#: Fields of each frame type: (name, lowest, highest). HELLO carries one or more fields,
+#: each in 0..INT32_MAX (what they mean depends on the direction and on the version).
+FIELDS = {
+    READ: (_SEQ,),
+    WRITE: (_SEQ, ('valve_uV', *_INT32)),  # the board checks the valve range (E RANGE)
+    CENTRE: (_SEQ,),
+    POSITION: (_SEQ, ('pot_uV', *_INT32), _STATUS),
+    ACK: (_SEQ, ('applied_uV', 0, VALVE_MAX_UV), _STATUS),
+    ERROR: (_SEQ, ('code', min(ERROR_CODES), max(ERROR_CODES))),
+}
+_HELLO_FIELD = ('field', 0, INT32_MAX)
+_MAX_HELLO_FIELDS = 8
+
+#: Number of integer fields each frame type carries (None: HELLO, one or more).
+FIELD_COUNTS = {HELLO: None, **{kind: len(fields) for kind, fields in FIELDS.items()}}
+
+_TYPE_TEXT = re.compile(rb'[A-Z]+')
+_INTEGER_TEXT = re.compile(rb'0|-?[1-9][0-9]{0,9}')  # canonical decimal: no +, _, 0 pad
+_CRC_TEXT = re.compile(rb'[0-9A-F]{4}')
 
 
 class ProtocolError(ValueError):
@@ -70,53 +102,102 @@ def crc16(data):
     return binascii.crc_hqx(data, 0xFFFF)
 
 
-def encode(frame_type, *fields):
-    """Return the bytes of one frame, newline included."""
-    body = ' '.join([frame_type, *(str(int(v)) for v in fields)]).encode('ascii')
+def field_problem(frame_type, fields):
+    """Return what is wrong with the fields of a frame of ``frame_type``, or None."""
+    if frame_type == HELLO:
+        if not 1 <= len(fields) <= _MAX_HELLO_FIELDS:
+            return f'HELLO frame has {len(fields)} fields, expected 1 to {_MAX_HELLO_FIELDS}'
+        specs = (_HELLO_FIELD,) * len(fields)
+    elif frame_type in FIELDS:
+        specs = FIELDS[frame_type]
+        if len(fields) != len(specs):
+            return f'{frame_type} frame has {len(fields)} fields, expected {len(specs)}'
+    else:
+        return f'unknown frame type {frame_type!r}'
+    for (name, lo, hi), value in zip(specs, fields):
+        if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+            return f'{frame_type} {name} = {value!r} is not an integer'
+        if not lo <= value <= hi:
+            return f'{frame_type} {name} = {value} is outside {lo}..{hi}'
+        if name == 'status' and value & ~STATUS_BITS:
+            return (f'{frame_type} status = {value:#x} has bits that version '
+                    f'{PROTOCOL_VERSION} does not define ({value & ~STATUS_BITS:#x})')
+    return None
+
+
+def seal(body):
+    """Return a frame of ``body`` (bytes before the ``*``): its CRC and newline added."""
     return b'%s*%04X\n' % (body, crc16(body))
+
+
+def encode(frame_type, *fields):
+    """
+    Return the bytes of one frame, newline included.
+
+    Raises :class:`ProtocolError` for fields :func:`decode` would refuse (not integers, out
+    of range), so that every frame encoded decodes to the same type and fields.
+    """
+    problem = field_problem(frame_type, fields)
+    if problem:
+        raise ProtocolError(f'cannot encode: {problem}')
+    return seal(' '.join([frame_type, *(str(int(v)) for v in fields)]).encode('ascii'))
 
 
 def decode(line):
     """
-    Decode one line (bytes, with or without the newline) into a :class:`Frame`.
+    Decode one line (bytes, with or without its line ending) into a :class:`Frame`.
 
-    Raises :class:`ChecksumError` for a CRC mismatch and :class:`ProtocolError` for
-    anything else malformed (no ``*``, bad hex, unknown type, wrong field count, a field
-    that is not a decimal integer).
+    Only the canonical form is accepted: an upper-case type, single spaces, fields as
+    decimal integers without sign ``+``, leading zeros, ``_`` or white space, then ``*`` and
+    four upper-case hex digits. Raises :class:`ChecksumError` for a CRC mismatch and
+    :class:`ProtocolError` for anything else (too long, no or malformed checksum, a token
+    not canonical, unknown type, wrong field count, a field out of range, unknown status
+    bits).
     """
-    line = line.rstrip(b'\r\n')
+    if not isinstance(line, (bytes, bytearray, memoryview)):
+        raise ProtocolError(f'a frame is bytes, not {type(line).__name__}')
+    line = bytes(line)
+    if line.endswith(b'\n'):
+        line = line[:-1]
+    if line.endswith(b'\r'):
+        line = line[:-1]
     if len(line) >= MAX_FRAME:
         raise ProtocolError(f'frame of {len(line)} bytes is longer than {MAX_FRAME - 1}')
     body, star, crc_text = line.rpartition(b'*')
     if not star:
         raise ProtocolError(f'no checksum in {line!r}')
-    if len(crc_text) != 4:
-        raise ProtocolError(f'checksum {crc_text!r} is not four hex digits')
-    try:
-        crc = int(crc_text, 16)
-    except ValueError:
-        raise ProtocolError(f'checksum {crc_text!r} is not four hex digits') from None
+    if not _CRC_TEXT.fullmatch(crc_text):
+        raise ProtocolError(f'checksum {crc_text!r} is not four upper-case hex digits')
+    crc = int(crc_text, 16)
     if crc != crc16(body):
         raise ChecksumError(f'checksum {crc:04X} does not match {crc16(body):04X} of {body!r}')
-    try:
-        parts = body.decode('ascii').split(' ')
-    except UnicodeDecodeError:
-        raise ProtocolError(f'non-ASCII frame {body!r}') from None
-    frame_type, texts = parts[0], parts[1:]
-    if frame_type not in FIELD_COUNTS:
-        raise ProtocolError(f'unknown frame type {frame_type!r}')
-    expected = FIELD_COUNTS[frame_type]
-    if expected is not None and len(texts) != expected:
-        raise ProtocolError(f'{frame_type} frame has {len(texts)} fields, expected {expected}')
-    try:
-        fields = tuple(int(t) for t in texts)
-    except ValueError:
-        raise ProtocolError(f'{body!r}: fields must be decimal integers') from None
+    tokens = body.split(b' ')
+    if not _TYPE_TEXT.fullmatch(tokens[0]):
+        raise ProtocolError(f'{body!r}: frame type {tokens[0]!r} is not an upper-case word')
+    for text in tokens[1:]:
+        if not _INTEGER_TEXT.fullmatch(text):
+            raise ProtocolError(f'{body!r}: field {text!r} is not a canonical decimal integer '
+                                "(digits, an optional '-', no leading zero, one space apart)")
+    frame_type = tokens[0].decode('ascii')
+    fields = tuple(int(text) for text in tokens[1:])
+    problem = field_problem(frame_type, fields)
+    if problem:
+        raise ProtocolError(f'{body!r}: {problem}')
     return Frame(frame_type, fields)
 
 
+def check_applied(request, seq, requested_uv, applied_uv):
+    """Raise :class:`ProtocolError` when an acknowledgement's voltage is not the request's."""
+    if abs(applied_uv - requested_uv) > DAC_RESOLUTION_UV:
+        raise ProtocolError(f'the board acknowledged {request} {seq} with {applied_uv} uV '
+                            f'applied, not the {requested_uv} uV requested (more than the '
+                            f"DAC's resolution of {DAC_RESOLUTION_UV} uV apart)")
+
+
 def volts_to_uv(volts):
-    """Volts -> integer microvolts (the wire unit)."""
+    """Volts -> integer microvolts (the wire unit); :class:`ProtocolError` if not finite."""
+    if not math.isfinite(volts):
+        raise ProtocolError(f'voltage {volts!r} V is not finite')
     return int(round(volts * 1e6))
 
 
@@ -134,11 +215,14 @@ def check_hello_reply(frame):
     """
     if frame.type == ERROR and len(frame.fields) == 2 and frame.fields[1] == ERR_VERSION:
         raise VersionError(f'the board refused protocol version {PROTOCOL_VERSION}')
-    if frame.type != HELLO or len(frame.fields) < 2:
+    if frame.type != HELLO:
         raise ProtocolError(f'expected a HELLO reply, got {frame}')
     if frame.fields[0] != PROTOCOL_VERSION:
         raise VersionError(f'the board speaks protocol version {frame.fields[0]}, the driver '
                            f'version {PROTOCOL_VERSION}')
+    if len(frame.fields) != 2:
+        raise ProtocolError(f'a version {PROTOCOL_VERSION} HELLO reply has 2 fields '
+                            f'(version, board id), got {frame}')
     return frame.fields[1]
 
 
@@ -146,36 +230,47 @@ class LineBuffer:
     """
     Collects bytes from a stream and returns complete lines (newline stripped).
 
-    An unterminated run longer than :data:`MAX_FRAME` is dropped up to the next newline
-    (noise on the line, or a peer speaking another protocol), and counted in ``dropped``.
+    A line is at most ``max_line`` bytes with its newline (:data:`MAX_FRAME`); a longer run
+    (noise on the line, or a peer speaking another protocol) is dropped up to the next
+    newline, counted once in ``dropped``, and never held in memory beyond ``max_line``
+    bytes, however much arrives.
     """
 
-    def __init__(self):
+    def __init__(self, max_line=MAX_FRAME):
+        self.max_line = int(max_line)
         self._data = bytearray()
         self._discarding = False
         self.dropped = 0
 
     def feed(self, data):
         """Add bytes; return the list of complete lines now available."""
-        self._data += data
+        data = bytes(data)
         lines = []
-        while True:
-            end = self._data.find(b'\n')
+        start = 0
+        while start < len(data):
+            end = data.find(b'\n', start)
             if end < 0:
-                if len(self._data) >= MAX_FRAME:
-                    self._data.clear()
-                    if not self._discarding:
-                        self.dropped += 1
-                    self._discarding = True
-                return lines
-            line = bytes(self._data[:end])
-            del self._data[:end + 1]
-            if self._discarding or len(line) >= MAX_FRAME:
-                self._discarding = False
-                if len(line) >= MAX_FRAME:
-                    self.dropped += 1
-                continue
-            lines.append(line)
+                self._hold(data, start, len(data))
+                break
+            self._hold(data, start, end)
+            if self._discarding:
+                self._discarding = False  # the end of a dropped run
+            else:
+                lines.append(bytes(self._data))
+            self._data.clear()
+            start = end + 1
+        return lines
+
+    def _hold(self, data, start, end):
+        """Keep data[start:end] as part of the current line, unless that makes it too long."""
+        if self._discarding:
+            return
+        if len(self._data) + end - start >= self.max_line:
+            self._data.clear()
+            self._discarding = True
+            self.dropped += 1
+        else:
+            self._data += data[start:end]
 
     def clear(self):
         """Forget any partial line."""
