@@ -239,11 +239,10 @@ class HilEmulator:
         buffer = proto.LineBuffer()
         board = self.board
         while not self._stop.is_set():
-            flood = board.chatter()
-            if flood:
-                self._write(flood)
-            ready, _, _ = select.select([self._master], [], [],
-                                        0.0 if flood else self.idle_period)
+            flooding = [self._master] if board.flooding else []
+            ready, writable, _ = select.select([self._master], flooding, [], self.idle_period)
+            if writable:  # keep the line full, as fast as the host drains it
+                self._write(board.chatter())
             if not ready:
                 board.advance()
                 continue

@@ -43,6 +43,43 @@ def test_well_checksummed_nonsense_is_rejected(body):
     assert not isinstance(info.value, proto.ChecksumError)
 
 
+@pytest.mark.parametrize('body', [
+    b'R +1', b'W 1 2_500_000', b'R\t1', b'W 1\t5000000', b'R 01', b'R -0', b'R  1', b'R 1 ',
+    b' R 1', b'r 1', b'W 1 5e6', b'W 1 5000000.0', b'R \xd9\xa1',
+])
+def test_non_canonical_numbers_and_spacing_are_rejected(body):
+    with pytest.raises(proto.ProtocolError, match='canonical|upper-case word'):
+        proto.decode(_framed(body))
+
+
+@pytest.mark.parametrize('crc', [b'0x29', b'ea45', b'+EA4', b' EA4', b'EA_4', b'EA45 '])
+def test_a_checksum_in_another_form_is_rejected(crc):
+    with pytest.raises(proto.ProtocolError, match='four upper-case hex digits'):
+        proto.decode(b'R 17*' + crc)
+
+
+@pytest.mark.parametrize('body, problem', [
+    (b'R 65536', 'seq = 65536 is outside 0..65535'),
+    (b'R -1', 'seq = -1 is outside'),
+    (b'P 70000 4000000 0', 'seq = 70000'),
+    (b'P 1 4000000 2', 'bits that version 1 does not define'),
+    (b'A 1 5000000 129', 'bits that version 1 does not define'),
+    (b'A 1 10000001 0', 'applied_uV = 10000001 is outside 0..10000000'),
+    (b'E 1 7', 'code = 7 is outside 1..6'),
+    (b'W 1 9999999999', 'valve_uV = 9999999999 is outside'),
+    (b'HELLO', 'HELLO frame has 0 fields'),
+])
+def test_fields_out_of_their_range_are_rejected(body, problem):
+    with pytest.raises(proto.ProtocolError, match=problem):
+        proto.decode(_framed(body))
+
+
+def test_an_acknowledgement_must_report_the_requested_voltage():
+    proto.check_applied(proto.WRITE, 3, 5_250_000, 5_250_000 + proto.DAC_RESOLUTION_UV)
+    with pytest.raises(proto.ProtocolError, match='5400000 uV applied, not the 5250000'):
+        proto.check_applied(proto.WRITE, 3, 5_250_000, 5_400_000)
+
+
 def test_line_buffer_splits_frames_and_resynchronises_after_noise():
     buffer = proto.LineBuffer()
     a, b = proto.encode(proto.READ, 1), proto.encode(proto.READ, 2)

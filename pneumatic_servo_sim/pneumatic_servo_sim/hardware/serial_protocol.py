@@ -52,7 +52,7 @@ STATUS_BITS = STATUS_WATCHDOG
 
 _SEQ = ('seq', 0, SEQ_MODULO - 1)
 _INT32 = (-INT32_MAX, INT32_MAX)
-_STATUS = ('status', 0, STATUS_BITS)
+_STATUS = ('status', 0, INT32_MAX)  # and no bit outside STATUS_BITS
 #: Fields of each frame type: (name, lowest, highest). HELLO carries one or more fields,
 #: each in 0..INT32_MAX (what they mean depends on the direction and on the version).
 FIELDS = {
@@ -71,6 +71,7 @@ FIELD_COUNTS = {HELLO: None, **{kind: len(fields) for kind, fields in FIELDS.ite
 
 _TYPE_TEXT = re.compile(rb'[A-Z]+')
 _INTEGER_TEXT = re.compile(rb'0|-?[1-9][0-9]{0,9}')  # canonical decimal: no +, _, 0 pad
+_BODY_TEXT = re.compile(rb'[A-Z]+(?: (?:0|-?[1-9][0-9]{0,9}))*')
 _CRC_TEXT = re.compile(rb'[0-9A-F]{4}')
 
 
@@ -102,8 +103,12 @@ def crc16(data):
     return binascii.crc_hqx(data, 0xFFFF)
 
 
-def field_problem(frame_type, fields):
-    """Return what is wrong with the fields of a frame of ``frame_type``, or None."""
+def field_problem(frame_type, fields, integers=False):
+    """
+    Return what is wrong with the fields of a frame of ``frame_type``, or None.
+
+    ``integers``: the fields are known to be ints (decoded), so their types are not checked.
+    """
     if frame_type == HELLO:
         if not 1 <= len(fields) <= _MAX_HELLO_FIELDS:
             return f'HELLO frame has {len(fields)} fields, expected 1 to {_MAX_HELLO_FIELDS}'
@@ -115,7 +120,8 @@ def field_problem(frame_type, fields):
     else:
         return f'unknown frame type {frame_type!r}'
     for (name, lo, hi), value in zip(specs, fields):
-        if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+        if not integers and (not isinstance(value, numbers.Integral)
+                             or isinstance(value, bool)):
             return f'{frame_type} {name} = {value!r} is not an integer'
         if not lo <= value <= hi:
             return f'{frame_type} {name} = {value} is outside {lo}..{hi}'
@@ -172,15 +178,15 @@ def decode(line):
     if crc != crc16(body):
         raise ChecksumError(f'checksum {crc:04X} does not match {crc16(body):04X} of {body!r}')
     tokens = body.split(b' ')
-    if not _TYPE_TEXT.fullmatch(tokens[0]):
-        raise ProtocolError(f'{body!r}: frame type {tokens[0]!r} is not an upper-case word')
-    for text in tokens[1:]:
-        if not _INTEGER_TEXT.fullmatch(text):
-            raise ProtocolError(f'{body!r}: field {text!r} is not a canonical decimal integer '
-                                "(digits, an optional '-', no leading zero, one space apart)")
+    if not _BODY_TEXT.fullmatch(body):
+        if not _TYPE_TEXT.fullmatch(tokens[0]):
+            raise ProtocolError(f'{body!r}: frame type {tokens[0]!r} is not an upper-case word')
+        text = next(t for t in tokens[1:] if not _INTEGER_TEXT.fullmatch(t))
+        raise ProtocolError(f'{body!r}: field {text!r} is not a canonical decimal integer '
+                            "(digits, an optional '-', no leading zero, one space apart)")
     frame_type = tokens[0].decode('ascii')
-    fields = tuple(int(text) for text in tokens[1:])
-    problem = field_problem(frame_type, fields)
+    fields = tuple(map(int, tokens[1:]))
+    problem = field_problem(frame_type, fields, integers=True)
     if problem:
         raise ProtocolError(f'{body!r}: {problem}')
     return Frame(frame_type, fields)
