@@ -140,11 +140,15 @@ class BoardEmulator(BoardFaults):
         with self._lock:
             self._advance_locked(now)
             self.frames += 1
-            reply = self._reply(line, now)
-        return self.emit(*reply) if reply else b''
+            return self._reply(line, now)
 
     def _reply(self, line, now):
-        """Act on one line; return the reply as (frame type, fields), or None."""
+        """Act on one line; return the bytes of the reply, misbehaving as switched."""
+        frame_type, fields = self._answer(line, now)
+        return self.emit(frame_type, fields)
+
+    def _answer(self, line, now):
+        """Act on one line; return the reply as (frame type, fields)."""
         try:
             frame = proto.decode(line)
         except proto.ChecksumError:

@@ -202,9 +202,10 @@ def check_applied(request, seq, requested_uv, applied_uv):
 
 def volts_to_uv(volts):
     """Volts -> integer microvolts (the wire unit); :class:`ProtocolError` if not finite."""
-    if not math.isfinite(volts):
-        raise ProtocolError(f'voltage {volts!r} V is not finite')
-    return int(round(volts * 1e6))
+    microvolts = volts * 1e6
+    if not math.isfinite(microvolts):
+        raise ProtocolError(f'voltage {volts!r} V is not finite in microvolts')
+    return int(round(microvolts))
 
 
 def uv_to_volts(microvolts):
