@@ -54,11 +54,13 @@ DRIVER_PARAMETERS = (
               'potentiometer ADC'),
     read_only('iio.adc_channel', 'integer', 0, '', 'ADC channel: in_voltageN_raw', 0, 255),
     read_only('iio.adc_gain', 'double', 1.0, '', 'Potentiometer volts per ADC-input volt '
-              '(divider in front of the ADC)', -1e3, 1e3),
+              '(divider in front of the ADC; > 0, a reversed potentiometer is '
+              'calibration.direction)', 1e-3, 1e3),
     read_only('iio.dac_device', 'string', 'iio:device1', '', 'IIO device of the valve DAC'),
     read_only('iio.dac_channel', 'integer', 0, '', 'DAC channel: out_voltageN_raw', 0, 255),
     read_only('iio.dac_gain', 'double', 1.0, '', 'Valve volts per DAC-output volt '
-              '(amplifier in front of the valve)', -1e3, 1e3),
+              '(amplifier in front of the valve; > 0, since a negative gain turns every '
+              'voltage, the centre included, into DAC code 0)', 1e-3, 1e3),
     read_only('serial.port', 'string', '/dev/ttyACM0', '', 'Serial device of the I/O board '
               '(or the hil_emulator pty)'),
     read_only('serial.baudrate', 'integer', 921600, 'bit/s', 'Line speed (ignored by USB CDC '

@@ -25,10 +25,9 @@ Whatever fails in the sampling thread itself latches a fault and ends the run
 import math
 import time
 
-from pneumatic_servo_control.schema.driver import BACKENDS
-
 from .backend import BackendError
 from .calibration import CalibrationError, PositionCalibration
+from .parameter_checks import device_problems, range_problems
 from .sampler import Sampler
 from .supervisor import FaultSupervisor
 from .timing import figures_ms, TimingStatistics
@@ -36,10 +35,11 @@ from .valve_output import ValveOutput
 
 
 def validate_driver_parameters(values):
-    """Cross-parameter checks of a proposed set; one message per problem (empty = ok)."""
-    problems = []
-    if values['backend'] not in BACKENDS:
-        problems.append(f"backend {values['backend']!r} is not one of " + ', '.join(BACKENDS))
+    """Checks of a complete proposed set; one message per problem (empty = ok)."""
+    problems = range_problems(values)  # every value again: type, finite, range, choices
+    if problems:
+        return problems
+    problems = device_problems(values)
     lo, centre, hi = values['valve.u_min'], values['valve.centre'], values['valve.u_max']
     if not lo < centre < hi:
         problems.append(f'valve limits need u_min < centre < u_max, got {lo:g} < {centre:g} '
@@ -60,9 +60,6 @@ def validate_driver_parameters(values):
     if not values['daqmx.ai_min'] < values['daqmx.ai_max']:
         problems.append('daqmx input range needs ai_min < ai_max, got '
                         f"{values['daqmx.ai_min']:g} >= {values['daqmx.ai_max']:g} V")
-    for name in ('iio.adc_gain', 'iio.dac_gain'):
-        if values[name] == 0.0:
-            problems.append(f'{name} must be non-zero')
     return problems
 
 

@@ -56,8 +56,9 @@ class IioBackend(Backend):
                  dac_device='iio:device1', dac_channel=0, adc_gain=1.0, dac_gain=1.0,
                  centre=5.0):
         super().__init__(centre)
-        if adc_gain == 0.0 or dac_gain == 0.0:
-            raise ValueError('adc_gain and dac_gain must be non-zero')
+        for name, gain in (('adc_gain', adc_gain), ('dac_gain', dac_gain)):
+            if not 0.0 < gain < float('inf'):  # a negative dac_gain maps every voltage to 0
+                raise ValueError(f'{name} = {gain!r} must be positive and finite')
         self.root = root
         self.adc_dir = os.path.join(root, adc_device)
         self.dac_dir = os.path.join(root, dac_device)

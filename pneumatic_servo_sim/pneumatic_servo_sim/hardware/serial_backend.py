@@ -47,6 +47,14 @@ class SerialBackend(Backend):
     def __init__(self, port, baudrate=921600, timeout=0.02, board_watchdog=0.1, centre=5.0,
                  handshake_timeout=1.0, pipelined_writes=False):
         super().__init__(centre)
+        for name, value in (('timeout', timeout), ('handshake_timeout', handshake_timeout)):
+            if not 0.0 < value < float('inf'):
+                raise ValueError(f'{name} = {value!r} s must be positive and finite')
+        if not 0.0 <= board_watchdog < float('inf'):
+            raise ValueError(f'board_watchdog = {board_watchdog!r} s must be 0 (off) or '
+                             'positive and finite')
+        if not 0 <= proto.volts_to_uv(self.centre) <= proto.VALVE_MAX_UV:
+            raise ValueError(f'centre = {centre!r} V is outside the 0-10 V of a board')
         self.port_name = port
         self.baudrate = int(baudrate)
         self.timeout = float(timeout)
