@@ -2,7 +2,8 @@
 
 A hostile board of this script's own (a thread on a pty, not ``hil_emulator``, so that the
 same script measures any version of the backend) and ``SerialBackend`` with the driver's
-default ``serial.timeout`` of 8 ms and a 1 s handshake timeout. Figures (JSON lines):
+default ``serial.timeout`` of 8 ms and a 1 s handshake timeout. Figures (JSON lines, the
+median of three runs, and the longest as ``max``):
 
 - ``serial_flood_read_ms``: one ``R`` transaction while the board sends stale-sequence
   ``P`` frames for 2 s and never the awaited reply; target: the 8 ms timeout.
@@ -17,6 +18,7 @@ measure another tree's backend, put that tree's ``pneumatic_servo_sim`` first on
 
 import json
 import os
+import statistics
 import threading
 import time
 import tty
@@ -26,6 +28,7 @@ from pneumatic_servo_sim.hardware.backend import BackendError
 from pneumatic_servo_sim.hardware.serial_backend import SerialBackend
 
 FLOOD_S = 2.0
+REPEATS = 3
 TIMEOUT = 0.008
 HANDSHAKE_TIMEOUT = 1.0
 
@@ -115,9 +118,11 @@ def main():
     for name, run, target in (('serial_flood_read_ms', flood_read, TIMEOUT * 1e3),
                               ('serial_garbage_handshake_ms', garbage_handshake,
                                HANDSHAKE_TIMEOUT * 1e3)):
-        elapsed, outcome = run()
-        print(json.dumps({'name': name, 'value': round(elapsed, 2), 'unit': 'ms',
-                          'target': target, 'outcome': str(outcome)[:120]}), flush=True)
+        runs = [run() for _ in range(REPEATS)]
+        elapsed = sorted(ms for ms, _ in runs)
+        print(json.dumps({'name': name, 'value': round(statistics.median(elapsed), 2),
+                          'unit': 'ms', 'target': target, 'max': round(elapsed[-1], 2),
+                          'outcome': str(runs[-1][1])[:120]}), flush=True)
 
 
 if __name__ == '__main__':

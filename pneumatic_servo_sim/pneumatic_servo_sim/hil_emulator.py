@@ -179,7 +179,7 @@ class BoardEmulator(BoardFaults):
         return proto.ACK, (seq, proto.volts_to_uv(self.valve_volts), status)
 
     def _dac(self, volts):
-        """The voltage of the DAC code nearest to ``volts``."""
+        """Return the voltage of the DAC code nearest to ``volts``."""
         if self.dac_bits is None:
             return volts
         step = 10.0 / (2 ** self.dac_bits - 1)

@@ -21,7 +21,7 @@ GARBAGE = b'\x00\xff+1 2_500_000\t*0x29 \x7f garbage\n'
 
 
 def seal(body):
-    """The bytes of a frame with body ``body`` (text the codec does not check) and its CRC."""
+    """Return the bytes of a frame of ``body`` (text the codec does not check) with its CRC."""
     return proto.seal(body.encode('ascii'))
 
 

@@ -35,7 +35,7 @@ from .valve_output import ValveOutput
 
 
 def validate_driver_parameters(values):
-    """Checks of a complete proposed set; one message per problem (empty = ok)."""
+    """Check a complete proposed set; return one message per problem (empty = ok)."""
     problems = range_problems(values)  # every value again: type, finite, range, choices
     if problems:
         return problems

@@ -31,7 +31,7 @@ def device_problems(values):
     problems = []
     for name in DEVICE_NAMES.get(values['backend'], ()):
         if not str(values[name]).strip():
-            problems.append(f"{name} = {values[name]!r} is empty (backend "
+            problems.append(f'{name} = {values[name]!r} is empty (backend '
                             f"{values['backend']!r} needs it)")
     watchdog, period = values['serial.board_watchdog'], values['period']
     timeout = values['serial.timeout']

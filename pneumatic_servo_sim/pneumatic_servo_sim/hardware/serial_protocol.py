@@ -8,9 +8,10 @@ line::
     <TYPE> <field> ... <field>*<CRC>\n
 
 ``TYPE`` is an upper-case word, fields are canonical decimal integers (no ``+``, no leading
-zeros) separated by single spaces, each in its documented range, and ``CRC`` is the CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no reflection,
-no final XOR; check value 0x29B1 for ``123456789``) of every byte before the ``*``, as four
-upper-case hex digits. Voltages travel as integer microvolts, so that neither end needs
+zeros) separated by single spaces, each in its documented range, and ``CRC`` is the
+CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no reflection, no final XOR;
+check value 0x29B1 for ``123456789``) of every byte before the ``*``, as four upper-case hex
+digits. Voltages travel as integer microvolts, so that neither end needs
 floating-point formatting and no resolution of a 16-bit converter is lost.
 """
 
