@@ -30,7 +30,7 @@ def test_the_defaults_are_valid():
     ({'period': '0.01'}, "period = '0.01' must be of type double"),
     ({'backend': 'usb'}, "backend = 'usb' is not one of"),
     ({'daqmx.terminal_config': 'AC'}, "daqmx.terminal_config = 'AC' is not one of"),
-    ({'serial.board_watchdog': 0.005}, 'must be 0 (off) or exceed the period plus'),
+    ({'serial.board_watchdog': 0.015}, 'must be 0 (off) or longer than two periods'),
     ({'calibration.drive': 4.0, 'valve.u_min': 3.0}, 'calibration.drive = 4 V from the centre'),
     ({'calibration.still_time': 10.0, 'calibration.phase_timeout': 5.0},
      'must be shorter than calibration.phase_timeout'),

@@ -44,7 +44,7 @@ def test_well_checksummed_nonsense_is_rejected(body):
 
 
 @pytest.mark.parametrize('body', [
-    b'R +1', b'W 1 2_500_000', b'R\t1', b'W 1\t5000000', b'R 01', b'R -0', b'R  1', b'R 1 ',
+    b'R +1', b'W 1 2_500_000', b'R\t1', b'W 1 \t5000000', b'R 1\t', b'W 1\t5000000', b'R 01', b'R -0', b'R  1', b'R 1 ',
     b' R 1', b'r 1', b'W 1 5e6', b'W 1 5000000.0', b'R \xd9\xa1',
 ])
 def test_non_canonical_numbers_and_spacing_are_rejected(body):
@@ -52,10 +52,13 @@ def test_non_canonical_numbers_and_spacing_are_rejected(body):
         proto.decode(_framed(body))
 
 
-@pytest.mark.parametrize('crc', [b'0x29', b'ea45', b'+EA4', b' EA4', b'EA_4', b'EA45 '])
-def test_a_checksum_in_another_form_is_rejected(crc):
+@pytest.mark.parametrize('line', [
+    b'R 6882*0x29',  # the CRC of 'R 6882' is 0x0029: right value, wrong form
+    b'R 17*ea45', b'R 17*+EA4', b'R 17* EA4', b'R 17*EA_4', b'R 17*EA45 ', b'R 17*0XEA45',
+])
+def test_a_checksum_in_another_form_is_rejected(line):
     with pytest.raises(proto.ProtocolError, match='four upper-case hex digits'):
-        proto.decode(b'R 17*' + crc)
+        proto.decode(line)
 
 
 @pytest.mark.parametrize('body, problem', [

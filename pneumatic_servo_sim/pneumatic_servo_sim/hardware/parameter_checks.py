@@ -34,11 +34,10 @@ def device_problems(values):
             problems.append(f'{name} = {values[name]!r} is empty (backend '
                             f"{values['backend']!r} needs it)")
     watchdog, period = values['serial.board_watchdog'], values['period']
-    timeout = values['serial.timeout']
-    if watchdog != 0.0 and not watchdog > period + timeout:
-        problems.append(f'serial.board_watchdog = {watchdog:g} s must be 0 (off) or exceed '
-                        f'the period plus serial.timeout ({period:g} + {timeout:g} s), or '
-                        'the board centres the valve whenever one sample is late')
+    if watchdog != 0.0 and not watchdog > 2.0 * period:
+        problems.append(f'serial.board_watchdog = {watchdog:g} s must be 0 (off) or longer '
+                        f'than two periods (2 x {period:g} s), or the board centres the valve '
+                        'whenever one sample is late')
     centre, drive = values['valve.centre'], values['calibration.drive']
     lo, hi = values['valve.u_min'], values['valve.u_max']
     if not (lo <= centre - drive and centre + drive <= hi):
