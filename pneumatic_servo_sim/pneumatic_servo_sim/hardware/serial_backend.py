@@ -251,7 +251,7 @@ class SerialBackend(Backend):
                 yield self._pending.popleft()
             else:
                 self._read(remaining)
-        if not self._pending:
+        if len(self._pending) < LAST_LOOK_LINES:  # what has arrived meanwhile, if few lines wait
             self._read(0.0)
         for _ in range(min(len(self._pending), LAST_LOOK_LINES)):
             yield self._pending.popleft()
