@@ -150,8 +150,9 @@ class _EvaluatorProgress:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        from pneumatic_servo_control.ros.cdr import get_codec
         from pneumatic_servo_control.ros.qos import loop_qos
+        from pneumatic_servo_control.ros.raw_subscription import (DroppedMessages,
+                                                                  subscribe_decoded)
         from pneumatic_servo_msgs.msg import TrackingError
         self._rclpy = rclpy
         self.context = Context()
@@ -161,14 +162,14 @@ class _EvaluatorProgress:
         self.node = rclpy.create_node('run_experiment_progress', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        codec = get_codec(TrackingError)
         self.last_ns = -1
 
-        def on_error(raw):
-            self.last_ns = max(self.last_ns, codec.decode(raw).stamp_ns)
+        def on_error(msg):
+            self.last_ns = max(self.last_ns, msg.stamp_ns)
 
-        self.node.create_subscription(TrackingError, EVALUATOR_TOPIC, on_error, loop_qos(),
-                                      raw=True)
+        self.dropped_messages = DroppedMessages(self.node.get_logger())
+        subscribe_decoded(self.node, TrackingError, EVALUATOR_TOPIC, on_error, loop_qos(),
+                          self.dropped_messages)
 
     def spin(self, seconds):
         """Serve the subscription for up to ``seconds`` (s)."""

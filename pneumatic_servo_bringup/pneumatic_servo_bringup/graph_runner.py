@@ -25,6 +25,7 @@ theirs.
 import signal
 import time
 
+from pneumatic_servo_control.ros.raw_subscription import log_dropped
 from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
 from pneumatic_servo_control.schema import tree
 import rclpy
@@ -177,6 +178,7 @@ class ComposedGraph:
             for node in reversed(self.extras):
                 node.destroy_node()
             for node in reversed(list(self.nodes.values())):
+                log_dropped(node)
                 node.destroy_node()
         finally:
             rclpy.try_shutdown(context=self.context)

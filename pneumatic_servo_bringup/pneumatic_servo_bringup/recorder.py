@@ -14,9 +14,12 @@ recorder's clock otherwise (``/parameter_events``; with ``use_sim_time`` true, w
 default here, that is sim time, as ``ros2 bag record --use-sim-time`` does).
 
 How messages reach it. Stand-alone (``record``): one raw DDS subscription per topic, as
-``ros2 bag record`` does. Composed with the loop: ``tap(nodes)`` wraps the nodes' publishers
-(``publisher_tap`` says why); ``/parameter_events`` still comes through a subscription. The
-bag is the same either way (topics, types, schemas, offered QoS, stamps, bytes; tested).
+``ros2 bag record`` does; a payload of a flat type (the loop's and ``/clock``) that does not
+decode (``ros.cdr``) is dropped, counted in ``dropped_messages`` and logged, never written
+(its log time could not be read, nor could any tool read it back). Composed with the loop:
+``tap(nodes)`` wraps the nodes' publishers (``publisher_tap`` says why);
+``/parameter_events`` still comes through a subscription. The bag is the same either way
+(topics, types, schemas, offered QoS, stamps, bytes; tested).
 
 Writes are batched; the MCAP summary, footer and metadata.yaml are written at close. So that
 a SIGKILL loses at most ``flush_period`` (default 0.5 s wall), a steady-clock timer writes the
@@ -38,10 +41,12 @@ import sys
 import time
 
 from pneumatic_servo_bringup import publisher_tap
-from pneumatic_servo_bringup.bag_writer import BagWriter, qos_profile
+from pneumatic_servo_bringup.bag_writer import BagWriter
 from pneumatic_servo_bringup.graph import RECORDER
+from pneumatic_servo_bringup.recorded_topic import offered_qos, RecordedTopic
 from pneumatic_servo_bringup.typestore import has_header, import_type, project_typestore
 from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos, READY_TOPIC
+from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.stamps import fq_node_name
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -65,36 +70,6 @@ EXPERIMENT_TOPICS = {
 #: Stopping the recorder process: how long nothing must have come, and the longest wait (s).
 QUIET_S = 0.3
 DRAIN_S = 5.0
-
-
-def offered_qos(profile):
-    """Convert an rclpy QoSProfile (or a publisher's offered one) to the bag's form."""
-    def ns(duration):
-        return duration.nanoseconds if hasattr(duration, 'nanoseconds') else 0
-
-    return qos_profile(int(profile.history), int(profile.depth), int(profile.reliability),
-                       int(profile.durability), ns(profile.deadline), ns(profile.lifespan),
-                       int(profile.liveliness), ns(profile.liveliness_lease_duration),
-                       profile.avoid_ros_namespace_conventions)
-
-
-class _Topic:
-    """One recorded topic: its type, how its log time is found, its bag channel."""
-
-    __slots__ = ('name', 'type_name', 'msgdef', 'rihs01', 'timed', 'channel', 'qos')
-
-    def __init__(self, name, type_name, store, timed, qos):
-        self.name = name
-        self.type_name = type_name
-        # Worked out now, not at the first message (some ms per type, in the loop's time).
-        self.msgdef = store.generate_msgdef(type_name, ros_version=2)[0]
-        self.rihs01 = store.hash_rihs01(type_name)
-        #: True when the log time is read from the CDR (header stamp or /clock value).
-        self.timed = timed
-        #: The bag's channel of this topic; None until the first message (or the tap).
-        self.channel = None
-        #: QoS to put in the metadata when the graph lists no publisher any more.
-        self.qos = qos
 
 
 class BagRecorder(Node):
@@ -140,8 +115,9 @@ class BagRecorder(Node):
         self.closed = False
         self.flushes = 0
         self.received = 0  # messages taken by the subscriptions (not the taps)
+        self.dropped_messages = DroppedMessages(self.get_logger())
         self._buffer = []  # (bag channel, raw CDR, t_ns or None when the CDR has the stamp)
-        self._topics = {}  # resolved name -> _Topic
+        self._topics = {}  # resolved name -> RecordedTopic
         self._pending = {}  # resolved topic -> type name, waiting for discovery
         self._subs = {}
         self._taps = []  # publishers with the tap installed
@@ -243,10 +219,15 @@ class BagRecorder(Node):
         msg_class = import_type(type_name)
         qos = self._adapted_qos(topic)
         timed = type_name == 'rosgraph_msgs/msg/Clock' or has_header(self.store, type_name)
-        rec = _Topic(topic, type_name, self.store, timed, qos)
+        rec = RecordedTopic(topic, type_name, self.store, timed, qos)
         self._topics[topic] = rec
-        self._subs[topic] = self.create_subscription(
-            msg_class, topic, self._callback(rec), qos, raw=True)
+        if rec.codec is None:  # not read here, so taken as it comes
+            self._subs[topic] = self.create_subscription(
+                msg_class, topic, self._callback(rec), qos, raw=True)
+        else:  # kept as it came, once it has decoded: a payload that does not is dropped
+            self._subs[topic] = subscribe_decoded(
+                self, msg_class, topic, self._callback(rec), qos, self.dropped_messages,
+                codec=rec.codec, pass_bytes=True)
 
     def _adapted_qos(self, topic):
         """Reliable / transient-local only when every current publisher offers it (rosbag2)."""
@@ -379,6 +360,8 @@ class BagRecorder(Node):
         self.writer.close()
         self.get_logger().info(
             f'bag closed: {self.writer.message_count} messages in {self.bag_dir}')
+        if self.dropped_messages.total:
+            self.get_logger().warning(f'not recorded: {self.dropped_messages.summary()}')
 
     def destroy_node(self):
         """Close the bag first, then destroy the node."""

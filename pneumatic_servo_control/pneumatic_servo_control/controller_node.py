@@ -28,6 +28,10 @@ the valve is then held at its centre (5 V) until ``~/reset_fault`` is called. On
 silence must show in sim time too: a lockstep simulation that stalls or has finished stops
 /clock with its samples, and that is no lost measurement.
 
+A payload on ``measurement`` or ``reference`` that does not decode is dropped, counted in
+``dropped_messages`` and logged (rate-limited); one that decodes with a non-finite value
+is the loop's fault as above (a non-finite reference: the law refuses the step).
+
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
     publishes  ``valve_command`` (ValveCommand), ``controller_state`` (ControllerState)
@@ -47,6 +51,7 @@ from pneumatic_servo_control.core.supervisor import FaultSupervisor
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters, describe
 from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
                                                        PRESET_PARAMETER, PRESETS)
@@ -113,8 +118,6 @@ class AbsmcControllerNode(Node):
         self._references = {}
         self._last_stamp_ns = None
         self._last_command = None
-        self._meas_codec = get_codec(Measurement)
-        self._ref_codec = get_codec(Reference)
         self._cmd_codec = get_codec(ValveCommand)
         self._state_codec = get_codec(ControllerState)
         self.estimator_type = values['estimator.type']
@@ -125,11 +128,13 @@ class AbsmcControllerNode(Node):
         self._internals = (nan, nan, nan, nan, nan, nan, nan, (nan, nan, nan), nan, nan, '')
         self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', loop_qos())
         self._state_pub = self.create_publisher(ControllerState, 'controller_state', loop_qos())
-        # Raw (serialized) messages on the loop topics: see ros.cdr for why.
-        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
-                                 raw=True)
-        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos(),
-                                 raw=True)
+        # Raw (serialized) messages on the loop topics: see ros.cdr for why; payloads that
+        # do not decode are dropped and counted (ros.raw_subscription).
+        self.dropped_messages = DroppedMessages(self.get_logger())
+        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
+                          self.dropped_messages)
+        subscribe_decoded(self, Reference, 'reference', self._on_reference, loop_qos(),
+                          self.dropped_messages)
         self.create_service(Trigger, '~/reset_estimates', self._on_reset_estimates)
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         # Wall-clock watchdog: armed by the first step (the plant may wait for the graph
@@ -222,8 +227,7 @@ class AbsmcControllerNode(Node):
         return (clock.now().nanoseconds - self._last_stamp_ns) * 1e-9
 
     # -- loop -----------------------------------------------------------------------------
-    def _on_measurement(self, raw):
-        msg = self._meas_codec.decode(raw)
+    def _on_measurement(self, msg):
         stamp_ns = msg.stamp_ns
         self.supervisor.measurement_arrived(time.monotonic())
         if self._answer_duplicate(stamp_ns):
@@ -231,8 +235,7 @@ class AbsmcControllerNode(Node):
         self._measurements[stamp_ns] = (msg.position, msg.pressure_a, msg.pressure_b)
         self._try_step(stamp_ns)
 
-    def _on_reference(self, raw):
-        msg = self._ref_codec.decode(raw)
+    def _on_reference(self, msg):
         stamp_ns = msg.stamp_ns
         if self._answer_duplicate(stamp_ns):
             return

@@ -3,8 +3,11 @@ RMSE evaluator node: tracking error and the running RMSE of paper eq. 31.
 
 Pairs measurement and reference by stamp, publishes e_k = y_k - y_m(t_k) with the RMSE over
 the window [window_start, window_end) accumulated so far. The window is in reference time
-(seconds since the first sample). With ``result_file`` set, the final figures are written there
-as JSON at shutdown, so a runner in another process can read them.
+(seconds since the first sample). A sample whose position or time is not finite is left out
+(the sample of the same stamp that is finite still pairs) and counted in
+``non_finite_samples``; a payload that does not decode is dropped and counted in
+``dropped_messages`` (both in the result). With ``result_file`` set, the final figures are
+written there as JSON at shutdown, so a runner in another process can read them.
 
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
@@ -12,11 +15,13 @@ Topics (relative names):
 """
 
 import json
+import math
 
 from pneumatic_servo_control.core.metrics import RunningRmse
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
 from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
@@ -40,33 +45,43 @@ class RmseEvaluator(Node):
         self.result_file = values['result_file']
         self.rmse = RunningRmse(*self.window)
         self.samples = 0
+        self.non_finite_samples = 0
         self.max_abs_error = 0.0
         self._measurements = {}
         self._references = {}
         self._last_stamp_ns = -1
         self._error_codec = get_codec(TrackingError)
         self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
-        # Raw (serialized) messages on the loop topics: see ros.cdr for why.
-        self._meas_codec = get_codec(Measurement)
-        self._ref_codec = get_codec(Reference)
-        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
-                                 raw=True)
-        self.create_subscription(Reference, 'reference', self._on_reference, loop_qos(),
-                                 raw=True)
+        # Raw (serialized) messages on the loop topics: see ros.cdr for why; payloads that
+        # do not decode are dropped and counted (ros.raw_subscription).
+        self.dropped_messages = DroppedMessages(self.get_logger())
+        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
+                          self.dropped_messages)
+        subscribe_decoded(self, Reference, 'reference', self._on_reference, loop_qos(),
+                          self.dropped_messages)
 
-    def _on_measurement(self, raw):
-        msg = self._meas_codec.decode(raw)
+    def _on_measurement(self, msg):
         stamp_ns = msg.stamp_ns
-        if stamp_ns > self._last_stamp_ns:
+        if stamp_ns > self._last_stamp_ns and self._finite('measurement', msg.position):
             self._measurements[stamp_ns] = msg.position
             self._try_pair(stamp_ns)
 
-    def _on_reference(self, raw):
-        msg = self._ref_codec.decode(raw)
+    def _on_reference(self, msg):
         stamp_ns = msg.stamp_ns
-        if stamp_ns > self._last_stamp_ns:
+        if stamp_ns > self._last_stamp_ns and self._finite('reference', msg.position,
+                                                           msg.time):
             self._references[stamp_ns] = (msg.time, msg.position)
             self._try_pair(stamp_ns)
+
+    def _finite(self, topic, *values):
+        """Tell whether a sample's values are finite; count and log (throttled) one that is not."""
+        if all(math.isfinite(v) for v in values):
+            return True
+        self.non_finite_samples += 1
+        self.get_logger().warning(
+            f'{topic} sample with a non-finite value {values!r} left out of the RMSE '
+            f'({self.non_finite_samples} so far)', throttle_duration_sec=1.0)
+        return False
 
     def _try_pair(self, stamp_ns):
         if stamp_ns not in self._measurements or stamp_ns not in self._references:
@@ -95,6 +110,8 @@ class RmseEvaluator(Node):
             'window_s': list(self.window),
             'window_samples': self.rmse.count,
             'samples': self.samples,
+            'non_finite_samples': self.non_finite_samples,
+            'dropped_messages': self.dropped_messages.total,
         }
 
     def close(self):

@@ -7,7 +7,8 @@ publishes the reference for t_k with the same stamp. That is what lockstep sim t
 the sampling instants. Reference time is measured from the first measurement's stamp.
 
 Topics (relative, so they can be namespaced and remapped):
-    subscribes ``measurement`` (pneumatic_servo_msgs/Measurement)
+    subscribes ``measurement`` (pneumatic_servo_msgs/Measurement; a payload that does not
+               decode is dropped, counted in ``dropped_messages`` and logged)
     publishes  ``reference`` (pneumatic_servo_msgs/Reference)
 """
 
@@ -15,6 +16,7 @@ from pneumatic_servo_control.core.references import reference_from_values
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.reference import REFERENCE_PARAMETERS
 from pneumatic_servo_msgs.msg import Measurement, Reference
@@ -32,17 +34,18 @@ class ReferenceGenerator(Node):
         # Refuse, never clip: raises InfeasibleReferenceError naming the time and the bound.
         self.signal.check_feasible(values['duration'])
         self._t0_ns = None
-        # Raw (serialized) messages on the loop topics: see ros.cdr for why.
-        self._meas_codec = get_codec(Measurement)
+        # Raw (serialized) messages on the loop topics: see ros.cdr for why; payloads that
+        # do not decode are dropped and counted (ros.raw_subscription).
         self._ref_codec = get_codec(Reference)
         self._pub = self.create_publisher(Reference, 'reference', loop_qos())
-        self.create_subscription(Measurement, 'measurement', self._on_measurement, loop_qos(),
-                                 raw=True)
+        self.dropped_messages = DroppedMessages(self.get_logger())
+        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
+                          self.dropped_messages)
         self.get_logger().info(f'reference {self.signal.description}, checked feasible for '
                                f"{values['duration']:g} s")
 
-    def _on_measurement(self, raw):
-        stamp_ns = self._meas_codec.decode(raw).stamp_ns
+    def _on_measurement(self, msg):
+        stamp_ns = msg.stamp_ns
         if self._t0_ns is None:
             self._t0_ns = stamp_ns
         t = (stamp_ns - self._t0_ns) / 1e9

@@ -32,7 +32,7 @@ from std_msgs.msg import (Bool, Byte, ColorRGBA, Empty, Float32, Float64,  # noq
                           Float64MultiArray, Header, Int16, Int32, Int64, Int8, String,
                           UInt16, UInt32, UInt64, UInt8)
 
-from pneumatic_servo_control.ros.cdr import FlatCodec, get_codec  # noqa: E402
+from pneumatic_servo_control.ros.cdr import DecodeError, FlatCodec, get_codec  # noqa: E402
 from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 
@@ -241,9 +241,9 @@ def test_bad_input_is_refused():
     with pytest.raises(struct.error):
         codec.encode(0, gains_revision=-1)  # uint32
     big_endian = b'\x00\x00\x00\x00' + serialize_message(Measurement())[4:]
-    with pytest.raises(ValueError, match='little-endian'):
+    with pytest.raises(DecodeError, match='little-endian'):
         FlatCodec(Measurement).decode(big_endian)
-    with pytest.raises(struct.error):
+    with pytest.raises(DecodeError, match='ends inside its fields'):
         FlatCodec(Measurement).decode(serialize_message(Measurement())[:-1])
 
 

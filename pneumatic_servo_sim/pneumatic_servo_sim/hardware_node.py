@@ -75,6 +75,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
+from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
 from pneumatic_servo_control.schema.spec import defaults
@@ -117,7 +118,8 @@ class RigDriver(Node):
         self.done_future = Future() if values['exit_when_done'] else None
         self._stop = threading.Event()
         self._meas_codec = get_codec(Measurement)
-        self._cmd_codec = get_codec(ValveCommand)
+        # Payloads on valve_command that do not decode: dropped, counted, logged.
+        self.dropped_messages = DroppedMessages(self.get_logger())
         self.backend = make_backend(values)
         self.loop = make_driver_loop(
             values, self.backend, log=self.get_logger(), stamp=self._stamp_ns,
@@ -129,8 +131,9 @@ class RigDriver(Node):
             self.loop.valve.write(values['valve.centre'])
             self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
             self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-            self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command',
-                                                     self._on_command, loop_qos(), raw=True)
+            self._cmd_sub = subscribe_decoded(self, ValveCommand, 'valve_command',
+                                              self._on_command, loop_qos(),
+                                              self.dropped_messages)
             self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
             self.create_service(Trigger, '~/calibrate', self._on_calibrate)
             self.create_timer(values['diagnostics.period'], self._publish_diagnostics,
@@ -215,9 +218,8 @@ class RigDriver(Node):
     def _publish_measurement(self, data):
         self._meas_pub.publish(data)
 
-    def _on_command(self, raw):
+    def _on_command(self, msg):
         received = time.monotonic_ns()
-        msg = self._cmd_codec.decode(raw)
         self.loop.command(msg.voltage, msg.stamp_ns, received)
 
     def _on_done(self):

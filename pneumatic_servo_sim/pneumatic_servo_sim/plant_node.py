@@ -14,6 +14,13 @@ the plant side's own fail-safe when the controller stops; each such stop is coun
 ``command_timeouts`` and logged once). Lockstep needs no such timeout: without an answer
 sim time stops and nothing is integrated, the sample is only sent again.
 
+Bad commands: a payload on ``valve_command`` that does not decode is dropped, counted in
+``dropped_commands`` and logged (rate-limited); a command whose voltage is not finite is the
+loop's fault for that period: the valve is held at its centre instead (as a missing command
+holds it in realtime; in lockstep the step is taken with the centre, so the run goes on),
+counted in ``non_finite_commands`` and logged. A finite voltage outside 0-10 V saturates in
+the valve model, as the real valve does.
+
 Start gate (lockstep): step 0 is sent once ``lockstep.expected_subscribers`` readers of the
 measurement and a command writer are matched, and, with ``lockstep.wait_for_recorder``, once
 a bag recorder has announced on ``recorder_ready`` that it has matched every publisher it
@@ -27,12 +34,14 @@ Topics (relative names; ``/clock`` is absolute):
 """
 
 import json
+import math
 import time
 
 from builtin_interfaces.msg import Time
 from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos, ready_qos, READY_TOPIC
+from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
 from pneumatic_servo_control.schema.simulator import SIMULATOR_PARAMETERS
@@ -64,6 +73,7 @@ class PlantSimulator(Node):
         self.k = 0
         self.missed_answers = 0
         self.command_timeouts = 0
+        self.non_finite_commands = 0
         self._stale = False
         self.wall_start = None
         self.wall_end = None
@@ -76,7 +86,6 @@ class PlantSimulator(Node):
         # Raw (serialized) messages on the loop topics: see ros.cdr for why. /clock's CDR is
         # that of its only field, a builtin_interfaces/Time.
         self._meas_codec = get_codec(Measurement)
-        self._cmd_codec = get_codec(ValveCommand)
         self._clock_codec = get_codec(Time)
         self._truth_codec = get_codec(PlantState)
         self._u = 0.0
@@ -86,8 +95,9 @@ class PlantSimulator(Node):
         self._sent_wall = None
         self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
         self._truth_pub = self.create_publisher(PlantState, 'plant_state', loop_qos())
-        self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command', self._on_command,
-                                                 loop_qos(), raw=True)
+        self.dropped_messages = DroppedMessages(self.get_logger())
+        self._cmd_sub = subscribe_decoded(self, ValveCommand, 'valve_command', self._on_command,
+                                          loop_qos(), self.dropped_messages)
         self.recorder_ready = None  # None: not waited for; then False until announced
         if self.mode == 'lockstep' and values['lockstep.wait_for_recorder']:
             self.recorder_ready = False
@@ -181,17 +191,17 @@ class PlantSimulator(Node):
                 pressure_b=float(truth.pressure_b), valve_voltage=ValveCommand.CENTRE + self._u,
                 model=self.model))
 
-    def _on_command(self, raw):
-        msg = self._cmd_codec.decode(raw)
+    def _on_command(self, msg):
+        u = self._command_volts(msg.voltage)
         if self.mode != 'lockstep':
-            self._u = msg.voltage - ValveCommand.CENTRE
+            self._u = u
             self._last_command_wall = time.monotonic()
             return
         if self.done or self._sent_wall is None:
             return
         if msg.stamp_ns != self.k * self.period_ns:
             return  # an answer to a sample sent twice, already applied
-        self._u = msg.voltage - ValveCommand.CENTRE
+        self._u = u
         self.plant.step(self._u, self.period)
         self.k += 1
         if self.total_steps is not None and self.k >= self.total_steps:
@@ -199,6 +209,16 @@ class PlantSimulator(Node):
             return
         self._sample()
         self._publish_sample()
+
+    def _command_volts(self, voltage):
+        """Return the valve command from the centre, V: 0 (the centre) for a non-finite one."""
+        if math.isfinite(voltage):
+            return voltage - ValveCommand.CENTRE
+        self.non_finite_commands += 1
+        self.get_logger().warning(
+            f'valve command {voltage!r} V is not finite: valve at its centre for this period '
+            f'({self.non_finite_commands} so far)', throttle_duration_sec=1.0)
+        return 0.0
 
     # -- realtime ---------------------------------------------------------------------------
     def _realtime_tick(self):
@@ -254,7 +274,9 @@ class PlantSimulator(Node):
                 'thread_cpu_s': (None if self._cpu_end is None
                                  else self._cpu_end - self._cpu_start),
                 'missed_answers': self.missed_answers,
-                'command_timeouts': self.command_timeouts}
+                'command_timeouts': self.command_timeouts,
+                'non_finite_commands': self.non_finite_commands,
+                'dropped_commands': self.dropped_messages.total}
 
 
 def main(args=None):

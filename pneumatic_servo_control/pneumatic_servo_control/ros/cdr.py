@@ -18,6 +18,15 @@ encapsulation header ``00 01 00 00``, then the fields in declaration order, each
 aligned to its own size counted from the first byte after the encapsulation header; a string
 is a ``uint32`` byte count including the NUL terminator, then the UTF-8 bytes and the NUL.
 
+Malformed input: ``decode`` raises :class:`DecodeError` (a ``ValueError``) for any payload
+it cannot read as the type, and nothing else: an encapsulation header other than CDR
+little-endian, a payload that ends inside its fields, a string whose length runs past the
+payload, is 0 or does not end at a NUL, a string that is not UTF-8, and more than 3 bytes
+after the last field (XCDR pads a payload to a multiple of 4 at most, so more is not this
+type). The header's two option bytes are not checked (XCDR2 keeps the padding count there).
+A ``bool`` byte other than 0 reads as True, as rmw_fastrtps reads it. A subscription that
+decodes uses ``ros.raw_subscription``, which drops, counts and logs such payloads.
+
 Why the functions are generated source: a per-message ``decode``/``encode`` written out as
 straight-line Python (one ``unpack_from`` per run of fields between strings, keyword
 parameters with the message defaults) does no per-field interpretation at call time, which
@@ -30,7 +39,7 @@ import struct
 
 from rosidl_parser.definition import Array, BasicType, NamespacedType, UnboundedString
 
-__all__ = ['FlatCodec', 'get_codec', 'ENCAPSULATION']
+__all__ = ['DecodeError', 'FlatCodec', 'get_codec', 'ENCAPSULATION']
 
 ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR_LE representation id, options 0
 _NS_PER_S = 1_000_000_000
@@ -47,6 +56,45 @@ _ARRAY_ELEMENT_CODES = {'double': 'd'}
 # Names the flattened header takes in records and in encode(); a message field with one of
 # these names would be ambiguous.
 _HEADER_NAMES = ('sec', 'nanosec', 'frame_id', 'stamp', 'stamp_ns')
+
+
+#: Bytes a payload may carry after its last field: XCDR's end padding to a multiple of 4.
+MAX_END_PADDING = 3
+
+
+class DecodeError(ValueError):
+    """A payload that is not a serialized message of the codec's type (see the module docs)."""
+
+
+def _encapsulation_error(data, type_name):
+    if len(data) < 4:
+        return DecodeError(f'{type_name}: a {len(data)}-byte payload is shorter than the '
+                           '4-byte encapsulation header')
+    return DecodeError(f'{type_name}: not CDR little-endian (encapsulation '
+                       f'{bytes(data[:4]).hex(" ")}, expected 00 01 xx xx)')
+
+
+def _truncated_error(data, type_name, exc):
+    return DecodeError(f'{type_name}: the {len(data)}-byte payload ends inside its fields '
+                       f'({exc})')
+
+
+def _trailing_error(data, end, type_name):
+    return DecodeError(f'{type_name}: {len(data) - end} bytes after the last field (at most '
+                       f'{MAX_END_PADDING} bytes of end padding belong to a payload)')
+
+
+def _string_error(data, start, n, where):
+    if not n:
+        return DecodeError(f'{where}: string length 0 (a CDR string has at least its NUL)')
+    if start + n > len(data):
+        return DecodeError(f'{where}: string length {n} runs past the payload ({len(data)} '
+                           f'bytes, {len(data) - start} left)')
+    return DecodeError(f'{where}: the string of length {n} does not end with a NUL')
+
+
+def _utf8_error(where, exc):
+    return DecodeError(f'{where}: string is not UTF-8 ({exc})')
 
 
 class _Field:
@@ -194,7 +242,11 @@ class FlatCodec:
                 field.default = tuple(value) if field.count is not None else value
         namespace = {'_tuple_new': tuple.__new__, '_divmod': divmod, '_int': int,
                      '_tuple': tuple, '_len': len, '_stamp_parts': _stamp_parts,
-                     '_NS': _NS_PER_S, '_ENC': ENCAPSULATION, '_ValueError': ValueError}
+                     '_NS': _NS_PER_S, '_ENC': ENCAPSULATION, '_ValueError': ValueError,
+                     '_DecodeError': DecodeError, '_struct_error': struct.error,
+                     '_UnicodeDecodeError': UnicodeDecodeError, '_string_error': _string_error,
+                     '_utf8_error': _utf8_error, '_encapsulation_error': _encapsulation_error,
+                     '_truncated_error': _truncated_error, '_trailing_error': _trailing_error}
         base = collections.namedtuple(msg_class.__name__ + 'Record', self.fields)
         body = {'__slots__': (), '__doc__': f'Decoded {msg_class.__name__}.'}
         if self.has_header:
@@ -217,8 +269,8 @@ class FlatCodec:
         """
         Return the record of the serialized message `data` (bytes, CDR little-endian).
 
-        Raises ValueError when the encapsulation is not CDR little-endian and struct.error
-        when `data` is too short.
+        Raises :class:`DecodeError` (a ValueError), naming the type, the field and the
+        problem, for any payload that is not one of this type (see the module docs).
         """
         raise NotImplementedError
 
@@ -271,33 +323,42 @@ def _only_nul(segment, string):
 
 def _decode_source(segments, record_fields, type_name):
     # Locals are _v<index>: message field names cannot start with an underscore, so they
-    # never clash with the generated helpers.
+    # never clash with the generated helpers. _o ends as the offset just past the last field.
     names = {name: f'_v{i}' for i, name in enumerate(record_fields)}
     lines = ['def decode(data):',
              f'    """Decode serialized {type_name} bytes into a record."""',
-             '    if data[1] != 1:',
-             "        raise _ValueError('not CDR little-endian (encapsulation %r)' % data[:4])"]
+             "    if data[:2] != b'\\x00\\x01':",
+             f"        raise _encapsulation_error(data, '{type_name}')",
+             '    try:']
     last = len(segments) - 1 - _only_nul(*segments[-1])
     all_fields = []
     for k, (segment, string) in enumerate(segments[:last + 1]):
         targets = _targets(segment.fields, names) + (['_n'] if string else [])
         lhs = ', '.join(targets) + (',' if len(targets) == 1 else '')
         if not segment.after_string:
-            lines.append(f'    {lhs} = _S{k}.unpack_from(data, 4)')
-            offset = f'_o = {4 + segment.structs[0].size}'
-        elif string is None:
-            lines.append(f'    {lhs} = _S{k}[(_o + 4) & 7].unpack_from(data, _o)')
+            lines.append(f'        {lhs} = _S{k}.unpack_from(data, 4)')
+            lines.append(f'        _o = {4 + segment.structs[0].size}')
         else:
-            lines.append(f'    _s = _S{k}[(_o + 4) & 7]')
-            lines.append(f'    {lhs} = _s.unpack_from(data, _o)')
-            offset = '_o += _s.size'
+            lines.append(f'        _s = _S{k}[(_o + 4) & 7]')
+            lines.append(f'        {lhs} = _s.unpack_from(data, _o)')
+            lines.append('        _o += _s.size')
         all_fields += segment.fields
         if string is not None:
-            lines.append(f'    {offset}')
-            lines.append(f'    {names[string.name]} = data[_o:_o + _n - 1].decode()')
-            if k < last:
-                lines.append('    _o += _n - 1')
+            where = f"'{type_name}.{string.name}'"
+            lines += ['        _e = _o + _n',
+                      '        if not _n or _e > _len(data) or data[_e - 1]:',
+                      f'            raise _string_error(data, _o, _n, {where})',
+                      '        try:',
+                      f'            {names[string.name]} = data[_o:_e - 1].decode()',
+                      '        except _UnicodeDecodeError as exc:',
+                      f'            raise _utf8_error({where}, exc) from None']
+            # The next segment starts at the NUL; after the last string the payload ends.
+            lines.append('        _o = _e - 1' if k < last else '        _o = _e')
             all_fields.append(string)
+    lines += ['    except _struct_error as exc:',
+              f"        raise _truncated_error(data, '{type_name}', exc) from None",
+              f'    if _len(data) - _o > {MAX_END_PADDING}:',
+              f"        raise _trailing_error(data, _o, '{type_name}')"]
     by_name = {f.name: f for f in all_fields}
     values = ''.join(_value_expr(by_name[n], names) + ', ' for n in record_fields)
     lines.append(f'    return _tuple_new(_R, ({values}))')

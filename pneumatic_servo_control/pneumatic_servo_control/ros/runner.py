@@ -6,6 +6,7 @@ import sys
 import time
 
 from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos
+from pneumatic_servo_control.ros.raw_subscription import log_dropped
 from pneumatic_servo_control.ros.stamps import fq_node_name
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -158,6 +159,7 @@ def run_node(node_class, args=None, executor_kind='events'):
             except Exception as exc:  # noqa: BLE001 - shutting down anyway
                 print(f'{node_class.__name__}: executor shutdown: {exc}', file=sys.stderr)
         if node is not None:
+            log_dropped(node)
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
