@@ -42,10 +42,15 @@ class ForeignPublisher:
             self._lines.put(line)
         self._lines.put(None)
 
-    def publish(self, topic, msg_class, payloads, timeout=MATCH_TIMEOUT_S + ACK_TIMEOUT_S + 30):
-        """Publish ``payloads`` (bytes) on ``topic`` (absolute) from the process; spin till done."""
+    def publish(self, topic, msg_class, payloads, latched=False,
+                timeout=MATCH_TIMEOUT_S + ACK_TIMEOUT_S + 30):
+        """
+        Publish ``payloads`` (bytes) on ``topic`` (absolute) from the process; spin till done.
+
+        ``latched``: with the ready topics' QoS (transient local) instead of the loop's.
+        """
         type_name = f'{msg_class.__module__.split(".")[0]}/msg/{msg_class.__name__}'
-        self.proc.stdin.write(json.dumps({'topic': topic, 'type': type_name,
+        self.proc.stdin.write(json.dumps({'topic': topic, 'type': type_name, 'latched': latched,
                                           'payloads': [p.hex() for p in payloads]}) + '\n')
         self.proc.stdin.flush()
         deadline = time.monotonic() + timeout
@@ -85,7 +90,7 @@ def _serve(domain_id):
     import rclpy
     from rclpy.duration import Duration
 
-    from pneumatic_servo_control.ros.qos import loop_qos
+    from pneumatic_servo_control.ros.qos import loop_qos, ready_qos
     rclpy.init(domain_id=domain_id, args=['--ros-args', '--disable-rosout-logs'])
     node = rclpy.create_node('foreign_publisher')
     publishers = {}
@@ -94,9 +99,10 @@ def _serve(domain_id):
             request = json.loads(line)
             package, kind, name = request['type'].split('/')
             msg_class = getattr(importlib.import_module(f'{package}.{kind}'), name)
-            key = (request['topic'], request['type'])
+            key = (request['topic'], request['type'], request['latched'])
             if key not in publishers:
-                publishers[key] = node.create_publisher(msg_class, request['topic'], loop_qos())
+                qos = ready_qos() if request['latched'] else loop_qos()
+                publishers[key] = node.create_publisher(msg_class, request['topic'], qos)
             pub = publishers[key]
             deadline = time.monotonic() + MATCH_TIMEOUT_S
             while pub.get_subscription_count() < 1 and time.monotonic() < deadline:

@@ -256,3 +256,28 @@ def test_rig_driver_drops_malformed_commands_and_keeps_sampling(tmp_path):
             assert driver.fault_reason == '' and not driver.done
         finally:
             driver.close()
+
+
+def test_recorder_drops_match_reports_that_are_not_reports(tmp_path):
+    """A recorder confirming publishers reads their JSON reports: a bad one is dropped."""
+    from std_msgs.msg import String
+
+    from pneumatic_servo_bringup.recorder import BagRecorder
+    with RosHarness() as ros, ForeignPublisher(ros) as foreign:
+        recorder = ros.add(BagRecorder(tmp_path / 'bag', topics=['measurement'],
+                                       context=ros.context, confirm_publishers=True))
+        foreign.publish('/measurement', Measurement, [MEAS.encode(0, position=0.1)])
+        # The recorder asks the publishing node for its report once it sees it publish.
+        assert ros.spin_until(lambda: '/foreign_publisher' in recorder._reports)
+        text = get_codec(String)
+        reports = [text.encode(data) for data in ('not JSON', '[1, 2]', '{"/measurement": 5}')]
+        reports.append(b'\x00\x01\x00\x00\x03\x00\x00\x00\xff\xfe\x00')  # not UTF-8
+        topic = '/foreign_publisher/publishers_matched'
+        for report in reports:  # latched: one at a time, each must reach the recorder
+            n = recorder.dropped_messages.total
+            foreign.publish(topic, String, [report], latched=True)
+            assert ros.spin_until(lambda: recorder.dropped_messages.total == n + 1), report
+        assert recorder.dropped_messages.by_topic == {topic: len(reports)}
+        foreign.publish('/measurement', Measurement, [MEAS.encode(PERIOD_NS, position=0.2)])
+        assert ros.spin_until(lambda: recorder.counts == {'/measurement': 2})
+        assert not recorder.all_matched()  # no valid report: not confirmed

@@ -180,12 +180,21 @@ class BagRecorder(Node):
         """Return the latest publishers_matched report of a node ({} before the first)."""
         if node not in self._reports:
             self._reports[node] = {}
+            topic = node + '/' + MATCH_REPORT_TOPIC.lstrip('~/')
 
             def on_report(msg, node=node):
-                self._reports[node] = json.loads(msg.data)
+                try:
+                    report = json.loads(msg.data)
+                except ValueError as exc:
+                    report = exc
+                if not (isinstance(report, dict)
+                        and all(isinstance(v, list) for v in report.values())):
+                    self.dropped_messages.drop(topic, msg.data.encode(),
+                                               f'not a report ({{topic: [nodes]}}): {report}')
+                    return
+                self._reports[node] = report
 
-            self.create_subscription(String, node + '/' + MATCH_REPORT_TOPIC.lstrip('~/'),
-                                     on_report, ready_qos())
+            self.create_subscription(String, topic, on_report, ready_qos())
         return self._reports[node]
 
     def _check_matched(self):
