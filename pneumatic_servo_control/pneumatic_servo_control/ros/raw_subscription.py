@@ -63,7 +63,8 @@ class DroppedMessages:
         if not self.total:
             return ''
         topics = ', '.join(f'{topic} {n}' for topic, n in sorted(self.by_topic.items()))
-        return f'dropped {self.total} payloads that did not decode ({topics})'
+        plural = 's' if self.total != 1 else ''
+        return f'dropped {self.total} payload{plural} that did not decode ({topics})'
 
 
 def log_dropped(node):
