@@ -120,6 +120,31 @@ def test_realtime_plant_centres_the_valve_when_the_controller_stops():
         assert len(truth) > centred  # the plant runs on, with the valve centred
 
 
+def test_realtime_plant_centres_the_valve_on_a_non_finite_command():
+    import math
+    with RosHarness() as ros:
+        driver = ros.node('driver')
+        truth = []
+        driver.create_subscription(PlantState, 'plant_state', truth.append, loop_qos())
+        pub = driver.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        plant = ros.add(PlantSimulator(context=ros.context, parameter_overrides=[
+            Parameter('mode', value='realtime'), Parameter('model', value='linear'),
+            Parameter('duration', value=0.0), Parameter('realtime.command_timeout',
+                                                        value=10.0)]))
+        assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
+                              and len(truth) >= 1)
+        pub.publish(ValveCommand(voltage=5.4, u=0.4))
+        assert ros.spin_until(lambda: truth[-1].valve_voltage == 5.4)
+        for n, value in enumerate([math.nan, math.inf, -math.inf], start=1):
+            pub.publish(ValveCommand(voltage=value, u=value))
+            assert ros.spin_until(lambda: plant.non_finite_commands == n)
+            assert ros.spin_until(lambda: truth[-1].valve_voltage == 5.0)  # centred at once
+            pub.publish(ValveCommand(voltage=5.4, u=0.4))  # the next finite one applies
+            assert ros.spin_until(lambda: truth[-1].valve_voltage == 5.4)
+        assert plant.stats()['non_finite_commands'] == 3 and plant.command_timeouts == 0
+        assert all(math.isfinite(m.position) for m in truth)
+
+
 def test_lockstep_plant_holds_still_while_no_command_comes(rig):
     # Lockstep waits by design: without an answer sim time does not advance, so the
     # valve applies no command at all and the carriage does not move.
