@@ -173,9 +173,10 @@ def test_lockstep_plant_holds_still_while_no_command_comes(rig):
     ros, plant, pub, got = rig
     assert ros.spin_until(lambda: len(got['meas']) >= 1)
     before = plant.plant.true_sample()
-    ros.spin_for(0.3)  # three step timeouts of 0.1 s
+    # Two step timeouts of 0.1 s waited (however long a loaded machine takes for them).
+    assert ros.spin_until(lambda: plant.missed_answers >= 2, timeout=10.0)
     after = plant.plant.true_sample()
-    assert plant.k == 0 and plant.missed_answers >= 2
+    assert plant.k == 0
     assert (after.position, after.velocity) == (before.position, before.velocity)
 
 
