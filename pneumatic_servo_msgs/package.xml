@@ -3,7 +3,7 @@
 <package format="3">
   <name>pneumatic_servo_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the pneumatic position servo: reference, measurement, valve command, controller state, tracking error.</description>
+  <description>Messages of the pneumatic position servo: reference, measurement, valve command, controller state, tracking error; the rig calibration action.</description>
   <maintainer email="maintainers@pneumatic-servo.org">Pneumatic servo maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,7 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>std_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -11,60 +11,62 @@ ADC/DAC through sysfs), ``serial`` (the microcontroller I/O board of
 or ``nidaqmx`` (an NI-DAQmx device, ``hardware/daqmx.py``; optional, needs NI's package and
 driver).
 
+A managed (lifecycle) node, brought up as any ROS user would (``ros2 lifecycle set
+/rig_driver configure``, then ``activate``; the rig runner and the launch file do it):
+
+- unconfigured: no device open, nothing written;
+- configure: opens the backend (the serial handshake), centres the valve (acknowledged)
+  and starts the sampling thread; a device that cannot be opened fails the transition;
+- inactive: sampling and supervising (diagnostics, the soft limits, calibration), the
+  valve centred, every command refused and counted, no measurement published;
+- activate: measurements are published and commands within the envelope applied, the
+  valve centred until the first one; refused with the reason while a fault is latched or
+  calibration runs, and on the serial backend while ``serial.board_watchdog`` is 0 (off);
+- deactivate: the valve centred, sampling goes on;
+- cleanup / shutdown: sampling stops, the valve centred, the device closed;
+- error (an exception in a transition): the valve centred, the device closed, back to
+  unconfigured.
+
 Timing (real time only; ``use_sim_time`` stays false): a dedicated thread samples every
 ``period`` on the steady clock, sleeping until absolute deadlines (``time.monotonic_ns``).
 Each sample is read, converted to metres (``calibration.*``), checked against the soft
-limits and published stamped with the ROS clock. A command is written to the valve as soon
-as it arrives (in the subscription callback), clipped to ``[valve.u_min, valve.u_max]``, as
-``valve.centre + (voltage - 5 V)``: the controller's command is relative to the nominal
-5 V centre and ``valve.centre`` is the rig's measured null. The serial backend does not
-wait for the board's acknowledgement of a command: it is checked before the next request
-(the next sample's read), and a missing or refused one counts as an I/O error then; valve
-centring always waits for its acknowledgement. Measured and published on
-``diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics.period``:
+limits and published stamped with the ROS clock. A command is checked against the safety
+envelope and written to the valve as soon as it arrives (in the subscription callback), as
+``valve.centre + (voltage - 5 V)``, clipped to ``[valve.u_min, valve.u_max]``. Jitter,
+overruns and latency (read, publish, away, write) are measured as documented in
+``hardware/timing.py`` and ``docs/rig.md``, and published on ``/diagnostics``
+(diagnostic_msgs/DiagnosticArray, the absolute topic diagnostic tools read) every
+``diagnostics.period``, with the refusal counts and the publishers of ``valve_command``
+(from the graph: a second commander is visible there).
 
-- period jitter, |t_k - t_(k-1) - period|, where t_k is the instant the sample is requested;
-- overruns: deadlines missed entirely (the loop woke or finished more than a period late;
-  those samples are skipped, never sent late);
-- latency: from t_k to the end of writing the command stamped with sample k's stamp; the
-  whole-run statistics (``stats``, ``stats_file``) split it into read (t_k to the board's
-  reply), publish (conversion and encoding), away (measurement published to the command
-  received: the reference generator's and the controller's hops and the controller's step)
-  and write (command received to the command frame written to the device).
+Safety (``hardware/envelope.py``, ``hardware/supervisor.py``, ``docs/rig.md``):
 
-The driver is a plain node: ``pneumatic_servo_bringup.rig`` composes it with the controller,
-reference generator and evaluator on one executor in one process (the recommended way on a
-rig: the loop's two hops are then in-process), and ``main`` runs it as its own process.
+- the envelope (read-only ``safety.*``): a command that is not finite, outside
+  ``[safety.u_min, safety.u_max]`` about the nominal centre, or stamped more than
+  ``safety.max_command_age`` before the latest sample is refused (not clipped) and
+  counted; a non-finite one latches a fault. The live soft limits may never leave
+  ``[safety.position_min, safety.position_max]``; while the driver is active they may
+  only narrow, and the calibration cannot change;
+- the valve goes to its centre while no valid command has come for ``command_timeout``,
+  and on a latched fault (soft limits, repeated I/O errors, a failed calibration, a
+  non-finite command, an exception in the sampling thread). A fault whose centring is not
+  acknowledged retries it every sample for ``safety.centre_retry_time``, then stops all
+  traffic to the device so that the serial board's watchdog centres the valve;
+- ``~/reset_fault`` (std_srvs/Trigger) clears a fault only while the driver is inactive
+  (and not while the position is outside the soft limits);
+- at shutdown, SIGINT/SIGTERM included, the sampling thread centres the valve as it stops,
+  and ``close`` again.
 
-With ``start.subscribers`` > 0 the first sample waits until the graph is matched (as the
-simulator's lockstep start does), so that a run's first samples are not lost to discovery.
-
-Safety: the valve goes to its centre and stays there
-
-- while no command has arrived for ``command_timeout`` (released by the next command);
-- on a latched fault: position outside ``[limits.position_min, limits.position_max]``,
-  ``io.max_consecutive_errors`` I/O failures in a row (reads and valve writes counted
-  apart, so a board that answers reads but refuses writes latches too), a failed
-  calibration, or an exception in the sampling thread. Only ``~/reset_fault`` clears it
-  (refused while the position is still outside the soft limits). When centring the valve
-  fails as well, the fault's reason says so;
-- at shutdown, SIGINT/SIGTERM included (the sampling thread centres it as it stops, and
-  ``close`` again); the serial board's own watchdog covers a host that dies without
-  running either (SIGKILL, power, cable).
-
-Calibration: ``~/calibrate`` (std_srvs/Trigger) starts the routine of
-``hardware/calibration.py`` in the sampling thread (controller commands are ignored while it
-runs; it is refused during a fault). When it succeeds its result is applied to the live
-``calibration.*`` parameters; when it fails a fault latches.
-
-Topics (relative names): publishes ``measurement``, ``diagnostics``; subscribes
-``valve_command``. Services: ``~/reset_fault``, ``~/calibrate`` (std_srvs/Trigger).
+Calibration: the ``~/calibrate`` action (pneumatic_servo_msgs/Calibrate,
+``calibrate_action.py``), only while inactive; its result becomes the live
+``calibration.*`` parameters, a failure latches a fault, a cancel centres the valve.
 
 This node reads the parameters, converts the messages and publishes; the work is done by
 ROS-free objects of ``hardware/``, each tested with a fake backend and a fake clock:
-``sampler.py`` (the deadlines and overruns), ``supervisor.py`` (the fault policy above),
-``valve_output.py`` (every valve write, clipped), ``timing.py`` (jitter and latency) and
-``driver_loop.py`` (what happens each sample and for each command, and the calibration).
+``sampler.py`` (the deadlines and overruns), ``supervisor.py`` (the fault policy),
+``envelope.py`` (the command envelope), ``valve_output.py`` (every valve write),
+``timing.py`` (jitter and latency) and ``driver_loop.py`` (what happens each sample and for
+each command, and the calibration).
 """
 
 import json
@@ -76,17 +78,21 @@ from pneumatic_servo_control.ros.cdr import get_codec
 from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.ros.stamps import fq_node_name
 from pneumatic_servo_control.schema.driver import DRIVER_PARAMETERS
 from pneumatic_servo_control.schema.spec import defaults
 from pneumatic_servo_msgs.msg import Measurement, ValveCommand
+from pneumatic_servo_sim.calibrate_action import CalibrateServer
+from pneumatic_servo_sim.hardware.backend import BackendError
 from pneumatic_servo_sim.hardware.calibration import CalibrationRoutine
 from pneumatic_servo_sim.hardware.driver_loop import (live_settings, make_driver_loop,
                                                       validate_driver_parameters)
+from pneumatic_servo_sim.hardware.envelope import widening_changes
 from pneumatic_servo_sim.hardware.factory import make_backend
 from pneumatic_servo_sim.hardware.sampler import set_realtime_priority
 from pneumatic_servo_sim.hardware.timing import percentile
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from std_srvs.srv import Trigger
@@ -96,76 +102,66 @@ __all__ = ['DRIVER_DEFAULTS', 'main', 'percentile', 'RigDriver', 'validate_drive
 DRIVER_DEFAULTS = defaults(DRIVER_PARAMETERS)
 _LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
            'error': DiagnosticStatus.ERROR}
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class RigDriver(Node):
+class RigDriver(LifecycleNode):
     """
     Plant side on the real rig: samples the potentiometer, applies valve commands.
 
-    The work is :class:`~pneumatic_servo_sim.hardware.driver_loop.DriverLoop`'s (``loop``):
-    this node reads the parameters, runs the loop's sampling in a thread of its own, hands
-    it the commands it receives, and publishes what it measures and reports.
+    The work is :class:`~pneumatic_servo_sim.hardware.driver_loop.DriverLoop`'s (``loop``,
+    built at configure): this node reads the parameters, runs the loop's sampling in a
+    thread of its own, hands it the commands it receives, and publishes what it measures
+    and reports.
     """
 
     def __init__(self, **kwargs):
         super().__init__('rig_driver', **kwargs)
         self.loop = None
-        self._params = DeclaredParameters(self, DRIVER_PARAMETERS,
-                                          validate=validate_driver_parameters,
+        self.backend = None
+        self._thread = None
+        self._halt = threading.Event()  # this configuration's sampling thread stops
+        self._params = DeclaredParameters(self, DRIVER_PARAMETERS, validate=self._validate,
                                           on_applied=self._apply)
         values = self._values = self._params.values
         self.done_future = Future() if values['exit_when_done'] else None
-        self._stop = threading.Event()
+        self._stop = threading.Event()  # the process stops
         self._meas_codec = get_codec(Measurement)
         self._cmd_codec = get_codec(ValveCommand)
-        self.backend = make_backend(values)
-        self.loop = make_driver_loop(
-            values, self.backend, log=self.get_logger(), stamp=self._stamp_ns,
-            encode=self._encode_measurement, publish=self._publish_measurement,
-            apply_calibration=self._apply_calibration, on_done=self._on_done,
-            stop=self._stop.is_set, nominal_centre=ValveCommand.CENTRE)
-        self.backend.open()
-        try:
-            self.loop.valve.write(values['valve.centre'])
-            self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
-            self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-            self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command',
-                                                     self._on_command, loop_qos(), raw=True)
-            self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
-            self.create_service(Trigger, '~/calibrate', self._on_calibrate)
-            self.create_timer(values['diagnostics.period'], self._publish_diagnostics,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-            # A signal handler shuts the context down (run_node): stop sampling and ignore
-            # commands from then on. Only flags here: the handler may have interrupted this
-            # very thread inside a device transaction, so no I/O may be done from it.
-            self.context.on_shutdown(self._stop.set)
-            self._thread = threading.Thread(target=self._run, name='rig_driver_sampling',
-                                            daemon=True)
-            self._thread.start()
-        except Exception:
-            self._shutdown_backend()
-            raise
-        self.get_logger().info(
-            f"{self.backend.describe()}; period {values['period']:g} s, valve "
-            f"[{values['valve.u_min']:g}, {values['valve.u_max']:g}] V centre "
-            f"{values['valve.centre']:g} V, soft limits "
-            f"[{values['limits.position_min']:g}, {values['limits.position_max']:g}] m")
+        self._ready_deadline = self._graph_ready = None
+        self._meas_pub = self.create_publisher(Measurement, 'measurement', loop_qos())
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command',
+                                                 self._on_command, loop_qos(), raw=True)
+        self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
+        self._calibrate = CalibrateServer(self)
+        self.create_timer(values['diagnostics.period'], self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # A signal handler shuts the context down (run_node): stop sampling and ignore
+        # commands from then on. Only flags here: the handler may have interrupted this
+        # very thread inside a device transaction, so no I/O may be done from it.
+        self.context.on_shutdown(self._stop.set)
 
     # -- what the loop exposes ----------------------------------------------------------------
     @property
     def done(self):
         """Return True once the run is over (``duration`` reached, or the sampling thread died)."""
-        return self.loop.done
+        return self.loop is not None and self.loop.done
 
     @property
     def k(self):
         """Return the samples published so far."""
-        return self.loop.k
+        return 0 if self.loop is None else self.loop.k
+
+    @property
+    def active(self):
+        """Return True while commands are applied (the lifecycle state is active)."""
+        return self.loop is not None and self.loop.active
 
     @property
     def fault_reason(self):
         """Why the latched fault latched; '' when there is none."""
-        return self.loop.supervisor.fault_reason
+        return '' if self.loop is None else self.loop.supervisor.fault_reason
 
     @property
     def valve_volts(self):
@@ -180,7 +176,7 @@ class RigDriver(Node):
     @property
     def calibrating(self):
         """Return True while the calibration routine drives the valve."""
-        return self.loop.calibrating
+        return self.loop is not None and self.loop.calibrating
 
     @property
     def calibration_result(self):
@@ -191,7 +187,87 @@ class RigDriver(Node):
         """Centre the valve and latch a fault (kept until ~/reset_fault)."""
         self.loop.supervisor.latch(reason)
 
+    # -- lifecycle ----------------------------------------------------------------------------
+    def on_configure(self, state):
+        """Open the backend (handshake), centre the valve, start sampling."""
+        values = self._params.values
+        self._halt = halt = threading.Event()
+        backend = make_backend(values)
+        self.loop = make_driver_loop(
+            values, backend, log=self.get_logger(), stamp=self._stamp_ns,
+            encode=self._encode_measurement, publish=self._publish_measurement,
+            apply_calibration=self._apply_calibration, on_done=self._on_done,
+            stop=lambda: halt.is_set() or self._stop.is_set(),
+            nominal_centre=ValveCommand.CENTRE)
+        self.loop.ready = self._ready
+        try:
+            backend.open()
+            self.backend = backend
+            self.loop.valve.centre_valve()
+        except BackendError as exc:
+            self.get_logger().error(f'configure failed: {exc}')
+            self._close_backend()
+            return FAILURE
+        self._thread = threading.Thread(target=self._run, name='rig_driver_sampling',
+                                        daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"configured: {backend.describe()}; period {values['period']:g} s, valve "
+            f"[{values['valve.u_min']:g}, {values['valve.u_max']:g}] V centre "
+            f"{values['valve.centre']:g} V, envelope [{values['safety.u_min']:+g}, "
+            f"{values['safety.u_max']:+g}] V, soft limits "
+            f"[{values['limits.position_min']:g}, {values['limits.position_max']:g}] m")
+        return SUCCESS
+
+    def on_activate(self, state):
+        """Apply commands and publish measurements (refused with the reason when unsafe)."""
+        values = self._params.values
+        if values['backend'] == 'serial' and values['serial.board_watchdog'] <= 0.0:
+            return self._refuse('activate', 'serial.board_watchdog = 0 (off): the board would '
+                                'hold the valve open if the host died; set it > 0')
+        ok, message = self.loop.activate()
+        if not ok:
+            return self._refuse('activate', message)
+        self._graph_ready = None
+        self._ready_deadline = time.monotonic() + values['start.timeout']
+        self.get_logger().info(message)
+        return SUCCESS
+
+    def on_deactivate(self, state):
+        """Centre the valve and refuse commands; sampling goes on."""
+        _, message = self.loop.deactivate()
+        self.get_logger().info(message)
+        return SUCCESS
+
+    def on_cleanup(self, state):
+        """Stop sampling, centre the valve and close the device."""
+        self._close_backend()
+        return SUCCESS
+
+    def on_shutdown(self, state):
+        """Stop sampling, centre the valve and close the device (from any state)."""
+        self._close_backend()
+        return SUCCESS
+
+    def on_error(self, state):
+        """Centre the valve and close the device; back to unconfigured."""
+        self.get_logger().error(f'error in state {state.label}: valve to centre, device closed')
+        self._close_backend()
+        return SUCCESS
+
+    def _refuse(self, transition, reason):
+        self.get_logger().error(f'{transition} refused: {reason}')
+        return FAILURE
+
     # -- parameters -------------------------------------------------------------------------
+    def _validate(self, values):
+        """Whole-set checks; while active, no change that widens what the rig may do."""
+        problems = validate_driver_parameters(values)
+        if not problems and self.active:
+            problems = [f'{p} (only while the driver is inactive)'
+                        for p in widening_changes(self._params.values, values)]
+        return problems
+
     def _apply(self, values):
         """Swap in the live calibration and soft limits (read once per sample)."""
         if self.loop is not None:
@@ -217,12 +293,19 @@ class RigDriver(Node):
 
     def _on_command(self, raw):
         received = time.monotonic_ns()
+        if self.loop is None:
+            return  # unconfigured: no device to command
         msg = self._cmd_codec.decode(raw)
         self.loop.command(msg.voltage, msg.stamp_ns, received)
 
     def _on_done(self):
         if self.done_future is not None and not self.done_future.done():
             self.done_future.set_result(True)
+
+    def command_publishers(self):
+        """Fully qualified names of the nodes publishing this driver's valve_command."""
+        return sorted(fq_node_name(i.node_namespace, i.node_name) for i in
+                      self.get_publishers_info_by_topic(self._cmd_sub.topic_name))
 
     # -- sampling thread --------------------------------------------------------------------
     def _run(self):
@@ -231,53 +314,83 @@ class RigDriver(Node):
         if refused is not None:
             self.get_logger().warning(f'SCHED_FIFO {priority} refused ({refused}); sampling '
                                       'with normal scheduling')
-        self.loop.run(wait_ready=self._wait_for_graph,
-                      shutting_down=lambda: self._stop.is_set() or not self.context.ok())
+        self.loop.run(shutting_down=lambda: self._stop.is_set() or not self.context.ok())
 
-    def _wait_for_graph(self):
-        """Hold the first sample until the graph is connected (``start.*``)."""
+    def _ready(self):
+        """Hold the first published samples until the graph is connected (``start.*``)."""
+        if self._graph_ready:
+            return True
         wanted = self._values['start.subscribers']
-        if wanted <= 0:
-            return
-        deadline = time.monotonic() + self._values['start.timeout']
-        while not self._stop.is_set():
-            # Matched endpoints, not graph entries: a node listed in the graph may not yet
-            # receive what is published to it.
-            if (self._meas_pub.get_subscription_count() >= wanted
-                    and self._cmd_sub.get_publisher_count() >= 1):
-                return
-            if time.monotonic() > deadline:
-                self.get_logger().warning('starting without the full graph connected')
-                return
-            time.sleep(0.01)
+        # Matched endpoints, not graph entries: a node listed in the graph may not yet
+        # receive what is published to it.
+        if wanted <= 0 or (self._meas_pub.get_subscription_count() >= wanted
+                           and self._cmd_sub.get_publisher_count() >= 1):
+            self._graph_ready = True
+        elif time.monotonic() > self._ready_deadline:
+            self.get_logger().warning('starting without the full graph connected')
+            self._graph_ready = True
+        return bool(self._graph_ready)
 
     # -- services ---------------------------------------------------------------------------
     def _on_reset_fault(self, request, response):
-        response.success, response.message = self.loop.supervisor.reset(self.loop.position)
+        if self.loop is None:
+            response.success, response.message = False, 'refused: not configured'
+        elif self.active:
+            response.success = False
+            response.message = ('refused while the driver is active: deactivate it, reset, '
+                                f'then activate; fault kept: {self.fault_reason or "none"}')
+        else:
+            response.success, response.message = self.loop.supervisor.reset(self.loop.position)
         return response
 
-    def _on_calibrate(self, request, response):
+    def calibration_refusal(self):
+        """Why a calibration cannot start now ('' when it can)."""
+        if self.loop is None or self.backend is None:
+            return 'not configured'
+        if self.active:
+            return 'the driver is active (deactivate it first)'
+        if self.fault_reason:
+            return f'a fault is latched: {self.fault_reason}'
+        if self.calibrating:
+            return 'calibration already running'
+        return ''
+
+    def start_calibration(self):
+        """Start the routine of the ``calibration.*`` parameters; (success, message)."""
+        refusal = self.calibration_refusal()
+        if refusal:
+            return False, f'refused: {refusal}'
         values = self._params.values
         routine = CalibrationRoutine(
             centre=values['valve.centre'], stroke=values['calibration.stroke'],
             drive=values['calibration.drive'], still_band=values['calibration.still_band'],
             still_time=values['calibration.still_time'],
             phase_timeout=values['calibration.phase_timeout'])
-        response.success, response.message = self.loop.start_calibration(routine)
-        return response
+        return self.loop.start_calibration(routine)
 
     # -- diagnostics ------------------------------------------------------------------------
     def _publish_diagnostics(self):
-        level, message, figures = self.loop.report()
+        if self._stop.is_set() or not self.context.ok():
+            return  # a timer that fires during shutdown has no one to tell
+        state = self._state_machine.current_state[1]
+        publishers = self.command_publishers()
+        if self.loop is None:
+            level, message, figures = 'ok', f'{state}: no device open', {}
+            hardware_id = self._values['backend']
+        else:
+            level, message, figures = self.loop.report()
+            hardware_id = self.backend.describe() if self.backend else self._values['backend']
+        if len(publishers) > 1 and level == 'ok':
+            level, message = 'warn', f'{len(publishers)} publishers of valve_command'
+        figures = {'state': state, **figures, 'command_publishers': ' '.join(publishers),
+                   'command_publisher_count': len(publishers)}
         status = DiagnosticStatus(name=f'{self.get_name()}: sampling and valve',
-                                  hardware_id=self.backend.describe(), level=_LEVELS[level],
+                                  hardware_id=hardware_id, level=_LEVELS[level],
                                   message=message)
         status.values = [KeyValue(key=k, value=(f'{v:.4g}' if isinstance(v, float) else str(v)))
                          for k, v in figures.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
-        if self._stop.is_set() or not self.context.ok():
-            return  # a timer that fires during shutdown has no one to tell
         self._diag_pub.publish(msg)
 
     def stats(self):
@@ -285,10 +398,23 @@ class RigDriver(Node):
         return self.loop.stats()
 
     # -- shutdown ---------------------------------------------------------------------------
-    def _shutdown_backend(self):
+    def _close_backend(self):
+        """Stop the sampling thread, centre the valve and release the device (idempotent)."""
+        self._halt.set()
+        thread, self._thread = self._thread, None
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=2.0)
+        if self.loop is not None:
+            self.loop.active = False
+        if self.backend is None:
+            return
+        self.backend = None
         error = self.loop.valve.close()
         if error is not None:
             self.get_logger().error(f'could not centre the valve at shutdown: {error}')
+        if self._values['stats_file']:
+            with open(self._values['stats_file'], 'w') as f:
+                json.dump(self.stats(), f, indent=2)
 
     def request_stop(self):
         """Ask the sampling thread to stop (it centres the valve); safe from a signal handler."""
@@ -296,16 +422,8 @@ class RigDriver(Node):
 
     def close(self):
         """Stop sampling, centre the valve, release the device, write the statistics."""
-        if self.loop.valve.closed:
-            return
         self._stop.set()
-        thread = getattr(self, '_thread', None)
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout=2.0)
-        self._shutdown_backend()
-        if self._values['stats_file']:
-            with open(self._values['stats_file'], 'w') as f:
-                json.dump(self.stats(), f, indent=2)
+        self._close_backend()
 
     def destroy_node(self):
         """Centre the valve before the node goes (close is idempotent)."""
@@ -314,7 +432,7 @@ class RigDriver(Node):
 
 
 def main(args=None):
-    """Run the rig driver as its own process."""
+    """Run the rig driver as its own process (unconfigured until told otherwise)."""
     run_node(RigDriver, args)
 
 

@@ -2,7 +2,8 @@
 
     with RosHarness() as ros:
         rig = IioRig(ros, str(tmp_path))         # or SerialRig(ros, board), DriverRig(ros, {...})
-        rig.command(5.4)                         # 10 ms commands for 0.2 s
+        rig.command(5.4)                         # 10 ms commands for 0.2 s (configured and
+                                                 # activated through its lifecycle services)
         assert rig.driver.fault_reason == ''
 
 The driver runs in a namespace of its own (another graph on this host may have drawn the
@@ -18,13 +19,55 @@ import time
 import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from pneumatic_servo_msgs.action import Calibrate
 from pneumatic_servo_msgs.msg import Measurement, ValveCommand
+from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_sim.hardware.iio import read_fake_raw, set_fake_raw, write_fake_tree
 from pneumatic_servo_sim.hardware_node import RigDriver
+
+
+TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
+               'activate': Transition.TRANSITION_ACTIVATE,
+               'deactivate': Transition.TRANSITION_DEACTIVATE,
+               'cleanup': Transition.TRANSITION_CLEANUP,
+               'shutdown': Transition.TRANSITION_UNCONFIGURED_SHUTDOWN}
+
+
+def change_state(ros, node, driver, label, timeout=20.0):
+    """Ask ``driver`` (a name relative to ``node``'s namespace) for a lifecycle transition."""
+    client = node.create_client(ChangeState, f'{driver}/change_state')
+    assert client.wait_for_service(timeout_sec=timeout), f'no {driver}/change_state'
+    request = ChangeState.Request(transition=Transition(id=TRANSITIONS[label]))
+    return ros.wait(client.call_async(request), timeout=timeout).success
+
+
+class Commander:
+    """A stand-in controller for a driver in another process: commands answer its samples."""
+
+    def __init__(self, ros, ns):
+        self.ros = ros
+        self.node = ros.node('controller_stand_in', namespace=ns)
+        self.meas = []
+        self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
+        self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+
+    def activate(self):
+        """Configure and activate the driver through its lifecycle services."""
+        return (change_state(self.ros, self.node, 'rig_driver', 'configure')
+                and change_state(self.ros, self.node, 'rig_driver', 'activate'))
+
+    def publish(self, voltage):
+        """Publish ``voltage`` stamped as the answer to the latest sample (if any yet)."""
+        cmd = ValveCommand(voltage=voltage, u=voltage - ValveCommand.CENTRE)
+        if self.meas:
+            cmd.header.stamp = self.meas[-1].header.stamp
+        self.pub.publish(cmd)
 
 
 def namespace():
@@ -45,7 +88,13 @@ class DriverRig:
     #: Wall time given to the device after the last command, s (0: the write is synchronous).
     settle = 0.0
 
-    def __init__(self, ros, params):
+    #: The stand-in's commands answer the latest measurement it has received, which on a
+    #: loaded machine can be tens of milliseconds behind the driver's: a generous maximum
+    #: command age, unless a test sets its own.
+    max_command_age = 0.5
+
+    def __init__(self, ros, params, activate=True):
+        params = {'safety.max_command_age': self.max_command_age, **params}
         self.ros = ros
         self.ns = namespace()
         self.driver = ros.add(RigDriver(
@@ -54,21 +103,61 @@ class DriverRig:
         self.node = ros.node('controller_stand_in', namespace=self.ns)
         self.meas, self.diag = [], []
         self.node.create_subscription(Measurement, 'measurement', self.meas.append, loop_qos())
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self.diag.append, 10)
+        # /diagnostics is absolute: one driver per harness (its own domain) keeps it ours.
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, 10)
         self.pub = self.node.create_publisher(ValveCommand, 'valve_command', loop_qos())
-        assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
+        self._calibrate = ActionClient(self.node, Calibrate, 'rig_driver/calibrate')
+        if activate:
+            assert self.transition('configure'), 'configure failed'
+            assert self.transition('activate'), 'activate failed'
+            assert ros.spin_until(lambda: self.pub.get_subscription_count() >= 1 and self.meas)
+
+    def transition(self, label):
+        """Ask for a lifecycle transition through ~/change_state (as ``ros2 lifecycle set``)."""
+        return change_state(self.ros, self.node, 'rig_driver', label)
+
+    def state(self):
+        """The driver's lifecycle state label, through ~/get_state."""
+        client = self.node.create_client(GetState, 'rig_driver/get_state')
+        assert client.wait_for_service(timeout_sec=5.0)
+        return self.ros.wait(client.call_async(GetState.Request())).current_state.label
+
+    def calibrate(self, cancel_when=None, timeout=30.0):
+        """
+        Send a ~/calibrate goal; return (accepted, feedback list, result, status).
+
+        ``cancel_when(feedback list)``: cancel the goal once it returns True.
+        """
+        assert self._calibrate.wait_for_server(timeout_sec=5.0)
+        feedback = []
+        handle = self.ros.wait(self._calibrate.send_goal_async(
+            Calibrate.Goal(), feedback_callback=lambda m: feedback.append(m.feedback)))
+        if not handle.accepted:
+            return False, feedback, None, None
+        result = handle.get_result_async()
+        if cancel_when is not None:
+            assert self.ros.spin_until(lambda: cancel_when(feedback) or result.done(),
+                                       timeout=timeout)
+            if not result.done():
+                self.ros.wait(handle.cancel_goal_async())
+        assert self.ros.spin_until(result.done, timeout=timeout)
+        return True, feedback, result.result().result, result.result().status
 
     @property
     def loop(self):
         """The driver's ROS-free DriverLoop, with its supervisor, timing and valve."""
         return self.driver.loop
 
-    def command(self, voltage, seconds=0.2, until=None):
-        """Publish ``voltage`` every 10 ms for ``seconds``, or until ``until()`` is true."""
+    def command(self, voltage, seconds=0.2, until=None, stamp=None):
+        """
+        Publish ``voltage`` every 10 ms for ``seconds``, or until ``until()`` is true.
+
+        Each is stamped as the answer to the latest measurement (``stamp``: this one).
+        """
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline and not (until and until()):
             cmd = ValveCommand(voltage=voltage, u=voltage - ValveCommand.CENTRE)
-            cmd.header.stamp = self.meas[-1].header.stamp
+            cmd.header.stamp = self.meas[-1].header.stamp if stamp is None else stamp
             self.pub.publish(cmd)
             self.ros.spin_for(0.01)
         if self.settle:

@@ -13,15 +13,13 @@ import pytest
 pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 
-from pneumatic_servo_msgs.msg import ValveCommand  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.hardware.iio import read_fake_raw, write_fake_tree  # noqa: E402
 from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
 
-from .rig_harness import IioRig, namespace, start_driver_process  # noqa: E402
+from .rig_harness import Commander, IioRig, namespace, start_driver_process  # noqa: E402
 
 LSB = IioRig.LSB
 CENTRE_CODE = IioRig.CENTRE_CODE
@@ -36,25 +34,36 @@ def rig(tmp_path):
 
 def test_measurement_is_the_calibrated_potentiometer(tmp_path):
     with RosHarness() as ros:
-        rig = IioRig(ros, str(tmp_path), **{'calibration.offset': 1.0,
+        rig = IioRig(ros, str(tmp_path), **{'calibration.offset': 9.0,
                                             'calibration.scale': 0.05,
                                             'calibration.direction': -1})
         rig.set_potentiometer(code(3.0))
         n = len(rig.meas)
         assert ros.spin_until(lambda: len(rig.meas) > n + 2)
-        # y = -0.05 m/V * (3.0 V - 1.0 V) ... rounded to the ADC code
-        assert rig.meas[-1].position == pytest.approx(-0.05 * (code(3.0) * LSB - 1.0))
+        # y = -0.05 m/V * (3.0 V - 9.0 V) ... rounded to the ADC code
+        assert rig.meas[-1].position == pytest.approx(-0.05 * (code(3.0) * LSB - 9.0))
         sequences = [m.sequence for m in rig.meas]
         assert sequences == list(range(sequences[0], sequences[0] + len(sequences)))
 
 
-def test_commands_are_applied_within_the_valve_limits(rig):
+def test_commands_are_applied_within_the_envelope(rig):
     assert rig.valve_code() == CENTRE_CODE
     rig.command(5.4)
     assert rig.valve_code() == code(5.4)
-    rig.command(9.5)  # above valve.u_max = 7 V
-    assert rig.valve_code() == code(7.0)
     assert rig.loop.timing.latency_ns  # each answered sample's latency was measured
+    rig.command(9.5, seconds=0.02)  # beyond safety.u_max = +2 V: refused, not clipped
+    assert rig.valve_code() == code(5.4)
+    assert rig.loop.envelope.refused['out_of_envelope'] >= 1
+    # Refused commands do not keep the valve from the command timeout.
+    assert rig.ros.spin_until(lambda: rig.valve_code() == CENTRE_CODE, timeout=2.0)
+    assert not rig.driver.fault_reason
+
+
+def test_commands_are_clipped_to_the_valve_limits(tmp_path):
+    with RosHarness() as ros:
+        rig = IioRig(ros, str(tmp_path), **{'valve.u_max': 6.5})
+        rig.command(6.9)  # inside the +-2 V envelope, above the valve's own limit
+        assert rig.valve_code() == code(6.5)
 
 
 def test_command_timeout_centres_the_valve_until_commands_return(rig):
@@ -75,13 +84,20 @@ def test_soft_limit_latches_a_fault_until_reset(rig):
     rig.command(5.5)  # ignored while latched
     assert rig.valve_code() == CENTRE_CODE
     response = rig.call('reset_fault')
+    assert not response.success and 'while the driver is active' in response.message
+    assert rig.transition('deactivate') and rig.valve_code() == CENTRE_CODE
+    response = rig.call('reset_fault')
     assert not response.success and 'still outside' in response.message
     rig.set_potentiometer(code(5.0))
     rig.ros.spin_for(0.05)
     assert rig.driver.fault_reason  # back inside, but latched: only the reset clears it
+    assert not rig.transition('activate')  # not with a fault latched
     response = rig.call('reset_fault')
     assert response.success and 'soft limits' in response.message
     assert not rig.driver.fault_reason and rig.valve_code() == CENTRE_CODE
+    assert rig.transition('activate')
+    n = len(rig.meas)
+    assert rig.ros.spin_until(lambda: len(rig.meas) > n)
     rig.command(5.3)
     assert rig.valve_code() == code(5.3)
 
@@ -107,9 +123,12 @@ def test_a_dac_refusing_writes_latches_a_fault_while_reads_still_work(rig):
         os.close(backend._dac_fd)
         backend._dac_fd = writable
     assert 'writing the valve' in rig.driver.fault_reason
-    assert 'centring the valve failed' in rig.driver.fault_reason  # said, not hidden
-    n = len(rig.meas)
-    assert rig.ros.spin_until(lambda: len(rig.meas) > n + 2)  # still sampling, and saying so
+    # Said, not hidden: the centring was retried for safety.centre_retry_time, then the
+    # driver stopped talking to the device (a serial board's watchdog would centre it).
+    assert rig.ros.spin_until(lambda: rig.loop.supervisor.silent, timeout=2.0)
+    assert 'not confirmed centred' in rig.driver.fault_reason
+    assert 'all traffic to the device stopped' in rig.driver.fault_reason
+    assert rig.loop.supervisor.centre_retries >= 2
 
 
 def test_exception_in_the_sampling_thread_centres_the_valve(rig):
@@ -161,8 +180,26 @@ def test_inconsistent_parameters_are_refused_with_the_reason(tmp_path, params, r
 def test_live_changes_are_validated_as_a_whole(rig):
     result = rig.driver.set_parameters([Parameter('limits.position_max', value=0.001)])[0]
     assert not result.successful and 'position_min < position_max' in result.reason
-    result = rig.driver.set_parameters([Parameter('calibration.scale', value=0.05)])[0]
-    assert result.successful and rig.loop.calibration.scale == 0.05
+    result = rig.driver.set_parameters([Parameter('limits.position_max', value=0.5)])[0]
+    assert not result.successful and 'within the safety envelope' in result.reason
+
+
+def test_changes_that_widen_the_rig_wait_for_inactive(rig):
+    def change(name, value):
+        return rig.driver.set_parameters([Parameter(name, value=value)])[0]
+    # Active: narrowing the soft limits is fine, widening them or recalibrating is not.
+    assert change('limits.position_max', 0.40).successful
+    result = change('limits.position_max', 0.445)
+    assert not result.successful and 'widens the soft limits' in result.reason
+    assert 'only while the driver is inactive' in result.reason
+    result = change('calibration.scale', 0.05)
+    assert not result.successful and 'changes the calibration' in result.reason
+    assert rig.loop.calibration.scale == 0.045 and rig.loop.supervisor.limits[1] == 0.40
+    result = change('safety.u_max', 5.0)
+    assert not result.successful  # read-only: never while running
+    assert rig.transition('deactivate')
+    assert change('limits.position_max', 0.445).successful
+    assert change('calibration.scale', 0.05).successful and rig.loop.calibration.scale == 0.05
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
@@ -171,13 +208,15 @@ def test_signal_centres_the_valve_before_the_process_exits(tmp_path, sig):
     _, dac = write_fake_tree(root)
     with RosHarness() as ros:
         ns = namespace()
-        node = ros.node('controller_stand_in', namespace=ns)
-        pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        commander = Commander(ros, ns)
         proc = start_driver_process(ros, ns, {'backend': 'iio', 'iio.root': root,
-                                              'command_timeout': 1.0})
+                                              'command_timeout': 1.0,
+                                              'safety.max_command_age': 1.0})
         try:
+            assert commander.activate(), proc.stderr.read1().decode()
+
             def moved():
-                pub.publish(ValveCommand(voltage=6.5, u=1.5))
+                commander.publish(6.5)
                 return read_fake_raw(dac) == code(6.5)
             assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
             proc.send_signal(sig)

@@ -24,7 +24,7 @@ from pneumatic_servo_sim.hardware.backend import BackendError  # noqa: E402
 from pneumatic_servo_sim.hardware_node import RigDriver  # noqa: E402
 from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board  # noqa: E402
 
-from .rig_harness import namespace, SerialRig, start_driver_process  # noqa: E402
+from .rig_harness import Commander, namespace, SerialRig, start_driver_process  # noqa: E402
 
 
 @pytest.fixture
@@ -197,15 +197,18 @@ def test_signal_centres_the_valve_before_the_process_exits(sig):
     board = make_board(seed=2)
     with HilEmulator(board) as emulator, RosHarness() as ros:
         ns = namespace()
-        node = ros.node('controller_stand_in', namespace=ns)
-        pub = node.create_publisher(ValveCommand, 'valve_command', loop_qos())
+        commander = Commander(ros, ns)
         proc = start_driver_process(ros, ns, {
             'serial.port': emulator.port, 'serial.timeout': 0.5,
             'io.max_consecutive_errors': 20,  # the emulator shares this process: load
-            'command_timeout': 1.0, 'serial.board_watchdog': 0.0})
+            # The board's watchdog long enough not to be what centres the valve here.
+            'command_timeout': 1.0, 'serial.board_watchdog': 10.0,
+            'safety.max_command_age': 1.0})
         try:
+            assert commander.activate(), proc.stderr.read1().decode()
+
             def moved():
-                pub.publish(ValveCommand(voltage=5.3, u=0.3))
+                commander.publish(5.3)
                 return board.valve_volts == pytest.approx(5.3)
             assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
             proc.send_signal(sig)
@@ -213,5 +216,5 @@ def test_signal_centres_the_valve_before_the_process_exits(sig):
         finally:
             if proc.poll() is None:
                 proc.kill()
-        # The driver centred it (the board's watchdog is off in this test).
+        # The driver centred it (the board's watchdog did not trip).
         assert board.valve_volts == 5.0 and board.watchdog_trips == 0

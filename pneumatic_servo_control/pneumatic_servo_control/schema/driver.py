@@ -29,16 +29,36 @@ DRIVER_PARAMETERS = (
               10.0),
     read_only('valve.u_max', 'double', 10.0, 'V', 'Highest valve voltage ever written', 0.0,
               10.0),
+    read_only('safety.u_min', 'double', -2.0, 'V', 'Envelope: lowest valve command accepted, '
+              'relative to the nominal 5 V centre (a command below it is refused, not '
+              "clipped); the controller's limits.u_min by default", -5.0, 0.0),
+    read_only('safety.u_max', 'double', 2.0, 'V', 'Envelope: highest valve command accepted, '
+              'relative to the nominal 5 V centre (a command above it is refused, not '
+              "clipped); the controller's limits.u_max by default", 0.0, 5.0),
+    read_only('safety.max_command_age', 'double', 0.05, 's', 'Envelope: a command stamped '
+              "longer than this before the driver's latest sample is refused (stale)",
+              1e-3, 10.0),
+    read_only('safety.position_min', 'double', 0.005, 'm', 'Envelope: the lowest '
+              'limits.position_min may ever be set to', -1.0, 1.0),
+    read_only('safety.position_max', 'double', 0.445, 'm', 'Envelope: the highest '
+              'limits.position_max may ever be set to', -1.0, 1.0),
+    read_only('safety.centre_retry_time', 'double', 0.2, 's', 'A latched fault whose valve '
+              'centring is not acknowledged retries it every sample for this long, then the '
+              "driver stops all traffic to the device (the serial board's watchdog then "
+              'centres the valve)', 0.0, 10.0),
     live('calibration.offset', 'double', 0.0, 'V', 'Potentiometer voltage at y = 0 (the '
-         'A-end stop)', -100.0, 100.0),
+         'A-end stop; calibration.* change only while the driver is inactive)', -100.0,
+         100.0),
     live('calibration.scale', 'double', 0.045, 'm/V', 'Carriage metres per potentiometer '
          'volt (> 0; the sign is calibration.direction)', 1e-6, 100.0),
     live('calibration.direction', 'integer', 1, '', '+1 when the voltage rises towards the '
          'B-end, -1 when the potentiometer is wired the other way', -1, 1),
     live('limits.position_min', 'double', 0.005, 'm', 'Soft limit: a position below it '
-         'centres the valve and latches a fault', -1.0, 1.0),
+         'centres the valve and latches a fault (within the safety envelope; lowered only '
+         'while the driver is inactive)', -1.0, 1.0),
     live('limits.position_max', 'double', 0.445, 'm', 'Soft limit: a position above it '
-         'centres the valve and latches a fault', -1.0, 1.0),
+         'centres the valve and latches a fault (within the safety envelope; raised only '
+         'while the driver is inactive)', -1.0, 1.0),
     read_only('calibration.stroke', 'double', 0.45, 'm', 'Distance between the end stops '
               '(DGPL-25-450: 0.45 m)', 0.01, 10.0),
     read_only('calibration.drive', 'double', 0.3, 'V', 'Valve voltage from the centre that '
@@ -66,8 +86,8 @@ DRIVER_PARAMETERS = (
     read_only('serial.timeout', 'double', 0.008, 's', 'Wait this long for a reply before the '
               'transaction counts as failed', 1e-4, 1.0),
     read_only('serial.board_watchdog', 'double', 0.1, 's', 'The board centres the valve by '
-              'itself after this long without a valid frame (sent at the handshake)',
-              0.0, 10.0),
+              'itself after this long without a valid frame (sent at the handshake); 0 (off) '
+              'is refused when the driver is activated', 0.0, 10.0),
     read_only('daqmx.ai_channel', 'string', 'Dev1/ai0', '', 'NI-DAQmx physical channel of '
               'the potentiometer'),
     read_only('daqmx.ao_channel', 'string', 'Dev1/ao0', '', 'NI-DAQmx physical channel of '

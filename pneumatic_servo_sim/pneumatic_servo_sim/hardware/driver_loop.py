@@ -9,9 +9,18 @@ live calibration, then either step the calibration routine or let the
 stamp, encode and publish the measurement (the ROS side supplies those three), and end the
 run after ``duration``.
 
-Per command (:meth:`DriverLoop.command`, from the thread that receives them): note it,
-and unless a fault is latched, the calibration runs or the driver is stopping, apply it
-through the :class:`~.valve_output.ValveOutput` and record its latency.
+Per command (:meth:`DriverLoop.command`, from the thread that receives them): count it;
+refuse it unless the driver is active and the command is within the safety envelope
+(:class:`~.envelope.CommandEnvelope`: finite, within ``safety.u_*``, not stale; a
+non-finite one latches a fault); and unless a fault is latched, the calibration runs or
+the driver is stopping, apply it through the :class:`~.valve_output.ValveOutput` and
+record its latency. Only an accepted command keeps the valve from the command timeout.
+
+Active or not (``activate`` / ``deactivate``, the node's lifecycle): the loop samples and
+supervises either way, but publishes measurements and applies commands only while active;
+deactivating centres the valve. While a latched fault's centring is not acknowledged the
+sample is a centring retry instead of a read (``supervisor.py``), and once the supervisor
+has gone silent the sample does nothing at all.
 
 Calibration (:meth:`DriverLoop.start_calibration`): the routine of ``calibration.py`` drives
 the valve instead of the controller until it is done; then the valve is centred, and the
@@ -25,53 +34,18 @@ Whatever fails in the sampling thread itself latches a fault and ends the run
 import math
 import time
 
-from pneumatic_servo_control.schema.driver import BACKENDS
-
 from .backend import BackendError
-from .calibration import CalibrationError, PositionCalibration
+from .calibration import CalibrationError
+from .driver_settings import live_settings, make_envelope, validate_driver_parameters
+from .envelope import INACTIVE, NON_FINITE
 from .sampler import Sampler
 from .supervisor import FaultSupervisor
 from .timing import figures_ms, TimingStatistics
 from .valve_output import ValveOutput
 
-
-def validate_driver_parameters(values):
-    """Cross-parameter checks of a proposed set; one message per problem (empty = ok)."""
-    problems = []
-    if values['backend'] not in BACKENDS:
-        problems.append(f"backend {values['backend']!r} is not one of " + ', '.join(BACKENDS))
-    lo, centre, hi = values['valve.u_min'], values['valve.centre'], values['valve.u_max']
-    if not lo < centre < hi:
-        problems.append(f'valve limits need u_min < centre < u_max, got {lo:g} < {centre:g} '
-                        f'< {hi:g} V')
-    if not values['calibration.scale'] > 0.0:
-        problems.append(f"calibration.scale = {values['calibration.scale']!r} m/V must be > 0 "
-                        '(the sign goes in calibration.direction)')
-    if values['calibration.direction'] not in (1, -1):
-        problems.append(f"calibration.direction = {values['calibration.direction']!r} must be "
-                        '+1 or -1')
-    if not values['limits.position_min'] < values['limits.position_max']:
-        problems.append('soft limits need position_min < position_max, got '
-                        f"{values['limits.position_min']:g} >= "
-                        f"{values['limits.position_max']:g} m")
-    if not values['command_timeout'] > values['period']:
-        problems.append(f"command_timeout {values['command_timeout']:g} s must exceed the "
-                        f"period {values['period']:g} s")
-    if not values['daqmx.ai_min'] < values['daqmx.ai_max']:
-        problems.append('daqmx input range needs ai_min < ai_max, got '
-                        f"{values['daqmx.ai_min']:g} >= {values['daqmx.ai_max']:g} V")
-    for name in ('iio.adc_gain', 'iio.dac_gain'):
-        if values[name] == 0.0:
-            problems.append(f'{name} must be non-zero')
-    return problems
-
-
-def live_settings(values):
-    """Return the settings that may change while running: (calibration, soft limits)."""
-    calibration = PositionCalibration(offset=values['calibration.offset'],
-                                      scale=values['calibration.scale'],
-                                      direction=values['calibration.direction'])
-    return calibration, (values['limits.position_min'], values['limits.position_max'])
+__all__ = ['DriverLoop', 'live_settings', 'make_driver_loop', 'validate_driver_parameters']
+#: Shortest interval between two warnings of one kind of refused command, ns.
+_REFUSAL_WARNING_NS = 1_000_000_000
 
 
 def make_driver_loop(values, backend, *, log, stamp, encode, publish, apply_calibration=None,
@@ -83,15 +57,17 @@ def make_driver_loop(values, backend, *, log, stamp, encode, publish, apply_cali
     calibration, limits = live_settings(values)
     valve = ValveOutput(backend, values['valve.centre'], values['valve.u_min'],
                         values['valve.u_max'], nominal_centre=nominal_centre)
-    supervisor = FaultSupervisor(valve, max_errors=values['io.max_consecutive_errors'],
-                                 command_timeout_ns=int(values['command_timeout'] * 1e9),
-                                 limits=limits, log=log)
+    supervisor = FaultSupervisor(
+        valve, max_errors=values['io.max_consecutive_errors'],
+        command_timeout_ns=int(values['command_timeout'] * 1e9), limits=limits, log=log,
+        centre_retry_ns=int(round(values['safety.centre_retry_time'] * 1e9)))
     return DriverLoop(
         backend, valve, supervisor, Sampler(int(round(period * 1e9)), clock=clock, sleep=sleep),
         TimingStatistics(), period=period, calibration=calibration,
         total_steps=int(round(duration / period)) if duration > 0 else None, log=log,
         stamp=stamp, encode=encode, publish=publish, apply_calibration=apply_calibration,
-        on_done=on_done, stop=stop, clock=clock)
+        on_done=on_done, stop=stop, clock=clock,
+        envelope=make_envelope(values, nominal_centre=nominal_centre))
 
 
 class DriverLoop:
@@ -117,16 +93,22 @@ class DriverLoop:
         on_done: called once when the run is over.
         stop: ``stop() -> bool``, True once the driver is stopping.
         clock: the steady clock, ns.
+        envelope: the :class:`~.envelope.CommandEnvelope` every command is checked against.
+        ready: ``ready() -> bool``, checked while active before each sample is published
+            (the node holds the first samples until its graph is matched).
 
     Attributes:
         k: samples published. done: the run is over. position: latest position, m.
+        volts: latest potentiometer voltage, V. active: commands are applied.
+        latest_stamp_ns: stamp of the latest published sample (None before the first).
         calibration_result, calibration_error: of the latest calibration ('' / None).
 
     """
 
     def __init__(self, backend, valve, supervisor, sampler, timing, *, period, calibration,
                  total_steps, log, stamp, encode, publish, apply_calibration=None,
-                 on_done=None, stop=lambda: False, clock=time.monotonic_ns):
+                 on_done=None, stop=lambda: False, clock=time.monotonic_ns, envelope,
+                 ready=lambda: True):
         self.backend = backend
         self.valve = valve
         self.supervisor = supervisor
@@ -141,9 +123,15 @@ class DriverLoop:
         self._on_done = on_done
         self.stop = stop
         self._clock = clock
+        self.envelope = envelope
+        self.ready = ready
+        self.active = False
+        self.latest_stamp_ns = None
         self.k = 0
         self.done = False
         self.position = math.nan
+        self.volts = math.nan
+        self._warned = {}  # refusal kind -> clock of its latest warning
         self.calibration_result = None
         self.calibration_error = ''
         self._routine = None
@@ -168,7 +156,7 @@ class DriverLoop:
                 self.supervisor.latch(f'sampling thread failed: {exc!r}')
                 self.finish()
                 return
-        if self.stop():
+        if self.stop() and not self.supervisor.silent:
             # Stopped by a shutdown (SIGINT/SIGTERM): centre now, from this thread, rather
             # than when the main thread gets to close the driver.
             try:
@@ -184,6 +172,10 @@ class DriverLoop:
 
     def _sample(self, t_ns):
         supervisor = self.supervisor
+        if not supervisor.valve_centred:
+            # No read: an answered one would feed the board's watchdog with the valve open.
+            supervisor.retry_centring(t_ns)
+            return
         try:
             volts = self.backend.read_position_volts()
         except BackendError as exc:
@@ -194,16 +186,19 @@ class DriverLoop:
         supervisor.unconfirmed_writes(self.backend.take_write_error(),
                                       self.backend.writes_acknowledged)
         y = self.calibration.to_metres(volts)
-        self.position = y
+        self.position, self.volts = y, volts
         routine = self._routine
         if routine is not None:
             self._calibration_step(routine, t_ns * 1e-9, volts)
         else:
             supervisor.supervise(y, t_ns)
+        if not (self.active and self.ready()):
+            return  # sampled and supervised; published only while active
         stamp_ns = self._stamp()
         data = self._encode(stamp_ns, y, self.k)
         published = self._clock()  # the encode's end
         self.timing.sample_published(stamp_ns, t_ns, read, published)
+        self.latest_stamp_ns = stamp_ns  # before the publish: its answer may come at once
         self._publish(data)
         self.k += 1
         if self.total_steps is not None and self.k >= self.total_steps:
@@ -214,10 +209,11 @@ class DriverLoop:
         if self.done:
             return
         self.done = True
-        try:
-            self.valve.centre_valve()
-        except BackendError:
-            pass
+        if not self.supervisor.silent:
+            try:
+                self.valve.centre_valve()
+            except BackendError:
+                pass
         self.log.info(f'run complete: {self.k} samples, {self.sampler.overruns} overruns, '
                       f'{self.supervisor.command_timeouts} command timeouts')
         if self._on_done is not None:
@@ -231,7 +227,19 @@ class DriverLoop:
         Returns True when it reached the valve.
         """
         supervisor = self.supervisor
+        envelope = self.envelope
         with self.valve.lock:
+            supervisor.commands += 1
+            if not self.active:
+                envelope.refuse(INACTIVE, voltage, 'valve command while the driver is inactive')
+                return False
+            refusal = envelope.check(voltage, stamp_ns, self.latest_stamp_ns)
+            if refusal == NON_FINITE:
+                supervisor.latch(f'refused {envelope.last_refusal[2]}', received_ns)
+                return False
+            if refusal is not None:
+                self._warn_refusal(refusal, received_ns)
+                return False
             supervisor.command_arrived(received_ns)
             if (supervisor.fault_reason or self._routine is not None or self.valve.closed
                     or self.done or self.stop()):
@@ -247,6 +255,45 @@ class DriverLoop:
         self.timing.command_written(stamp_ns, received_ns, self._clock)
         return True
 
+    def _warn_refusal(self, kind, now_ns):
+        """Log a refused command, at most once a second per kind (a flood stays readable)."""
+        last = self._warned.get(kind)
+        if last is not None and now_ns - last < _REFUSAL_WARNING_NS:
+            return
+        self._warned[kind] = now_ns
+        self.log.warning(f'{self.envelope.last_refusal[2]}: not applied '
+                         f'({self.envelope.refused[kind]} {kind} so far)')
+
+    # -- active / inactive ------------------------------------------------------------------
+    def activate(self):
+        """Apply commands and publish samples from now on; (success, message)."""
+        with self.valve.lock:
+            if self.supervisor.fault_reason:
+                return False, f'a fault is latched ({self.supervisor.fault_reason}): reset it first'
+            if self._routine is not None:
+                return False, 'calibration is running'
+            if self.done:
+                return False, 'the run is over'
+            self.supervisor.hold_centred()  # centred until the first accepted command
+            self.supervisor.last_command_ns = None
+            self.active = True
+        return True, 'active: applying valve commands'
+
+    def deactivate(self):
+        """Stop applying commands and centre the valve (sampling goes on); (success, message)."""
+        with self.valve.lock:
+            self.active = False
+            self.supervisor.hold_centred()
+            if self.supervisor.silent:
+                return True, 'inactive; the device is not being talked to (fault)'
+            try:
+                self.valve.centre_valve()
+            except BackendError as exc:
+                self.supervisor.latch(f'centring the valve on deactivation failed: {exc}',
+                                      self._clock())
+                return True, f'inactive, but centring failed: {exc}'
+        return True, 'inactive: valve centred, commands refused, still sampling'
+
     # -- calibration ------------------------------------------------------------------------
     @property
     def calibrating(self):
@@ -256,6 +303,8 @@ class DriverLoop:
     def start_calibration(self, routine):
         """Let ``routine`` drive the valve from the next sample on; (success, message)."""
         with self.valve.lock:
+            if self.active:
+                return False, 'refused while the driver is active (deactivate it first)'
             if self.supervisor.fault_reason:
                 return False, f'refused during a fault: {self.supervisor.fault_reason}'
             if self._routine is not None:
@@ -269,6 +318,28 @@ class DriverLoop:
 
     def _drop_routine(self):
         self._routine = None
+
+    def cancel_calibration(self):
+        """Stop the routine and centre the valve; return True when one was running."""
+        with self.valve.lock:
+            if self._routine is None:
+                return False
+            self._routine = None
+            self.calibration_error = 'cancelled'
+            self.supervisor.hold_centred()
+            try:
+                self.valve.centre_valve()
+            except BackendError as exc:
+                self.supervisor.latch(f'centring the valve on cancelled calibration failed: '
+                                      f'{exc}', self._clock())
+        self.log.info('calibration cancelled: valve centred')
+        return True
+
+    @property
+    def calibration_phase(self):
+        """Return the running routine's phase ('' when none runs)."""
+        routine = self._routine
+        return '' if routine is None else routine.phase
 
     def _calibration_step(self, routine, t, volts):
         supervisor = self.supervisor
@@ -322,6 +393,8 @@ class DriverLoop:
             level, message = 'error', f'fault: {supervisor.fault_reason}'
         elif self._routine is not None:
             level, message = 'ok', 'calibrating'
+        elif not self.active:
+            level, message = 'ok', 'inactive: valve centred, commands refused'
         elif supervisor.stale:
             level, message = 'warn', 'no commands: valve centred'
         else:
@@ -334,6 +407,9 @@ class DriverLoop:
             'io_errors': supervisor.comm_errors, 'faults': supervisor.faults,
             'fault_reason': supervisor.fault_reason, 'valve_volts': self.valve.volts,
             'position_m': self.position, 'calibrating': self._routine is not None,
+            'active': self.active, 'valve_centred': supervisor.valve_centred,
+            'device_silent': supervisor.silent, 'centre_retries': supervisor.centre_retries,
+            **self.envelope.figures(),
         }
         return level, message, figures
 
@@ -347,5 +423,6 @@ class DriverLoop:
             'command_timeouts': supervisor.command_timeouts,
             'io_errors': supervisor.comm_errors,
             'faults': supervisor.faults, 'fault_reason': supervisor.fault_reason,
+            **self.envelope.figures(),
             **self.timing.summary(),
         }

@@ -14,6 +14,14 @@ Two kinds of safe state, both with the valve at its centre (closed, the carriage
   still outside the soft limits. When centring the valve fails as well, the reason says
   so: the valve may not be centred, and diagnostics must not hide that.
 
+A fault always ends with the valve centred. When the latch's centring is not acknowledged,
+:meth:`FaultSupervisor.retry_centring` (called by the driver on every sample instead of a
+read) tries it again, for at most ``centre_retry_ns``; a read in between would keep the
+serial board's own watchdog fed while the valve may still be open, so none is made. Past
+that bound the supervisor goes ``silent``: the driver sends the device nothing at all, and
+the board's watchdog centres the valve by itself (a board without one, IIO or NI-DAQmx,
+keeps whatever the last failed write left: the reason says the valve may not be centred).
+
 A single failed read or write is counted (``comm_errors``) and its sample skipped. Writes
 that the device acknowledges later (the serial backend's pipelined commands) count as
 succeeded once the device's acknowledgement counter moves.
@@ -38,15 +46,21 @@ class FaultSupervisor:
         log: a logger with ``warning`` and ``error`` (an rclpy or ``logging`` logger).
         on_latch: called (holding the lock) when a fault latches, before the valve is
             centred; the driver stops its calibration routine there.
+        centre_retry_ns: how long a latched fault retries an unacknowledged centring before
+            the driver goes silent, ns.
 
     Attributes:
         fault_reason: why the latched fault latched; '' when there is none.
         faults, comm_errors, commands, command_timeouts: counts over the run.
         stale: True while the valve is held at its centre until the next command.
+        valve_centred: False while a latched fault's centring is not acknowledged.
+        silent: True once the driver gave up centring and sends the device nothing.
+        centre_retries: centring attempts after the latch's own.
 
     """
 
-    def __init__(self, valve, *, max_errors, command_timeout_ns, limits, log, on_latch=None):
+    def __init__(self, valve, *, max_errors, command_timeout_ns, limits, log, on_latch=None,
+                 centre_retry_ns=200_000_000):
         self.valve = valve
         self.max_errors = max_errors
         self.command_timeout_ns = command_timeout_ns
@@ -60,6 +74,12 @@ class FaultSupervisor:
         self.command_timeouts = 0
         self.stale = True
         self.last_command_ns = None
+        self.centre_retry_ns = int(centre_retry_ns)
+        self.valve_centred = True
+        self.silent = False
+        self.centre_retries = 0
+        self._latched_ns = None
+        self._centre_error = None
         self._read_errors = 0  # failed reads in a row
         self._write_errors = 0  # failed valve writes in a row
         self._acknowledged = 0  # the backend's writes_acknowledged when last looked at
@@ -70,33 +90,90 @@ class FaultSupervisor:
         return math.isfinite(position) and lo <= position <= hi
 
     # -- the latch ------------------------------------------------------------------------
-    def latch(self, reason):
+    def latch(self, reason, now_ns=None):
         """Centre the valve and latch a fault (kept until :meth:`reset`); no-op if latched."""
         with self.valve.lock:
             if self.fault_reason:
                 return
             self.fault_reason = reason
             self.faults += 1
+            self._latched_ns = now_ns
             if self.on_latch is not None:
                 self.on_latch()
             try:
                 self.valve.centre_valve()
             except BackendError as exc:
-                reason += f' (and centring the valve failed: {exc})'
+                self.valve_centred = False
+                self._centre_error = exc
+                reason += f' (and centring the valve failed: {exc}; retrying)'
                 self.fault_reason = reason  # diagnostics must say the valve may not be centred
         self.log.error(f'fault latched, valve to centre: {reason}')
+
+    def retry_centring(self, now_ns):
+        """
+        Retry a latched fault's unacknowledged centring; go silent past the bound.
+
+        Returns True when the valve is (now) confirmed centred.
+        """
+        with self.valve.lock:
+            if self.valve_centred:
+                return True
+            if self.silent:
+                return False
+            if self._latched_ns is None:
+                self._latched_ns = now_ns
+            self.centre_retries += 1
+            try:
+                self.valve.centre_valve()
+            except BackendError as exc:
+                self._centre_error = exc
+                if now_ns - self._latched_ns < self.centre_retry_ns:
+                    return False
+                self.silent = True
+                self.fault_reason = self._base_reason() + (
+                    f' (valve not confirmed centred after {self.centre_retries} retries in '
+                    f'{(now_ns - self._latched_ns) * 1e-9:.3g} s, last: {exc}; all traffic to '
+                    "the device stopped: a board's own watchdog centres the valve)")
+                message = self.fault_reason
+            else:
+                self.valve_centred = True
+                self.fault_reason = self._base_reason() + (
+                    f' (valve centred on retry {self.centre_retries})')
+                message = None
+        if message is not None:
+            self.log.error(f'could not centre the valve: {message}')
+            return False
+        self.log.warning(f'valve centred on retry {self.centre_retries}, fault kept: '
+                         f'{self.fault_reason}')
+        return True
+
+    def _base_reason(self):
+        return self.fault_reason.split(' (and centring the valve failed:')[0]
 
     def reset(self, position):
         """Clear the fault unless ``position`` is still outside the limits; (success, message)."""
         with self.valve.lock:
             if not self.fault_reason:
                 return True, 'no fault latched'
+            if not self.valve_centred:
+                silent, self.silent = self.silent, False
+                try:
+                    self.valve.centre_valve()
+                except BackendError as exc:
+                    self.silent = silent
+                    return False, (f'refused: the valve is still not confirmed centred ({exc}); '
+                                   f'fault kept: {self.fault_reason}')
+                self.valve_centred = True
+                self._latched_ns = None
+                return False, ('valve centred and the device answers again; reset once the '
+                               f'next samples are in; fault kept: {self.fault_reason}')
             if not self.inside_limits(position):
                 lo, hi = self.limits
                 return False, (f'refused: position {position:.4f} m is still outside the soft '
                                f'limits [{lo:g}, {hi:g}] m; fault kept: {self.fault_reason}')
             cleared, self.fault_reason = self.fault_reason, ''
             self._read_errors = self._write_errors = 0
+            self._latched_ns = None
             self.stale = True  # the valve stays centred until the next command
         message = f'fault cleared: {cleared}'
         self.log.warning(message)
@@ -167,9 +244,8 @@ class FaultSupervisor:
                          'its centre until commands come again')
 
     def command_arrived(self, received_ns):
-        """Note a command received at ``received_ns`` (applied or not: it is not stale)."""
+        """Note a valid command received at ``received_ns`` (applied or not: not stale)."""
         self.last_command_ns = received_ns
-        self.commands += 1
 
     def command_applied(self):
         """Release the valve from its centre (a command reached it)."""
