@@ -119,6 +119,7 @@ class RigDriver(LifecycleNode):
         super().__init__('rig_driver', **kwargs)
         self.loop = None
         self.backend = None
+        self.refusal = ''  # why the latest transition was refused
         self._thread = None
         self._halt = threading.Event()  # this configuration's sampling thread stops
         self._params = DeclaredParameters(self, DRIVER_PARAMETERS, validate=self._validate,
@@ -205,9 +206,8 @@ class RigDriver(LifecycleNode):
             self.backend = backend
             self.loop.valve.centre_valve()
         except BackendError as exc:
-            self.get_logger().error(f'configure failed: {exc}')
             self._close_backend()
-            return FAILURE
+            return self._refuse('configure', str(exc))
         self._thread = threading.Thread(target=self._run, name='rig_driver_sampling',
                                         daemon=True)
         self._thread.start()
@@ -256,7 +256,8 @@ class RigDriver(LifecycleNode):
         return SUCCESS
 
     def _refuse(self, transition, reason):
-        self.get_logger().error(f'{transition} refused: {reason}')
+        self.refusal = f'{transition} refused: {reason}'
+        self.get_logger().error(self.refusal)
         return FAILURE
 
     # -- parameters -------------------------------------------------------------------------

@@ -213,7 +213,7 @@ class SerialRig(DriverRig):
 
     settle = 0.02
 
-    def __init__(self, ros, board, **params):
+    def __init__(self, ros, board, activate=True, **params):
         from pneumatic_servo_sim.hil_emulator import HilEmulator
         self.board = board
         self.emulator = HilEmulator(board)
@@ -223,7 +223,7 @@ class SerialRig(DriverRig):
                      'serial.board_watchdog': 0.5, 'command_timeout': 0.1}
         overrides.update(params)
         try:
-            super().__init__(ros, overrides)
+            super().__init__(ros, overrides, activate=activate)
         except BaseException:
             self.emulator.stop()
             raise

@@ -14,10 +14,10 @@ pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 pytest.importorskip('serial')
 
-from pneumatic_servo_msgs.msg import ValveCommand  # noqa: E402
+from action_msgs.msg import GoalStatus  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.hardware import serial_protocol as proto  # noqa: E402
 from pneumatic_servo_sim.hardware.backend import BackendError  # noqa: E402
@@ -31,9 +31,9 @@ from .rig_harness import Commander, namespace, SerialRig, start_driver_process  
 def make_rig():
     rigs = []
     with RosHarness() as ros:
-        def make(initial_position=0.225, board=None, **params):
+        def make(initial_position=0.225, board=None, activate=True, **params):
             rig = SerialRig(ros, board or make_board(seed=2, initial_position=initial_position),
-                            **params)
+                            activate=activate, **params)
             rigs.append(rig)
             return rig
         yield make
@@ -67,9 +67,12 @@ def test_soft_limit_centres_the_valve_and_latches(make_rig):
     assert rig.board.valve_volts == 5.0
     rig.command(5.6, seconds=0.1)
     assert rig.board.valve_volts == 5.0  # commands are ignored while latched
+    assert rig.transition('deactivate')
     assert not rig.call('reset_fault').success  # the carriage is still beyond 0.3 m
-    rig.driver.set_parameters([Parameter('limits.position_max', value=0.445)])
+    assert rig.driver.set_parameters([Parameter('limits.position_max', value=0.445)])[0].successful
     assert rig.call('reset_fault').success
+    assert rig.transition('activate')
+    rig.ros.spin_for(0.05)
     rig.command(4.8, seconds=0.1)
     assert rig.board.valve_volts == pytest.approx(4.8)
 
@@ -147,29 +150,56 @@ def test_driver_refuses_a_board_of_another_version():
     board = make_board(seed=2)
     board.version = proto.PROTOCOL_VERSION + 1
     with HilEmulator(board) as emulator, RosHarness() as ros:
-        with pytest.raises(BackendError, match='version'):
-            RigDriver(context=ros.context, parameter_overrides=[
-                Parameter('serial.port', value=emulator.port)])
+        driver = ros.add(RigDriver(context=ros.context, parameter_overrides=[
+            Parameter('serial.port', value=emulator.port)]))
+        assert driver.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert 'version' in driver.refusal and driver.backend is None
+        assert driver._state_machine.current_state[1] == 'unconfigured'
 
 
-def test_calibrate_service_finds_the_range_on_the_emulated_rig(make_rig):
+def test_the_board_watchdog_cannot_be_off_while_active(make_rig):
+    rig = make_rig(activate=False, **{'serial.board_watchdog': 0.0})
+    assert rig.transition('configure')
+    assert not rig.transition('activate')
+    assert 'serial.board_watchdog = 0' in rig.driver.refusal
+    assert rig.state() == 'inactive' and rig.board.valve_volts == 5.0
+
+
+def test_calibrate_action_finds_the_range_on_the_emulated_rig(make_rig):
     board = make_board(seed=3, initial_position=0.05, pot_offset=0.5, pot_gain=20.0)
     rig = make_rig(board=board, **{'calibration.drive': 0.5})
     rig.command(5.2, seconds=0.05)
-    assert rig.call('calibrate').success
-    assert not rig.call('calibrate').success  # one at a time
-    assert rig.ros.spin_until(lambda: rig.driver.calibration_result or rig.driver.fault_reason,
-                              timeout=20.0)
-    assert not rig.driver.fault_reason
+    accepted, _, _, _ = rig.calibrate()
+    assert not accepted  # not while active
+    assert rig.transition('deactivate')
+    accepted, feedback, result, status = rig.calibrate()
+    assert accepted and status == GoalStatus.STATUS_SUCCEEDED, result
+    assert result.success and not rig.driver.fault_reason
+    phases = [f.phase for f in feedback]
+    assert phases[0] == 'to_a_end' and 'to_b_end' in phases and phases[-1] == 'done'
     values = {name: rig.driver.get_parameter(name).value
               for name in ('calibration.offset', 'calibration.scale', 'calibration.direction')}
     lsb = 20.0 * 0.45 / 4096
     assert values['calibration.offset'] == pytest.approx(0.5, abs=2 * lsb)
     assert values['calibration.scale'] == pytest.approx(1 / 20.0, rel=2e-3)
     assert values['calibration.direction'] == 1
-    assert rig.board.valve_volts == 5.0  # centred at the end, until the controller speaks
-    rig.ros.spin_for(0.05)
-    assert rig.meas[-1].position == pytest.approx(0.45, abs=1e-3)  # now in metres
+    assert (result.offset, result.scale, result.direction) == (
+        values['calibration.offset'], values['calibration.scale'], 1)
+    assert rig.board.valve_volts == 5.0  # centred at the end
+    # Now in metres: the carriage rests on the B-end stop (beyond the soft limit 0.445 m,
+    # so a fault latches there until it is moved back and reset).
+    assert rig.ros.spin_until(lambda: rig.driver.position == pytest.approx(0.45, abs=1e-3))
+
+
+def test_cancelled_calibration_centres_the_valve(make_rig):
+    rig = make_rig(**{'calibration.drive': 0.5})
+    assert rig.transition('deactivate')
+    accepted, feedback, result, status = rig.calibrate(
+        cancel_when=lambda fb: len(fb) >= 3 and rig.board.valve_volts != 5.0)
+    assert accepted and status == GoalStatus.STATUS_CANCELED
+    assert not result.success and 'cancelled' in result.message
+    assert rig.board.valve_volts == 5.0 and not rig.driver.calibrating
+    assert not rig.driver.fault_reason
 
 
 def test_close_centres_the_valve(make_rig):

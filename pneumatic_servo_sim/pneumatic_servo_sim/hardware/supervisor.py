@@ -212,11 +212,14 @@ class FaultSupervisor:
             acknowledged: the device's count of such writes acknowledged so far.
 
         """
+        progress = acknowledged != self._acknowledged
+        self._acknowledged = acknowledged
+        if progress:
+            # A write was acknowledged since the last look: the failures before it are not
+            # in a row with any that follow (two commands can fall between two samples).
+            self._write_errors = 0
         if error is not None:
             self.write_failed(error)
-        elif acknowledged != self._acknowledged:
-            self._acknowledged = acknowledged
-            self._write_errors = 0
 
     # -- position and commands ------------------------------------------------------------
     def supervise(self, position, t_ns):
