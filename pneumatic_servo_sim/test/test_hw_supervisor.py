@@ -72,7 +72,7 @@ def test_a_fault_whose_centring_fails_says_so():
     backend.write_error = 'no acknowledgement'
     supervisor.latch('position beyond the limits')
     assert supervisor.fault_reason == ('position beyond the limits (and centring the valve '
-                                       'failed: no acknowledgement)')
+                                       'failed: no acknowledgement; retrying)')
 
 
 def test_reset_is_refused_while_outside_the_limits_and_clears_the_fault_inside():

@@ -9,8 +9,8 @@ live calibration, then either step the calibration routine or let the
 stamp, encode and publish the measurement (the ROS side supplies those three), and end the
 run after ``duration``.
 
-Per command (:meth:`DriverLoop.command`, from the thread that receives them): count it;
-refuse it unless the driver is active and the command is within the safety envelope
+Per command (:meth:`DriverLoop.command`, from the thread that receives them): refuse
+(and count) it unless the driver is active and the command is within the safety envelope
 (:class:`~.envelope.CommandEnvelope`: finite, within ``safety.u_*``, not stale; a
 non-finite one latches a fault); and unless a fault is latched, the calibration runs or
 the driver is stopping, apply it through the :class:`~.valve_output.ValveOutput` and
@@ -229,7 +229,6 @@ class DriverLoop:
         supervisor = self.supervisor
         envelope = self.envelope
         with self.valve.lock:
-            supervisor.commands += 1
             if not self.active:
                 envelope.refuse(INACTIVE, voltage, 'valve command while the driver is inactive')
                 return False

@@ -51,7 +51,8 @@ class FaultSupervisor:
 
     Attributes:
         fault_reason: why the latched fault latched; '' when there is none.
-        faults, comm_errors, commands, command_timeouts: counts over the run.
+        faults, comm_errors, commands, command_timeouts: counts over the run (commands:
+            those within the envelope; the refused are the envelope's count).
         stale: True while the valve is held at its centre until the next command.
         valve_centred: False while a latched fault's centring is not acknowledged.
         silent: True once the driver gave up centring and sends the device nothing.
@@ -249,6 +250,7 @@ class FaultSupervisor:
     def command_arrived(self, received_ns):
         """Note a valid command received at ``received_ns`` (applied or not: not stale)."""
         self.last_command_ns = received_ns
+        self.commands += 1
 
     def command_applied(self):
         """Release the valve from its centre (a command reached it)."""
