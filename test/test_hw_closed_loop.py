@@ -18,6 +18,8 @@ import pytest
 
 pytest.importorskip('serial')
 
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
 from pneumatic_servo_bringup.graph import (CONTROL_SIDE, CONTROLLER, EVALUATOR,  # noqa: E402
                                            REFERENCE, RIG_DRIVER)
 from pneumatic_servo_bringup.graph_runner import make_nodes  # noqa: E402
@@ -54,6 +56,14 @@ def test_sine_tracks_in_real_time_on_the_emulated_rig(tmp_path):
                  '-p', f'stats_file:={stats_file}'],
                 env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            # Brought up as a ROS user would (ros2 lifecycle set ... configure / activate).
+            client = ros.node('lifecycle_client', namespace=ns).create_client(
+                ChangeState, 'rig_driver/change_state')
+            assert client.wait_for_service(timeout_sec=30.0), driver.stderr.read1()
+            for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+                reply = ros.wait(client.call_async(ChangeState.Request(
+                    transition=Transition(id=transition))), timeout=30.0)
+                assert reply.success, driver.stderr.read1()
             started = time.monotonic()
             assert ros.spin_until(lambda: driver.poll() is not None, timeout=RUN_S + 30.0)
             wall = time.monotonic() - started

@@ -61,7 +61,8 @@ def test_composed_rig_tracks_in_real_time_on_the_emulated_rig(tmp_path):
 
 
 def _board():
-    # The board's own watchdog off: only the driver can have centred the valve.
+    # The board's own watchdog (it cannot be off while the driver is active) set far longer
+    # than these tests: only the driver can have centred the valve.
     return make_board(seed=3)
 
 
@@ -74,7 +75,7 @@ def test_an_exception_in_the_composed_graph_centres_the_valve():
     with HilEmulator(board) as emulator:
         params = rig_parameters(signal_name='sine', duration=0.0, driver={
             'serial.port': emulator.port, 'serial.timeout': 0.1,
-            'serial.board_watchdog': 0.0})
+            'serial.board_watchdog': 10.0})
 
         def fail(nodes):
             raise RuntimeError('injected failure in the graph')
@@ -96,7 +97,7 @@ def test_sigterm_stops_the_composed_rig_with_the_valve_centred(tmp_path):
             [sys.executable, '-m', 'pneumatic_servo_bringup.rig', '--port', emulator.port,
              '--duration', '0', '--namespace', _namespace(),
              '--driver-param', 'serial.timeout=0.1', '--driver-param',
-             'serial.board_watchdog=0', '--output', str(output)],
+             'serial.board_watchdog=10', '--output', str(output)],
             env=dict(os.environ, ROS_DOMAIN_ID=str(unique_domain_id())),
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:

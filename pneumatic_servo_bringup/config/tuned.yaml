@@ -158,6 +158,13 @@ rig_driver:
       centre: 5.0
       u_min: 0.0
       u_max: 10.0
+    safety:
+      u_min: -2.0
+      u_max: 2.0
+      max_command_age: 0.05
+      position_min: 0.005
+      position_max: 0.445
+      centre_retry_time: 0.2
     calibration:
       offset: 0.0
       scale: 0.045

@@ -13,7 +13,10 @@ from a node-keyed tree, as a component container would hold them; one executor (
 events executor by default); on a plant side that publishes ``/clock``, one /clock
 subscription shared by all the nodes (``ros.runner.share_sim_time``); spinning until the
 plant side's run is done; then, on every way out, the nodes destroyed (extra nodes first, then
-the graph's, plant side first) and the context shut down. With ``handle_signals`` SIGINT and
+the graph's, plant side first) and the context shut down. Managed (lifecycle) nodes, the rig
+driver, are configured and activated when the run starts (``bring_up``), as ``ros2 lifecycle
+set NODE configure`` and ``activate`` would; a refused transition ends the run with its
+reason before anything spins. With ``handle_signals`` SIGINT and
 SIGTERM shut the context down, which ends the spin; a callback already queued that then fails
 on the closed context is the stop, not an error.
 
@@ -37,6 +40,21 @@ def node_overrides(params, node_name):
     """Return the rclpy `Parameter` overrides of one node from a node-keyed tree."""
     return [Parameter(name, value=value)
             for name, value in tree.node_parameters(params, node_name).items()]
+
+
+def bring_up(nodes):
+    """Configure, then activate, each managed (lifecycle) node; RuntimeError with the reason."""
+    from lifecycle_msgs.msg import State
+    from rclpy.lifecycle import LifecycleNode
+    for node in nodes:
+        if not isinstance(node, LifecycleNode):
+            continue
+        for transition, wanted in (('configure', State.PRIMARY_STATE_INACTIVE),
+                                   ('activate', State.PRIMARY_STATE_ACTIVE)):
+            getattr(node, f'trigger_{transition}')()
+            if node._state_machine.current_state[0] != wanted:
+                reason = getattr(node, 'refusal', '') or 'refused'
+                raise RuntimeError(f'{node.get_name()}: {transition} failed: {reason}')
 
 
 def make_nodes(graph_nodes, params, context, namespace=None, into=None):
@@ -125,11 +143,16 @@ class ComposedGraph:
         return node
 
     def start(self):
-        """Share sim time and put every node on the executor (once); return the executor."""
+        """
+        Share sim time, bring managed nodes up and put every node on the executor (once).
+
+        Returns the executor.
+        """
         if self.executor is None:
             everything = list(self.nodes.values()) + self.extras
             if self.share_clock and self.graph.sim_time:
                 share_sim_time(everything)
+            bring_up(everything)
             self.executor = make_executor(self.context, kind=self.executor_kind)
             for node in everything:
                 self.executor.add_node(node)

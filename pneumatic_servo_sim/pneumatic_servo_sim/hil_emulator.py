@@ -19,7 +19,8 @@ position sensor (its noise and 12-bit quantisation) seen through a linear charac
 
 The board logic (:class:`BoardEmulator`) is separate from the pty plumbing
 (:class:`HilEmulator`), and both can run inside a test process; the fault switches
-(``silent``, ``corrupt_replies``, ``version``) let tests break the link on purpose.
+(``silent``, ``link_down``, ``corrupt_replies``, ``version``) let tests break the link on
+purpose.
 """
 
 import argparse
@@ -53,6 +54,8 @@ class BoardEmulator:
     Attributes:
         valve_volts: valve voltage being applied, V.
         silent: when True, frames are read and acted on but never answered.
+        link_down: when True, frames are lost on the way in (neither acted on nor answered,
+            and the watchdog not fed): a cable glitch.
         corrupt_replies: that many next replies are sent with a wrong checksum.
         version: protocol version the board speaks.
         watchdog_trips: times the board's watchdog centred the valve.
@@ -72,6 +75,7 @@ class BoardEmulator:
         self.clock = clock
         self.version = proto.PROTOCOL_VERSION
         self.silent = False
+        self.link_down = False
         self.corrupt_replies = 0
         self.centre = PLANT_CENTRE
         self.watchdog = None  # s; set by HELLO
@@ -132,6 +136,8 @@ class BoardEmulator:
         now = self.clock() if now is None else now
         with self._lock:
             self._advance_locked(now)
+            if self.link_down:
+                return b''
             self.frames += 1
             reply = self._reply(line, now)
         if self.silent or not reply:

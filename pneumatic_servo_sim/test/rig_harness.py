@@ -241,3 +241,54 @@ def start_driver_process(ros, ns, params):
          '-r', f'__ns:={ns}', *args],
         env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def glitch_once(rig, volts=9.0, glitch=0.15, before=0.1, after=1.0):
+    """
+    Command ``volts`` every 10 ms, lose the link both ways for ``glitch`` s, command on.
+
+    Returns (seconds from the glitch's start to the valve's centring, or None when it was
+    not centred, and the driver's fault reason). The board's valve history says when.
+    """
+    board = rig.board
+    start = time.monotonic()
+    t0 = None
+    while time.monotonic() < start + before + glitch + after:
+        now = time.monotonic()
+        if t0 is None and now >= start + before:
+            board.link_down, t0 = True, time.monotonic()
+        elif t0 is not None and board.link_down and now >= t0 + glitch:
+            board.link_down = False
+        cmd = ValveCommand(voltage=volts, u=volts - ValveCommand.CENTRE)
+        cmd.header.stamp = rig.meas[-1].header.stamp
+        rig.pub.publish(cmd)
+        rig.ros.spin_for(0.01)
+    board.link_down = False
+    board.advance()
+    centred = [t for t, v in list(board.history) if t >= t0 and v == board.centre]
+    return (centred[0] - t0 if centred else None), rig.driver.fault_reason
+
+
+def recover(rig, timeout=10.0):
+    """Deactivate, reset the fault (again once sampling resumed), activate; True when done."""
+    assert rig.transition('deactivate')
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if rig.call('reset_fault').success:
+            break
+        rig.ros.spin_for(0.05)
+    else:
+        return False
+    if not rig.transition('activate'):
+        return False
+    n = len(rig.meas)
+    return rig.ros.spin_until(lambda: len(rig.meas) > n + 2, timeout=timeout)
+
+
+#: The glitch test's driver settings: board watchdog 0.5 s; 9 V within the envelope (a
+#: test's choice, the default is +-2 V) and soft limits at the end stops, so that only the
+#: glitch latches the fault; a 30 ms serial timeout (3 failed reads latch in about 0.1 s).
+GLITCH_PARAMS = {'serial.board_watchdog': 0.5, 'serial.timeout': 0.03, 'safety.u_max': 4.0,
+                 'safety.position_min': -1.0, 'safety.position_max': 1.0,
+                 'limits.position_min': -1.0, 'limits.position_max': 1.0,
+                 'command_timeout': 0.2}
