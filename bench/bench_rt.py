@@ -62,6 +62,13 @@ under two schedulings:
 SCHED_FIFO needs CAP_SYS_NICE; without it those runs fall back to normal scheduling and
 say so.
 
+The managed (lifecycle) driver against today's unmanaged one: ``python bench/bench_rt.py
+--managed-vs-baseline [seconds] [runs]`` (defaults 60, 2): the driver as its own process
+under normal scheduling, this tree's managed driver (brought up through its lifecycle
+services) and the unmanaged driver of the commit before the lifecycle one (its package
+unpacked from git, ``baseline_tree``), interleaved in one run; figures ``*_managed`` and
+``*_baseline``.
+
 Run: ``python bench/bench_rt.py [seconds] [runs] [other_runs]`` with the workspace
 environment (defaults 60, 3, 1: ``runs`` of the recommended configuration, ``other_runs`` of
 each other one); each line is the median over its configuration's runs, with each run's
@@ -166,7 +173,7 @@ def _time_controller(controller, out):
     controller._try_step = timed
 
 
-def run(seconds, priority=0, mode='composed'):
+def run(seconds, priority=0, mode='composed', baseline=None):
     """One closed-loop run; return ((driver stats, evaluator result, step times), fifo).
 
     With ``priority`` > 0 everything runs under SCHED_FIFO: the controller side at
@@ -175,9 +182,12 @@ def run(seconds, priority=0, mode='composed'):
     """
     fifo = set_scheduling(priority) and priority > 0
     try:
-        runner = _run_composed if mode == 'composed' else _run_processes
         with HostStallProbe() as probe:
-            stats, result, steps = runner(seconds, priority if fifo else 0)
+            if mode == 'composed':
+                stats, result, steps = _run_composed(seconds, priority if fifo else 0)
+            else:
+                stats, result, steps = _run_processes(seconds, priority if fifo else 0,
+                                                      baseline=baseline)
         stats = dict(stats)
         stats['host_stalls'], stats['host_stall_max_ms'], stats['overruns_unexplained'] = \
             stall_figures(stats, probe.stalls)
@@ -210,7 +220,46 @@ def _run_composed(seconds, priority):
     return result['stats'], result, steps
 
 
-def _run_processes(seconds, priority):
+def baseline_tree(tmp):
+    """
+    The unmanaged driver of today's main, to measure beside the managed one in one run.
+
+    It is the ``pneumatic_servo_sim`` Python package of the commit before the one that made
+    the driver a lifecycle node (``git log -S LifecycleNode``), unpacked under ``tmp``: put
+    first on PYTHONPATH, the driver process runs that code, with everything else (the
+    messages, ``pneumatic_servo_control``) from this workspace. Returns the directory and
+    the commit.
+    """
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    node = 'pneumatic_servo_sim/pneumatic_servo_sim/hardware_node.py'
+    first = subprocess.run(['git', '-C', root, 'log', '--format=%H', '--reverse', '-S',
+                            'LifecycleNode', '--', node], capture_output=True, text=True,
+                           check=True).stdout.split()
+    commit = subprocess.run(['git', '-C', root, 'rev-parse', f'{first[0]}^'],
+                            capture_output=True, text=True, check=True).stdout.strip()
+    archive = subprocess.run(['git', '-C', root, 'archive', commit,
+                              'pneumatic_servo_sim/pneumatic_servo_sim'],
+                             capture_output=True, check=True).stdout
+    subprocess.run(['tar', '-x', '-C', tmp], input=archive, check=True)
+    return os.path.join(tmp, 'pneumatic_servo_sim'), commit[:10]
+
+
+def _bring_up(ros, ns, driver):
+    """Configure and activate the driver process as ``ros2 lifecycle set`` would."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    client = ros.node('lifecycle_client', namespace=ns).create_client(
+        ChangeState, 'rig_driver/change_state')
+    if not client.wait_for_service(timeout_sec=30.0):
+        raise RuntimeError(f'rig_driver has no change_state: {driver.stderr.read()}')
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        request = ChangeState.Request(transition=Transition(id=transition))
+        if not ros.wait(client.call_async(request), timeout=30.0).success:
+            raise RuntimeError(f'rig_driver refused transition {transition}')
+
+
+def _run_processes(seconds, priority, baseline=None):
+    """The driver as its own process: this tree's managed one, or ``baseline`` (a path)."""
     steps = []
     with tempfile.TemporaryDirectory() as tmp:
         link, stats_file = os.path.join(tmp, 'rig_tty'), os.path.join(tmp, 'stats.json')
@@ -231,6 +280,9 @@ def _run_processes(seconds, priority):
                         Parameter('window_end', value=float(seconds))]))
                 settings = [arg for name, value in _DRIVER_SETTINGS.items()
                             for arg in ('-p', f'{name}:={value}')]
+                env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
+                if baseline is not None:
+                    env['PYTHONPATH'] = os.pathsep.join([baseline, env.get('PYTHONPATH', '')])
                 driver = subprocess.Popen(
                     [sys.executable, '-m', 'pneumatic_servo_sim.hardware_node', '--ros-args',
                      '-r', f'__ns:={ns}',
@@ -240,9 +292,10 @@ def _run_processes(seconds, priority):
                      '-p', f'realtime.priority:={priority + 2 if priority else 0}',
                      '-p', f'stats_file:={stats_file}',
                      '--disable-rosout-logs'],
-                    env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
-                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                     preexec_fn=(lambda: set_scheduling(priority + 1)) if priority else None)
+                if baseline is None:
+                    _bring_up(ros, ns, driver)
                 ros.spin_until(lambda: driver.poll() is not None, timeout=seconds + 60.0)
                 result = evaluator.result()
             log = driver.stderr.read()
@@ -322,7 +375,35 @@ CONFIGURATIONS = (
 )
 
 
+def managed_against_baseline(seconds, runs):
+    """
+    The managed driver against today's unmanaged one, side by side in one run (interleaved).
+
+    Both as their own process under normal scheduling (the layout where the driver's own
+    code is all that differs: the controller side is this process in both), ``runs`` runs
+    each; figures suffixed ``_managed`` and ``_baseline``.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        baseline, commit = baseline_tree(tmp)
+        outcomes = {'_managed': [], '_baseline': []}
+        for i in range(runs):
+            for suffix, path in (('_managed', None), ('_baseline', baseline)):
+                outcome, _ = run(seconds, priority=0, mode='processes', baseline=path)
+                print(f'# bench_rt: run {i + 1}{suffix}: latency p50/p99 '
+                      f"{outcome[0]['latency_p50_ms']:.3f}/{outcome[0]['latency_p99_ms']:.3f}"
+                      ' ms', file=sys.stderr, flush=True)
+                outcomes[suffix].append(outcome)
+    report(outcomes['_managed'], suffix='_managed', seconds=seconds,
+           configuration='processes, normal scheduling, managed (lifecycle) driver')
+    report(outcomes['_baseline'], suffix='_baseline', seconds=seconds,
+           configuration=f'processes, normal scheduling, unmanaged driver of {commit}')
+
+
 def main():
+    if len(sys.argv) > 1 and sys.argv[1] == '--managed-vs-baseline':
+        seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 60.0
+        managed_against_baseline(seconds, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
+        return
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
     runs = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     other_runs = int(sys.argv[3]) if len(sys.argv) > 3 else 1
