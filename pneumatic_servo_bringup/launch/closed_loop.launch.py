@@ -13,7 +13,10 @@ set `plant_simulator.initial_position` in the parameter file (the experiment run
 
 ``plant:=rig`` starts the rig driver (``rig_driver``, real time) in place of the simulator and
 runs the other nodes with ``use_sim_time`` false; its parameters (backend, port,
-calibration) go under ``rig_driver:`` in the parameter file.
+calibration) go under ``rig_driver:`` in the parameter file. The driver is a managed
+(lifecycle) node: the launch configures it, and activates it once it is inactive after
+configuring (as ``ros2 lifecycle set /rig_driver configure`` then ``activate`` would); a
+later ``deactivate`` is left alone.
 
 DDS discovery stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the
 variable is already set in the environment `ros2 launch` runs in; see docs/security.md for
@@ -24,10 +27,15 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
+from launch.actions import (DeclareLaunchArgument, EmitEvent, RegisterEventHandler,
+                            SetEnvironmentVariable)
 from launch.conditions import IfCondition, UnlessCondition
+from launch.events import matches_action
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
+from lifecycle_msgs.msg import Transition
 
 # The graph's nodes, names and executables (plain data: no ROS imported with it).
 from pneumatic_servo_bringup.graph import CONTROL_SIDE, GRAPHS, REFERENCE, RIG, SIMULATED
@@ -68,14 +76,27 @@ def generate_launch_description():
                                                   'LOCALHOST'))
     params_file = LaunchConfiguration('params_file')
 
-    def node(spec, **kwargs):
-        return Node(package=spec.package, executable=spec.executable, name=spec.name,
+    def node(spec, kind=Node, **kwargs):
+        return kind(package=spec.package, executable=spec.executable, name=spec.name,
                     output='screen', parameters=[params_file, run_values.get(spec.name, {})],
                     **kwargs)
 
+    def change_state(target, transition):
+        return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(target),
+                                           transition_id=transition))
+
     nodes = [node(spec) for spec in CONTROL_SIDE]
-    # The plant side: one of the two, chosen by the `plant` argument.
-    nodes += [node(SIMULATED.plant_node, condition=UnlessCondition(on_rig)),
-              node(RIG.plant_node, condition=IfCondition(on_rig))]
+    # The plant side: one of the two, chosen by the `plant` argument; the rig driver
+    # configured, then activated once configuring has left it inactive.
+    rig = node(RIG.plant_node, kind=LifecycleNode, namespace='',
+               condition=IfCondition(on_rig))
+    nodes += [node(SIMULATED.plant_node, condition=UnlessCondition(on_rig)), rig,
+              RegisterEventHandler(OnStateTransition(
+                  target_lifecycle_node=rig, start_state='configuring', goal_state='inactive',
+                  entities=[change_state(rig, Transition.TRANSITION_ACTIVATE)]),
+                  condition=IfCondition(on_rig)),
+              EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(rig),
+                                          transition_id=Transition.TRANSITION_CONFIGURE),
+                        condition=IfCondition(on_rig))]
     # The environment first: the node processes inherit it when they are started.
     return LaunchDescription(environment + args + nodes)

@@ -27,6 +27,10 @@ def _fake_modules(monkeypatch):
     actions = types.ModuleType('launch.actions')
     actions.DeclareLaunchArgument = _Recorder
     actions.SetEnvironmentVariable = _Recorder
+    actions.EmitEvent = type('EmitEvent', (_Recorder,), {})
+    actions.RegisterEventHandler = type('RegisterEventHandler', (_Recorder,), {})
+    events = types.ModuleType('launch.events')
+    events.matches_action = lambda action: ('matches', action)
     subs = types.ModuleType('launch.substitutions')
     subs.LaunchConfiguration = _Recorder
     subs.PathJoinSubstitution = _Recorder
@@ -37,9 +41,17 @@ def _fake_modules(monkeypatch):
     launch_ros = types.ModuleType('launch_ros')
     ros_actions = types.ModuleType('launch_ros.actions')
     ros_actions.Node = _Recorder
+    ros_actions.LifecycleNode = type('LifecycleNode', (_Recorder,), {})
+    handlers = types.ModuleType('launch_ros.event_handlers')
+    handlers.OnStateTransition = type('OnStateTransition', (_Recorder,), {})
+    lifecycle = types.ModuleType('launch_ros.events.lifecycle')
+    lifecycle.ChangeState = type('ChangeState', (_Recorder,), {})
     ament = types.ModuleType('ament_index_python.packages')
     ament.get_package_share_directory = lambda pkg: f'/share/{pkg}'
-    for name, module in {'launch': launch, 'launch.actions': actions,
+    for name, module in {'launch': launch, 'launch.actions': actions, 'launch.events': events,
+                         'launch_ros.event_handlers': handlers,
+                         'launch_ros.events': types.ModuleType('launch_ros.events'),
+                         'launch_ros.events.lifecycle': lifecycle,
                          'launch.substitutions': subs, 'launch.conditions': conditions,
                          'launch_ros': launch_ros,
                          'launch_ros.actions': ros_actions,
@@ -90,6 +102,25 @@ def test_plant_argument_swaps_the_simulator_for_the_rig_driver(monkeypatch):
         assert 'condition' not in nodes[name]
         run_values = nodes[name]['parameters'][1]
         assert 'use_sim_time' in run_values  # false on the rig: no /clock there
+
+
+def test_the_rig_driver_is_configured_then_activated(monkeypatch):
+    from lifecycle_msgs.msg import Transition
+    entities = _describe(monkeypatch)
+    rig = next(e for e in entities if e.kwargs.get('executable') == 'rig_driver')
+    assert type(rig).__name__ == 'LifecycleNode'
+    emits = [e for e in entities if type(e).__name__ == 'EmitEvent']
+    assert [e.kwargs['event'].kwargs['transition_id'] for e in emits] == [
+        Transition.TRANSITION_CONFIGURE]
+    assert emits[0].kwargs['event'].kwargs['lifecycle_node_matcher'] == ('matches', rig)
+    handler = next(e for e in entities if type(e).__name__ == 'RegisterEventHandler').args[0]
+    assert handler.kwargs['target_lifecycle_node'] is rig
+    assert (handler.kwargs['start_state'], handler.kwargs['goal_state']) == (
+        'configuring', 'inactive')  # not after a later deactivate
+    activate = handler.kwargs['entities'][0].kwargs['event'].kwargs
+    assert activate['transition_id'] == Transition.TRANSITION_ACTIVATE
+    for entity in (rig, emits[0], handler and entities[-2]):
+        assert type(entity.kwargs['condition']).__name__ == 'IfCondition'
 
 
 def test_discovery_stays_on_the_host_unless_the_user_chose(monkeypatch):
