@@ -47,7 +47,8 @@ def test_composed_rig_tracks_in_real_time_on_the_emulated_rig(tmp_path):
         emulator.wait(timeout=10.0)
     stats = result['stats']
     assert not stats['fault_reason'] and not result['controller_fault'], {
-        k: v for k, v in stats.items() if 'refused' in k or k in ('commands', 'samples', 'command_timeouts', 'fault_reason', 'overruns')}
+        key: value for key, value in stats.items() if 'refused' in key
+        or key in ('samples', 'overruns', 'commands', 'command_timeouts', 'fault_reason')}
     assert not result['stopped_by_signal']
     assert stats['samples'] == round(RUN_S / 0.01)
     assert wall < 3 * RUN_S + 20.0  # liveness only

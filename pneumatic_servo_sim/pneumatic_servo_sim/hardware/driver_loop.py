@@ -268,7 +268,8 @@ class DriverLoop:
         """Apply commands and publish samples from now on; (success, message)."""
         with self.valve.lock:
             if self.supervisor.fault_reason:
-                return False, f'a fault is latched ({self.supervisor.fault_reason}): reset it first'
+                return False, (f'a fault is latched ({self.supervisor.fault_reason}): reset it '
+                               'first')
             if self._routine is not None:
                 return False, 'calibration is running'
             if self.done:

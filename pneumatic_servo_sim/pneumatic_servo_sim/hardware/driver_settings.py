@@ -54,7 +54,7 @@ def live_settings(values):
 
 
 def _envelope_problems(values):
-    """The ``safety.*`` envelope against the soft limits and the calibration drive."""
+    """Check the ``safety.*`` envelope against the soft limits and the calibration drive."""
     problems = []
     s_lo, s_hi = values['safety.position_min'], values['safety.position_max']
     lo, hi = values['limits.position_min'], values['limits.position_max']

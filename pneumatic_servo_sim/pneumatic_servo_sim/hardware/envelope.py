@@ -114,8 +114,10 @@ CALIBRATION_PARAMETERS = ('calibration.offset', 'calibration.scale', 'calibratio
 
 def widening_changes(current, proposed):
     """
-    Return, for each change of ``proposed`` over ``current`` that widens what the rig may do,
-    one message naming it; empty when the change only narrows (or changes nothing).
+    Name each change of ``proposed`` over ``current`` that widens what the rig may do.
+
+    Returns one message per such change; empty when the change only narrows (or changes
+    nothing).
 
     The soft limits widen when ``limits.position_min`` falls or ``limits.position_max``
     rises; any calibration change counts (it remaps the limits onto the potentiometer).
