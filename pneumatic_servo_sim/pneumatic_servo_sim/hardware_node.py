@@ -381,8 +381,9 @@ class RigDriver(LifecycleNode):
         else:
             level, message, figures = self.loop.report()
             hardware_id = self.backend.describe() if self.backend else self._values['backend']
-        if len(publishers) > 1 and level == 'ok':
-            level, message = 'warn', f'{len(publishers)} publishers of valve_command'
+        if len(publishers) > 1:  # a second commander: whoever it is, say so
+            level = 'error' if level == 'error' else 'warn'
+            message += f'; {len(publishers)} publishers of valve_command'
         figures = {'state': state, **figures, 'command_publishers': ' '.join(publishers),
                    'command_publisher_count': len(publishers)}
         status = DiagnosticStatus(name=f'{self.get_name()}: sampling and valve',

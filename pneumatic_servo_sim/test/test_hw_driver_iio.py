@@ -5,15 +5,20 @@ valve_command), and watches the valve (reads out_voltage0_raw). Both converters 
 over 0-10 V, so code 2048 is the 5 V centre.
 """
 
+import math
 import os
 import signal
+import time
 
 import pytest
 
 pytest.importorskip('rclpy')
 pytest.importorskip('pneumatic_servo_msgs')
 
+from pneumatic_servo_msgs.msg import ValveCommand  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+
+from pneumatic_servo_control.ros.qos import loop_qos  # noqa: E402
 
 from pneumatic_servo_control.ros.testing import RosHarness  # noqa: E402
 from pneumatic_servo_sim.hardware.iio import read_fake_raw, write_fake_tree  # noqa: E402
@@ -152,6 +157,25 @@ def test_diagnostics_report_timing_and_state(rig):
                 'fault_reason', 'valve_volts'):
         assert key in values
     assert int(values['samples']) > 0 and 'iio' in status.hardware_id
+    assert values['state'] == 'active' and values['refused_out_of_envelope'] == '0'
+    assert values['command_publishers'] == f'{rig.ns}/controller_stand_in'
+
+
+def test_diagnostics_show_a_second_commander(rig):
+    intruder = rig.ros.node('intruder', namespace=rig.ns)
+    intruder.create_publisher(ValveCommand, 'valve_command', loop_qos())
+    n = len(rig.diag)
+
+    def seen():
+        if len(rig.diag) <= n:
+            return False
+        values = {kv.key: kv.value for kv in rig.diag[-1].status[0].values}
+        return values['command_publisher_count'] == '2'
+    assert rig.ros.spin_until(seen, timeout=10.0)
+    status = rig.diag[-1].status[0]
+    assert status.level == status.WARN and '2 publishers of valve_command' in status.message
+    values = {kv.key: kv.value for kv in status.values}
+    assert f'{rig.ns}/intruder' in values['command_publishers'].split()
 
 
 def test_close_centres_the_valve(rig):
@@ -225,3 +249,44 @@ def test_signal_centres_the_valve_before_the_process_exits(tmp_path, sig):
             if proc.poll() is None:
                 proc.kill()
         assert read_fake_raw(dac) == CENTRE_CODE
+
+
+def test_unsafe_commands_from_another_process_never_leave_the_envelope(tmp_path):
+    # The driver is a process of its own; this process is the foreign publisher on the
+    # same domain (as anyone there could be).
+    root = str(tmp_path)
+    _, dac = write_fake_tree(root)
+    with RosHarness() as ros:
+        ns = namespace()
+        commander = Commander(ros, ns)
+        proc = start_driver_process(ros, ns, {'backend': 'iio', 'iio.root': root,
+                                              'command_timeout': 1.0,
+                                              'safety.max_command_age': 1.0})
+        try:
+            assert commander.activate(), proc.stderr.read1().decode()
+            codes = []
+
+            def send(voltage, seconds=0.3):
+                deadline = time.monotonic() + seconds
+                while time.monotonic() < deadline:
+                    commander.publish(voltage)
+                    ros.spin_for(0.01)
+                    codes.append(read_fake_raw(dac))
+            def moved():  # the first command waits for discovery to match the two ends
+                commander.publish(6.0)
+                return read_fake_raw(dac) == code(6.0)
+            assert ros.spin_until(moved, timeout=20.0), proc.stderr.read1().decode()
+            for voltage in (10.0, 1e308, -1e308):
+                send(voltage)
+                assert proc.poll() is None, proc.stderr.read().decode()
+            assert read_fake_raw(dac) == code(6.0)  # refused, not clipped: still 6 V
+            for voltage in (math.inf, math.nan, -math.inf):
+                # A broken commander: a fault latches, the valve centred.
+                send(voltage)
+                assert proc.poll() is None and read_fake_raw(dac) == CENTRE_CODE
+            send(6.5)  # ignored while latched
+            assert read_fake_raw(dac) == CENTRE_CODE
+            assert max(codes) <= code(7.0) and min(codes) >= code(3.0)
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=10.0)
