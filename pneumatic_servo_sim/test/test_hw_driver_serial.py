@@ -248,3 +248,50 @@ def test_signal_centres_the_valve_before_the_process_exits(sig):
                 proc.kill()
         # The driver centred it (the board's watchdog did not trip).
         assert board.valve_volts == 5.0 and board.watchdog_trips == 0
+
+
+def test_lifecycle_transitions_and_the_valve_at_each(make_rig):
+    rig = make_rig(activate=False)
+    board = rig.board
+    assert rig.state() == 'unconfigured' and not board.hello  # nothing opened yet
+    assert rig.transition('configure')
+    assert rig.state() == 'inactive' and board.hello and board.valve_volts == 5.0
+    rig.ros.spin_for(0.1)
+    assert not rig.meas  # sampled, not published while inactive
+    assert rig.transition('activate') and rig.state() == 'active'
+    assert rig.ros.spin_until(lambda: rig.meas)
+    rig.command(5.6)
+    assert board.valve_volts == pytest.approx(5.6)
+    assert rig.transition('deactivate') and rig.state() == 'inactive'
+    assert board.valve_volts == 5.0
+    rig.command(5.6, seconds=0.05, stamp=rig.meas[-1].header.stamp)
+    assert board.valve_volts == 5.0 and rig.loop.envelope.refused['inactive'] > 0
+    assert rig.transition('activate')
+    n = len(rig.meas)
+    assert rig.ros.spin_until(lambda: len(rig.meas) > n)
+    rig.command(4.7)
+    assert board.valve_volts == pytest.approx(4.7)
+    assert rig.transition('deactivate') and rig.transition('cleanup')
+    assert rig.state() == 'unconfigured' and board.valve_volts == 5.0
+    assert rig.driver.backend is None
+    assert rig.transition('configure') and rig.transition('activate')  # again, from scratch
+    n = len(rig.meas)
+    assert rig.ros.spin_until(lambda: len(rig.meas) > n)
+    rig.command(5.3)
+    assert board.valve_volts == pytest.approx(5.3)
+    assert rig.transition('deactivate') and rig.transition('cleanup')
+    assert rig.transition('shutdown') and rig.state() == 'finalized'
+    assert board.valve_volts == 5.0
+
+
+def test_an_error_in_a_transition_centres_the_valve_and_closes_the_device(make_rig):
+    rig = make_rig()
+    rig.command(5.6)
+    assert rig.board.valve_volts == pytest.approx(5.6)
+
+    def broken():
+        raise RuntimeError('transition bug')
+    rig.loop.deactivate = broken  # on_deactivate raises
+    assert not rig.transition('deactivate')
+    assert rig.state() == 'unconfigured'  # through errorprocessing
+    assert rig.board.valve_volts == 5.0 and rig.driver.backend is None
