@@ -167,7 +167,9 @@ def test_the_board_watchdog_cannot_be_off_while_active(make_rig):
 
 def test_calibrate_action_finds_the_range_on_the_emulated_rig(make_rig):
     board = make_board(seed=3, initial_position=0.05, pot_offset=0.5, pot_gain=20.0)
-    rig = make_rig(board=board, **{'calibration.drive': 0.5})
+    # Soft limits beyond the B-end stop: the carriage rests there after the calibration.
+    rig = make_rig(board=board, **{'calibration.drive': 0.5, 'safety.position_max': 0.46,
+                                   'limits.position_max': 0.46})
     rig.command(5.2, seconds=0.05)
     accepted, _, _, _ = rig.calibrate()
     assert not accepted  # not while active
@@ -186,9 +188,11 @@ def test_calibrate_action_finds_the_range_on_the_emulated_rig(make_rig):
     assert (result.offset, result.scale, result.direction) == (
         values['calibration.offset'], values['calibration.scale'], 1)
     assert rig.board.valve_volts == 5.0  # centred at the end
-    # Now in metres: the carriage rests on the B-end stop (beyond the soft limit 0.445 m,
-    # so a fault latches there until it is moved back and reset).
-    assert rig.ros.spin_until(lambda: rig.driver.position == pytest.approx(0.45, abs=1e-3))
+    assert rig.transition('activate')
+    n = len(rig.meas)
+    assert rig.ros.spin_until(lambda: len(rig.meas) > n + 2)
+    assert rig.meas[-1].position == pytest.approx(0.45, abs=1e-3)  # now in metres
+    assert not rig.driver.fault_reason
 
 
 def test_cancelled_calibration_centres_the_valve(make_rig):
