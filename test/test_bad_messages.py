@@ -241,6 +241,7 @@ def test_recorder_drops_what_does_not_decode_and_records_the_rest(tmp_path):
 def test_rig_driver_drops_malformed_commands_and_keeps_sampling(tmp_path):
     from pneumatic_servo_sim.hardware.iio import write_fake_tree
     from pneumatic_servo_sim.hardware_node import RigDriver
+    from rclpy.lifecycle import TransitionCallbackReturn
     write_fake_tree(str(tmp_path))
     with RosHarness() as ros, ForeignPublisher(ros) as foreign:
         driver = ros.add(RigDriver(context=ros.context, namespace='/rig', parameter_overrides=[
@@ -249,6 +250,9 @@ def test_rig_driver_drops_malformed_commands_and_keeps_sampling(tmp_path):
                 'valve.u_min': 3.0, 'valve.u_max': 7.0}.items()]))
         bad = undecodable(CMD, 0, voltage=5.5)
         try:
+            # A managed node: configured (device open, sampling) and active (commands applied).
+            assert driver.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            assert driver.trigger_activate() == TransitionCallbackReturn.SUCCESS
             foreign.publish('/rig/valve_command', ValveCommand, list(bad.values()))
             assert ros.spin_until(lambda: driver.dropped_messages.total == len(bad))
             k = driver.k

@@ -20,8 +20,8 @@ position sensor (its noise and 12-bit quantisation) seen through a linear charac
 The board logic (:class:`BoardEmulator`) is separate from the pty plumbing
 (:class:`HilEmulator`), and both can run inside a test process; the fault switches of
 :class:`~pneumatic_servo_sim.hil_faults.BoardFaults` (``silent``, ``corrupt_replies``,
-``flood``, ``wrong_ack_uv``, ``chaos`` ...) and ``version`` let tests break the link on
-purpose (the process: ``--chaos``).
+``flood``, ``wrong_ack_uv``, ``chaos`` ...), ``link_down`` and ``version`` let tests break
+the link on purpose (the process: ``--chaos``).
 """
 
 import argparse
@@ -58,6 +58,8 @@ class BoardEmulator(BoardFaults):
 
     Attributes:
         valve_volts: valve voltage being applied, V.
+        link_down: when True, frames are lost on the way in (neither acted on nor answered,
+            and the watchdog not fed): a cable glitch.
         version: protocol version the board speaks.
         (and the fault switches of :class:`~pneumatic_servo_sim.hil_faults.BoardFaults`)
         watchdog_trips: times the board's watchdog centred the valve.
@@ -78,6 +80,7 @@ class BoardEmulator(BoardFaults):
         self.clock = clock
         self.version = proto.PROTOCOL_VERSION
         self.dac_bits = dac_bits
+        self.link_down = False
         self.centre = PLANT_CENTRE
         self.watchdog = None  # s; set by HELLO
         self.hello = False
@@ -139,6 +142,8 @@ class BoardEmulator(BoardFaults):
             return b''
         with self._lock:
             self._advance_locked(now)
+            if self.link_down:
+                return b''
             self.frames += 1
             return self._reply(line, now)
 
