@@ -18,6 +18,17 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- batch: the batched nonlinear plant's compiled step. -->
+  <exec_depend>python3-numba</exec_depend>
+  <!-- Bags: rosbags (typesys and the MCAP writer; 0.11.9 is the version tested), mcap (the
+       reader; stock Jazzy has no key of its own for the mcap library: mcap-ros2-support, a
+       pip key, installs it), ruamel.yaml (metadata.yaml as rosbag2 writes it). -->
+  <exec_depend version_gte="0.11.9">python3-rosbags-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
+  <!-- Progress bars on a terminal (plain lines without it). -->
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

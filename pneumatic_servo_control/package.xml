@@ -14,14 +14,16 @@
   <exec_depend>pneumatic_servo_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- ros.cdr: the message classes' field types (builtin_interfaces/Time) and their IDL. -->
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rosidl_parser</exec_depend>
 
   <!-- Tests of this package only: what spans packages is in the workspace's test/ folder
        (sim and bringup depend on this package, so its tests cannot depend on them). -->
   <test_depend>python3-pytest</test_depend>
-  <test_depend>builtin_interfaces</test_depend>
   <test_depend>geometry_msgs</test_depend>
   <test_depend>rosgraph_msgs</test_depend>
-  <test_depend>rosidl_parser</test_depend>
   <test_depend>sensor_msgs</test_depend>
 
   <export>

@@ -10,12 +10,16 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>pneumatic_servo_msgs</exec_depend>
   <exec_depend>pneumatic_servo_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- The serial backend of the rig driver (and hil_emulator); without it the backend says
+       so in one line. The nidaqmx backend needs NI's nidaqmx package and driver, which have
+       no rosdep key (pip install nidaqmx). -->
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -12,6 +12,7 @@ its data files): nothing here needs ROS.
 """
 
 import argparse
+import difflib
 import pathlib
 import sys
 
@@ -72,19 +73,37 @@ merge = tree_util.merge
 
 
 def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
-                          config_file=None, overrides=None, result_file='', stats_file=''):
-    """Complete parameter tree of one lockstep run of `signal`."""
+                          config_file=None, overrides=None, result_file='', stats_file='',
+                          given=None):
+    """
+    Complete parameter tree of one lockstep run of `signal`.
+
+    ``given``: what the user's parameter files give each node, node-keyed with exact names
+    (``graph_runner.file_parameters`` resolves them the rcl way: ``/**``, ``/node``,
+    namespaces). It goes on top of the preset; the run's own settings (signal, seed, duration,
+    result files, lockstep) then win, and what the runner only derives (the evaluator's
+    ``window_end``, the plant's ``initial_position``) is set only where the user gave nothing.
+    ``config_file``: a node-keyed file merged by exact node name (no rcl matching).
+    """
     params = preset_parameters(preset)
     if config_file is not None:
         params = merge(params, tree_util.load(config_file))
+    given = given or {}
+    params = merge(params, given)
+
+    def user_gave(node, name):
+        return name in tree_util.node_parameters(given, node) or name in \
+            tree_util.node_parameters(overrides or {}, node)
+
     run = {
         'reference_generator': {'signal': signal, 'duration': float(duration)},
         'plant_simulator': {'seed': int(seed), 'duration': float(duration),
                             'mode': 'lockstep', 'exit_when_done': True,
                             'stats_file': stats_file},
-        'rmse_evaluator': {'result_file': result_file,
-                           'window_end': float(min(20.0, duration))},
+        'rmse_evaluator': {'result_file': result_file},
     }
+    if not user_gave('rmse_evaluator', 'window_end'):
+        run['rmse_evaluator']['window_end'] = float(min(20.0, duration))
     params = merge(params, {k: {'ros__parameters': v} for k, v in run.items()})
     params = merge(params, overrides or {})
     # Start the carriage on the reference (the paper: "the slider is forced to reach the
@@ -92,10 +111,46 @@ def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
     reference = reference_from_values(node_values(params, 'reference_generator'))
     plant = params['plant_simulator']['ros__parameters']
     plant.setdefault('initial_position', None)
-    if overrides is None or 'initial_position' not in overrides.get(
-            'plant_simulator', {}).get('ros__parameters', {}):
+    if not user_gave('plant_simulator', 'initial_position'):
         plant['initial_position'] = float(reference.evaluate(0.0).position)
     return params
+
+
+#: Parameters every node has besides its schema's (rclpy's own).
+ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def undeclared_warnings(given, node_names):
+    """
+    Warnings for the parameters in ``given`` (node-keyed) that their node does not declare.
+
+    Each names the closest declared parameter (difflib). A name that reaches every node (a
+    ``/**`` wildcard) is only reported when no node declares it; ``qos_overrides.*`` are
+    rclpy's and not checked.
+    """
+    declared = {node: {spec.name for spec in schemas()[node]} | set(ROS_NODE_PARAMETERS)
+                for node in node_names}
+    everywhere = set.intersection(*(set(tree_util.node_parameters(given, node))
+                                    for node in node_names)) if node_names else set()
+    every_name = sorted(set().union(*declared.values()))
+    warnings = []
+    for node in node_names:
+        for name in tree_util.node_parameters(given, node):
+            if name in declared[node] or name.startswith('qos_overrides.'):
+                continue
+            owners = [other for other in node_names if name in declared[other]]
+            if name in everywhere and (owners or node != node_names[0]):
+                continue  # a wildcard's: for whichever node has it (reported once)
+            if owners:
+                warnings.append(f"{node}: no parameter '{name}' (it is {owners[0]}'s); "
+                                'ignored')
+                continue
+            closest = difflib.get_close_matches(name, sorted(declared[node]), n=1,
+                                                cutoff=0.0) or difflib.get_close_matches(
+                                                    name, every_name, n=1, cutoff=0.0)
+            hint = f"; did you mean '{closest[0]}'?" if closest else ''
+            warnings.append(f"{node}: no parameter '{name}'{hint} (ignored)")
+    return warnings
 
 
 def node_values(params, node_name):

@@ -22,19 +22,15 @@ import math
 import os
 import pathlib
 import random
-import signal
-import subprocess
 import sys
-import time
 
 from pneumatic_servo_bringup import config as run_config
-from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, RECORDER, SIMULATED, SIMULATOR
+from pneumatic_servo_bringup.experiment_processes import run_processes
+from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, SIMULATED, SIMULATOR
 from pneumatic_servo_control.schema import tree
 import yaml
 
 SIGNALS = ('sine', 's_curve', 'multi_sine')
-#: The evaluator's output, relative (what the processes-mode runner follows).
-EVALUATOR_TOPIC = 'tracking_error'
 
 
 def _with_lockstep(params, **values):
@@ -52,9 +48,13 @@ def _with_lockstep(params, **values):
 
 def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                  share_clock=True, bag_dir=None, hooks=(), recorder_kwargs=None,
-                 return_recorder=False, tap=True):
+                 return_recorder=False, tap=True, params_files=(), given=None,
+                 handle_signals=False, progress=None):
     """
     Run the simulated graph on one executor in this process; return the run's figures.
+
+    ``params_files`` go to every node's rcl arguments as with ``ros2 run``; ``params`` (the
+    run's complete tree) wins over them except where ``given`` (their resolution) agrees.
 
     With ``bag_dir`` a recorder node joins the graph and the run is recorded there (the plant
     then waits for one more measurement subscriber, so nothing before step 0 is missed).
@@ -65,6 +65,9 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
     comes through a subscription. The bag is the same either way (tested).
     ``hooks``: [(step k, fn(nodes))], each called once the plant has reached step k (tests use
     it to change gains mid-run). With ``return_recorder`` the result is (figures, recorder).
+    ``handle_signals`` (main thread only): SIGINT/SIGTERM stop the run cleanly, the nodes are
+    destroyed and KeyboardInterrupt raised. ``progress``: a ``progress.Progress`` over the
+    plant's steps.
     """
     from pneumatic_servo_bringup.graph_runner import ComposedGraph
     from pneumatic_servo_bringup.recorder import make_recorder
@@ -73,14 +76,21 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
             t.strip('/') == 'measurement' for t in topics)):
         params = _with_lockstep(params)
     with ComposedGraph(SIMULATED, params, domain_id=domain_id, executor_kind=executor_kind,
-                       share_clock=share_clock) as run:
+                       share_clock=share_clock, params_files=params_files,
+                       given=given, handle_signals=handle_signals) as run:
         recorder = None
         if bag_dir is not None:
             recorder = run.add(make_recorder(run.context, bag_dir, **(recorder_kwargs or {})))
             if tap:
                 recorder.tap(run.nodes.values())
         plant, evaluator = run.plant, run.nodes[EVALUATOR.name]
-        if not run.spin(hooks=hooks, timeout=timeout):
+        if progress is not None:
+            from pneumatic_servo_bringup.progress import step_hooks
+            hooks = list(hooks) + step_hooks(progress.total, progress)
+        done = run.spin(hooks=hooks, timeout=timeout)
+        if run.stopped_by_signal:
+            raise KeyboardInterrupt(f'stopped by a signal at step {plant.k}')
+        if not done:
             raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time '
                                f'(step {plant.k})')
 
@@ -116,15 +126,6 @@ def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record
                         recorder_kwargs=recorder_kwargs, return_recorder=True, tap=tap)
 
 
-def executable_path(package, executable):
-    """Installed executable of a package, where `ros2 run` looks for it (lib/<package>/)."""
-    from ament_index_python.packages import get_package_prefix
-    path = pathlib.Path(get_package_prefix(package)) / 'lib' / package / executable
-    if not path.exists():
-        raise FileNotFoundError(f'{path} not found: is the workspace built and sourced?')
-    return str(path)
-
-
 def gate_on_recorder(params):
     """
     Parameters of a processes-mode run recorded by a recorder process (a copy).
@@ -135,165 +136,47 @@ def gate_on_recorder(params):
     return _with_lockstep(params, wait_for_recorder=True)
 
 
-class _EvaluatorProgress:
-    """
-    Follow the evaluator's answers in processes mode, to stop it only once it has caught up.
-
-    The evaluator is the one node the lockstep plant does not wait for: on a loaded machine
-    its process can run behind the plant, and stopped when the plant is done it would never
-    answer the last samples (nor would a recorder see their tracking errors). A raw
-    subscription to ``tracking_error`` in this process tells how far it has got.
-    """
-
-    def __init__(self, domain_id):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-
-        from pneumatic_servo_control.ros.cdr import get_codec
-        from pneumatic_servo_control.ros.qos import loop_qos
-        from pneumatic_servo_msgs.msg import TrackingError
-        self._rclpy = rclpy
-        self.context = Context()
-        kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
-        rclpy.init(context=self.context, args=['--ros-args', '--disable-rosout-logs'],
-                   **kwargs)
-        self.node = rclpy.create_node('run_experiment_progress', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        codec = get_codec(TrackingError)
-        self.last_ns = -1
-
-        def on_error(raw):
-            self.last_ns = max(self.last_ns, codec.decode(raw).stamp_ns)
-
-        self.node.create_subscription(TrackingError, EVALUATOR_TOPIC, on_error, loop_qos(),
-                                      raw=True)
-
-    def spin(self, seconds):
-        """Serve the subscription for up to ``seconds`` (s)."""
-        self.executor.spin_once(timeout_sec=seconds)
-
-    def wait_for(self, stamp_ns, patience=5.0):
-        """Spin until an answer stamped ``stamp_ns`` or later came, or none for ``patience``."""
-        last, since = self.last_ns, time.monotonic()
-        while self.last_ns < stamp_ns and time.monotonic() - since < patience:
-            self.spin(0.05)
-            if self.last_ns != last:
-                last, since = self.last_ns, time.monotonic()
-        return self.last_ns >= stamp_ns
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
+def _config_files(config_file):
+    """Return the user's parameter files as a list (None, one path or several)."""
+    if config_file is None:
+        return []
+    if isinstance(config_file, (str, os.PathLike)):
+        return [config_file]
+    return list(config_file)
 
 
-def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=600.0,
-                  log_dir=None, bag_dir=None):
-    """
-    Run each node as its own process (the installed executables); return the figures.
-
-    With ``bag_dir`` a recorder process (``record``) starts first and records the run there;
-    the parameters must then gate the plant on it (``gate_on_recorder``). It is stopped
-    last, after the nodes, and takes what is still queued before it closes the bag.
-    """
-    env = dict(os.environ)
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(int(domain_id))
-    procs = {}
-    logs = {}
-    commands = {}
-    if bag_dir is not None:
-        commands[RECORDER.name] = [
-            sys.executable, executable_path(RECORDER.package, RECORDER.executable), '-o',
-            str(bag_dir), '--confirm-publishers', '--ros-args', '--disable-rosout-logs']
-    for node in SIMULATED.nodes:
-        # Through this interpreter: the script's own shebang may name another Python
-        # (an apt install builds with /usr/bin/python3) without this one's packages.
-        commands[node.name] = [sys.executable, executable_path(node.package, node.executable),
-                               '--ros-args', '--params-file', str(params_file),
-                               '--disable-rosout-logs']
-    progress = _EvaluatorProgress(domain_id)
-    try:
-        for name, cmd in commands.items():
-            out = subprocess.DEVNULL
-            if log_dir is not None:
-                logs[name] = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
-                out = logs[name]
-            procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
-        start = time.monotonic()
-        plant_name = SIMULATED.plant_node.name
-        plant = procs[plant_name]
-        while plant.poll() is None:
-            if time.monotonic() - start > timeout:
-                raise RuntimeError(f'the run did not finish within {timeout:g} s of wall time')
-            for name, proc in procs.items():
-                if proc.poll() not in (None, 0):
-                    raise RuntimeError(f'{name} exited with code {proc.returncode}'
-                                       + (f'; see {log_dir}/{name}.log' if log_dir else ''))
-            progress.spin(0.01)
-        wall = time.monotonic() - start
-        if plant.returncode != 0:
-            raise RuntimeError(f'{plant_name} exited with code {plant.returncode}')
-        # Stop the evaluator only once it has answered the plant's last sample (it runs open
-        # loop, possibly behind): on its progress, not after a guessed wall time.
-        with open(stats_file) as f:
-            steps = int(json.load(f).get('steps', 0))
-        values = tree.node_parameters(yaml.safe_load(pathlib.Path(params_file).read_text()),
-                                      SIMULATOR.name)
-        period_ns = round(float(values.get('period', 0.01)) * 1e9)
-        if steps and not progress.wait_for((steps - 1) * period_ns):
-            print(f'warning: the evaluator answered up to {progress.last_ns * 1e-9:.2f} s of '
-                  f'{(steps - 1) * period_ns * 1e-9:.2f} s', file=sys.stderr)
-    finally:
-        progress.close()
-        # The recorder last: it takes whatever the nodes published until they stopped.
-        recorder = procs.pop(RECORDER.name, None)
-        for group in (procs, {RECORDER.name: recorder} if recorder else {}):
-            for name, proc in group.items():
-                if proc.poll() is None:
-                    proc.send_signal(signal.SIGINT)
-            for name, proc in group.items():
-                try:
-                    proc.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-        if recorder is not None:
-            procs[RECORDER.name] = recorder
-        for f in logs.values():
-            f.close()
-    with open(result_file) as f:
-        result = json.load(f)
-    with open(stats_file) as f:
-        result.update(json.load(f))
-    result['wall_s_processes'] = wall
-    result['exit_codes'] = {name: proc.returncode for name, proc in procs.items()}
-    if bag_dir is not None:
-        code = procs[RECORDER.name].returncode
-        if code != 0:
-            raise RuntimeError(f'the recorder exited with code {code}'
-                               + (f'; see {log_dir}/{RECORDER.name}.log' if log_dir else ''))
-        result['bag'] = str(bag_dir)
-    return result
-
-
-def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='composed',
-               run_dir, config_file=None, domain_id=None, overrides=None, record=False):
+def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode='composed',
+               run_dir, config_file=None, domain_id=None, overrides=None, record=False,
+               progress=False, handle_signals=False):
     """
     Run one signal; write params.yaml (and the evaluator's result) into run_dir.
 
+    ``config_file``: the user's parameter file(s), resolved the rcl way for each node
+    (``graph_runner.file_parameters``: ``node:``, ``/node:``, ``/**:``, dump output); composed,
+    they are also every node's own ``--params-file``. ``seed``, ``duration`` None: the
+    plant's in the files, else 0 and 20 s. params.yaml holds the run's complete parameter
+    set with exact node names (what processes mode starts the nodes with).
     With ``record`` the run is recorded to ``run_dir/bag``, a rosbag2 MCAP directory, beside
     params.yaml: composed, by a recorder node tapping the nodes' publishers; as processes,
-    by a recorder process the plant waits for before step 0.
+    by a recorder process the plant waits for before step 0. ``progress``: show the run's
+    progress on stderr. ``handle_signals``: SIGINT/SIGTERM stop the run cleanly and raise
+    KeyboardInterrupt (main thread only).
     """
+    from pneumatic_servo_bringup.graph_runner import file_parameters
+    from pneumatic_servo_bringup.progress import Progress
+    files = _config_files(config_file)
+    given = file_parameters(files, SIMULATED.names(), domain_id=domain_id) if files else {}
+    for warning in run_config.undeclared_warnings(given, SIMULATED.names()):
+        print(f'warning: {warning}', file=sys.stderr)
+    plant_given = tree.node_parameters(given, SIMULATOR.name)
+    seed = plant_given.get('seed', 0) if seed is None else seed
+    duration = plant_given.get('duration', 20.0) if duration is None else duration
     run_dir = pathlib.Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     result_file = run_dir / 'evaluator_result.json'
     stats_file = run_dir / 'plant_stats.json'
     params = run_config.experiment_parameters(
-        signal_name, preset=preset, seed=seed, duration=duration, config_file=config_file,
+        signal_name, preset=preset, seed=seed, duration=duration, given=given,
         overrides=overrides, result_file=str(result_file.resolve()),
         stats_file=str(stats_file.resolve()))
     if mode == 'processes' and record:
@@ -301,41 +184,82 @@ def run_signal(signal_name, *, preset='default', seed=0, duration=20.0, mode='co
     params_file = run_dir / 'params.yaml'
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
-    if mode == 'composed':
-        bag_dir = run_dir / 'bag' if record else None
-        result = run_composed(params, domain_id=domain_id, bag_dir=bag_dir)
-    elif mode == 'processes':
-        result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
-                               log_dir=run_dir, bag_dir=run_dir / 'bag' if record else None)
-    else:
+    if mode not in ('composed', 'processes'):
         raise ValueError(f"mode {mode!r} is unknown; use 'composed' or 'processes'")
+    period = float(tree.node_parameters(params, SIMULATOR.name).get('period', 0.01))
+    with Progress(round(float(duration) / period), desc=signal_name, unit='step',
+                  enabled=progress) as bar:
+        if mode == 'composed':
+            bag_dir = run_dir / 'bag' if record else None
+            result = run_composed(params, domain_id=domain_id, bag_dir=bag_dir,
+                                  params_files=files, given=given,
+                                  handle_signals=handle_signals, progress=bar)
+        else:
+            result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
+                                   log_dir=run_dir, bag_dir=run_dir / 'bag' if record else None,
+                                   on_progress=lambda ns: bar.update_to(ns * 1e-9 / period))
     result['params_file'] = str(params_file)
     return result
 
 
-def main(argv=None):
-    """Command line entry point (installed as `run_experiment`)."""
+def _report(name, result):
+    rtf = result['sim_time_s'] / result['wall_s'] if result.get('wall_s') else math.nan
+    print(f"  {name:<11} RMSE {result['rmse_mm']:8.3f} mm over "
+          f"[{result['window_s'][0]:g}, {result['window_s'][1]:g}) s, "
+          f"max |e| {result['max_abs_error_mm']:7.3f} mm, real-time factor {rtf:6.1f}, "
+          f"missed answers {result['missed_answers']}", flush=True)
+    if result.get('bag'):
+        print(f"  {'':<11} bag {result['bag']}  (analyze: tools/ros_env.sh python -m "
+              f"pneumatic_servo_bringup.analyze {result['bag']})")
+
+
+def parse_args(argv=None):
+    """Parse the command line; refuse a missing parameter file before anything starts."""
+    from pneumatic_servo_control.schema.controller import PRESETS
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--signals', nargs='+', default=list(SIGNALS), choices=SIGNALS)
-    parser.add_argument('--preset', default='default', help='controller gain preset')
+    parser.add_argument('--signals', nargs='+', default=list(SIGNALS), choices=SIGNALS,
+                        help='reference signals to run, one run each (default: all three)')
+    parser.add_argument('--preset', default='default', choices=sorted(PRESETS),
+                        help='controller gain preset (docs/presets.md; default: default)')
     parser.add_argument('--controller', default=None,
                         choices=('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21'),
                         help="controller.type (default: the preset's or --config's, absmc); "
                         "nguyen14 also turns on the plant's pressure sensors")
-    parser.add_argument('--config', default=None,
-                        help='node-keyed params YAML applied on top of the preset')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--duration', type=float, default=20.0, help='s')
-    parser.add_argument('--mode', default='composed', choices=('composed', 'processes'))
-    parser.add_argument('--runs-dir', default='runs')
-    parser.add_argument('--run-id', default=None)
+    parser.add_argument('--config', action='append', default=None, metavar='FILE',
+                        help='parameter file on top of the preset, matched to the nodes as '
+                        'rcl does (node:, /node:, /**:, ros2 param dump output); repeatable, '
+                        'a later file wins')
+    parser.add_argument('--seed', type=int, default=None,
+                        help="plant's random seed (parameters, noise; default: the --config "
+                        "file's plant_simulator seed, else 0)")
+    parser.add_argument('--duration', type=float, default=None,
+                        help="s of sim time per signal (default: the --config file's "
+                        'plant_simulator duration, else 20)')
+    parser.add_argument('--mode', default='composed', choices=('composed', 'processes'),
+                        help='composed: every node on one executor in this process (default); '
+                        'processes: the installed executables, as ros2 run starts them')
+    parser.add_argument('--runs-dir', default='runs',
+                        help='folder of the runs (default: runs)')
+    parser.add_argument('--run-id', default=None,
+                        help='name of this run under --runs-dir (default: date-time-random)')
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record the runs (default: a bag beside params.yaml)')
+    parser.add_argument('--no-progress', dest='progress', action='store_false',
+                        help='no progress on stderr (default: a bar on a terminal, a line per '
+                        'tenth of a run otherwise)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help="ROS_DOMAIN_ID for the run (default: the environment's)")
     args = parser.parse_args(argv)
+    for path in args.config or ():
+        if not pathlib.Path(path).is_file():
+            parser.error(f'--config {path}: no such file')
+    return args
 
+
+def main(argv=None):
+    """Command line entry point (installed as `run_experiment`)."""
+    args = parse_args(argv)
     run_id = args.run_id or (datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
                              + f'-{random.randrange(16 ** 4):04x}')
     run_root = pathlib.Path(args.runs_dir) / run_id
@@ -350,17 +274,25 @@ def main(argv=None):
                'preset': args.preset,
                'plant': None, 'seed': args.seed, 'duration_s': args.duration,
                'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
+    seed = '(from --config or 0)' if args.seed is None else args.seed
+    duration = '(from --config or 20)' if args.duration is None else f'{args.duration:g}'
     print(f"run {run_id}: controller {args.controller or '(from the parameters)'}, preset "
-          f'{args.preset!r}, seed {args.seed}, {args.duration:g} s per signal, {args.mode}, '
-          'lockstep sim time')
-    failed = False
+          f'{args.preset!r}, seed {seed}, {duration} s per signal, {args.mode}, '
+          'lockstep sim time', flush=True)
+    failed = interrupted = False
     for name in args.signals:
         try:
             result = run_signal(name, preset=args.preset, seed=args.seed,
                                 duration=args.duration, mode=args.mode,
                                 run_dir=run_root / name, config_file=args.config,
                                 domain_id=args.domain_id, record=args.record,
-                                overrides=overrides)
+                                overrides=overrides, progress=args.progress,
+                                handle_signals=True)
+        except KeyboardInterrupt:  # Ctrl-C / SIGTERM: the nodes are stopped; keep what ran
+            print(f'  {name:<11} interrupted', file=sys.stderr)
+            summary['signals'][name] = {'error': 'interrupted'}
+            interrupted = True
+            break
         except Exception as exc:  # report per signal and carry on with the others
             print(f'  {name:<11} FAILED: {exc}', file=sys.stderr)
             summary['signals'][name] = {'error': str(exc)}
@@ -369,22 +301,19 @@ def main(argv=None):
         with open(result['params_file']) as f:
             params = yaml.safe_load(f)
         controller = tree.node_parameters(params, CONTROLLER.name)
-        summary['plant'] = tree.node_parameters(params, SIMULATOR.name)['model']
+        plant = tree.node_parameters(params, SIMULATOR.name)
+        summary['plant'] = plant['model']
+        summary['seed'], summary['duration_s'] = plant['seed'], plant['duration']
         summary['controller'] = controller['controller.type']
         summary['estimator'] = controller['estimator.type']
         summary['signals'][name] = result
-        rtf = result['sim_time_s'] / result['wall_s'] if result.get('wall_s') else math.nan
-        print(f"  {name:<11} RMSE {result['rmse_mm']:8.3f} mm over "
-              f"[{result['window_s'][0]:g}, {result['window_s'][1]:g}) s, "
-              f"max |e| {result['max_abs_error_mm']:7.3f} mm, real-time factor {rtf:6.1f}, "
-              f"missed answers {result['missed_answers']}")
-        if result.get('bag'):
-            print(f"  {'':<11} bag {result['bag']}  (analyze: tools/ros_env.sh python -m "
-                  f"pneumatic_servo_bringup.analyze {result['bag']})")
+        _report(name, result)
     run_root.mkdir(parents=True, exist_ok=True)
     with open(run_root / 'summary.json', 'w') as f:
         json.dump(summary, f, indent=2)
     print(f'summary: {run_root / "summary.json"}')
+    if interrupted:
+        return 130
     return 1 if failed else 0
 
 

@@ -22,6 +22,7 @@ thin wrappers of this: what differs (a recorder, result figures, scheduling, the
 theirs.
 """
 
+import pathlib
 import signal
 import time
 
@@ -30,27 +31,88 @@ from pneumatic_servo_control.schema import tree
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 
-def node_overrides(params, node_name):
-    """Return the rclpy `Parameter` overrides of one node from a node-keyed tree."""
+def params_file_args(params_files):
+    """Return the ROS arguments that hand parameter files to rcl (a later file wins)."""
+    args = []
+    for path in params_files or ():
+        args += ['--params-file', str(path)]
+    return ['--ros-args'] + args if args else []
+
+
+def file_parameters(params_files, node_names, namespace=None, domain_id=None):
+    """
+    Return what parameter files give each node, resolved by rcl itself (node-keyed).
+
+    rcl matches a file's keys to a node (``node:``, ``/node:``, ``/**:``, ``/ns/node:``,
+    wildcards, ``ros2 param dump`` output) when the node is created: each node is created
+    once, without services, in a private context with the files as its arguments, and its
+    overrides read. Raises FileNotFoundError naming a file that does not exist.
+    """
+    for path in params_files or ():
+        if not pathlib.Path(path).is_file():
+            raise FileNotFoundError(f'parameter file {path} does not exist')
+    if not params_files:
+        return {}
+    context = Context()
+    kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
+    rclpy.init(context=context, args=['--ros-args', '--disable-rosout-logs'], **kwargs)
+    out = {}
+    try:
+        for name in node_names:
+            node = Node(name, namespace=namespace, context=context,
+                        cli_args=params_file_args(params_files), use_global_arguments=False,
+                        start_parameter_services=False, enable_rosout=False)
+            try:
+                values = {key: p.value for key, p in node._parameter_overrides.items()}
+            finally:
+                node.destroy_node()
+            if values:
+                out[name] = {'ros__parameters': tree.nest(values)}
+    except RuntimeError as exc:  # rclpy's RCLError: a file rcl cannot parse
+        first = str(exc).strip().splitlines()[0]
+        raise ValueError(f'parameter files {", ".join(map(str, params_files))}: {first}') \
+            from None
+    finally:
+        rclpy.try_shutdown(context=context)
+    return out
+
+
+def node_overrides(params, node_name, given=None):
+    """
+    Return the rclpy `Parameter` overrides of one node from a node-keyed tree.
+
+    ``given``: what the node's parameter files give it (``file_parameters``); a value the
+    files already give is left to rcl, which hands it to the node from the files.
+    """
+    from_files = tree.node_parameters(given or {}, node_name)
     return [Parameter(name, value=value)
-            for name, value in tree.node_parameters(params, node_name).items()]
+            for name, value in tree.node_parameters(params, node_name).items()
+            if not (name in from_files and from_files[name] == value)]
 
 
-def make_nodes(graph_nodes, params, context, namespace=None, into=None):
+def make_nodes(graph_nodes, params, context, namespace=None, into=None, params_files=(),
+               given=None):
     """
     Build the nodes (``graph.GraphNode``) in order; return {name: node}.
 
     ``into``: the dict to fill, so that a caller can destroy the nodes already built when a
-    constructor raises.
+    constructor raises. ``params_files`` go to every node's rcl arguments (``--params-file``,
+    as ``ros2 run`` gives them); ``params`` overrides what they give except where ``given``
+    (``file_parameters`` of the same files) holds the same value.
     """
     nodes = {} if into is None else into
     extra = {} if namespace is None else {'namespace': namespace}
+    cli_args = params_file_args(params_files)
+    if cli_args:
+        extra.update(cli_args=cli_args)
     for spec in graph_nodes:
         nodes[spec.name] = spec.load_class()(
-            context=context, parameter_overrides=node_overrides(params, spec.name), **extra)
+            context=context, parameter_overrides=node_overrides(params, spec.name, given),
+            **extra)
     return nodes
 
 
@@ -65,14 +127,19 @@ class ComposedGraph:
         namespace: namespace of every node (None: the root).
         executor_kind: 'events' (default) or 'single' (``ros.runner.make_executor``).
         share_clock: on sim time, one /clock subscription for all the nodes.
+        params_files: parameter files handed to every node's rcl arguments; ``params`` wins
+            over them except where ``given`` (their ``file_parameters``; resolved here when
+            None) holds the same value.
         handle_signals: SIGINT/SIGTERM end the run cleanly (main thread only); the previous
             handlers are restored at exit.
     """
 
     def __init__(self, graph, params, *, domain_id=None, namespace=None, executor_kind='events',
-                 share_clock=True, handle_signals=False):
+                 share_clock=True, handle_signals=False, params_files=(), given=None):
         self.graph = graph
         self.params = params
+        self.params_files = tuple(params_files or ())
+        self.given = given
         self.domain_id = domain_id
         self.namespace = namespace
         self.executor_kind = executor_kind
@@ -92,6 +159,9 @@ class ComposedGraph:
         return self.nodes[self.graph.plant_node.name]
 
     def __enter__(self):
+        if self.params_files and self.given is None:
+            self.given = file_parameters(self.params_files, self.graph.names(),
+                                         self.namespace, self.domain_id)
         self.context = Context()
         init_kwargs = {'context': self.context,
                        'args': ['--ros-args', '--disable-rosout-logs']}
@@ -103,7 +173,7 @@ class ComposedGraph:
                 for signum in (signal.SIGINT, signal.SIGTERM):
                     self._previous_handlers[signum] = signal.signal(signum, self._stop)
             make_nodes(self.graph.nodes, self.params, self.context, self.namespace,
-                       into=self.nodes)
+                       into=self.nodes, params_files=self.params_files, given=self.given)
         except BaseException:
             self.__exit__(None, None, None)
             raise
