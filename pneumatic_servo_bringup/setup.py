@@ -33,6 +33,7 @@ setup(
             'replay = pneumatic_servo_bringup.replay:main',
             'compare = pneumatic_servo_bringup.compare:main',
             'tune = pneumatic_servo_bringup.tune:main',
+            'identify = pneumatic_servo_bringup.identify:main',
         ],
     },
 )

@@ -4,9 +4,18 @@ Launch the closed loop: reference generator, ABSMC controller, plant simulator, 
     ros2 launch pneumatic_servo_bringup closed_loop.launch.py signal:=sine preset:=default
     ros2 launch pneumatic_servo_bringup closed_loop.launch.py params_file:=/path/to/my.yaml
     ros2 launch pneumatic_servo_bringup closed_loop.launch.py plant:=rig params_file:=rig.yaml
+    ros2 launch pneumatic_servo_bringup closed_loop.launch.py record:=true bag:=runs/my_bag
 
-The parameter file is node-keyed (config/default.yaml, config/paper.yaml); `signal`, `seed`
-and `duration` are applied on top. The simulator runs in lockstep sim time and owns /clock.
+The parameter file is node-keyed (config/<preset>.yaml, one per preset: default, paper,
+smooth, tuned, tuned_smooth; docs/presets.md); `signal`, `seed` and `duration` are applied
+on top. rcl matches its keys to the nodes (``node:``, ``/node:``, ``/**:``); with a
+``namespace``, key the nodes ``/**/node:`` or ``/ns/node:`` (a plain ``node:`` key names the
+node in the root namespace only, so the preset files do not apply in a namespace). The
+simulator runs in lockstep sim time and owns /clock (``mode:=realtime``: paced by the steady
+clock). The launch ends when the plant side's process exits (its run is over): every node
+is stopped, and the evaluator logs its final RMSE as it stops. ``record:=true`` starts a bag
+recorder first (``bag``: its output directory), which the lockstep plant waits for.
+``log_level`` is every node's (debug, info, warn, error).
 The carriage starts at mid-stroke, where the sine and the multi-sine start; for the s-curve
 set `plant_simulator.initial_position` in the parameter file (the experiment runner,
 `ros2 run pneumatic_servo_bringup run_experiment`, does that by itself).
@@ -24,21 +33,35 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
+from launch.actions import (DeclareLaunchArgument, LogInfo, RegisterEventHandler,
+                            SetEnvironmentVariable, Shutdown)
 from launch.conditions import IfCondition, UnlessCondition
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
 
 # The graph's nodes, names and executables (plain data: no ROS imported with it).
-from pneumatic_servo_bringup.graph import CONTROL_SIDE, GRAPHS, REFERENCE, RIG, SIMULATED
+from pneumatic_servo_bringup.graph import (CONTROL_SIDE, GRAPHS, RECORDER, REFERENCE, RIG,
+                                           SIMULATED)
+
+#: The controller presets (pneumatic_servo_control/schema/presets, docs/presets.md).
+PRESETS = {
+    'default': 'ABSMC hand-tuned on the nonlinear rig (c1 = c2 = 60, c3 = 0.03)',
+    'paper': "the paper's printed gains taken as SI numbers",
+    'smooth': 'the first default, tuned on the linear plant: a smooth command, soft against '
+              'the valve overlap',
+    'tuned': 'every method by the common tuning procedure (make tune), lowest RMSE',
+    'tuned_smooth': 'as tuned, with a penalty on a busy command (rms step change > 0.5 V)',
+}
 
 
 def generate_launch_description():
     """Describe the four nodes (plant side: simulator or rig) with the chosen parameter file."""
     config_dir = os.path.join(get_package_share_directory('pneumatic_servo_bringup'), 'config')
     args = [
-        DeclareLaunchArgument('preset', default_value='default',
-                              description='parameter preset: default or paper'),
+        DeclareLaunchArgument('preset', default_value='default', choices=list(PRESETS),
+                              description='parameter preset (config/<preset>.yaml): ' + '; '.join(
+                                  f'{name}: {text}' for name, text in PRESETS.items())),
         DeclareLaunchArgument(
             'params_file',
             default_value=PathJoinSubstitution([config_dir, [LaunchConfiguration('preset'),
@@ -51,7 +74,22 @@ def generate_launch_description():
         DeclareLaunchArgument('plant', default_value=SIMULATED.plant, choices=list(GRAPHS),
                               description="plant side: 'simulator' (lockstep sim time) or "
                               "'rig' (rig_driver on the hardware, real time)"),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of every node (default: the root); '
+                              'parameter files then need /**/node: keys'),
+        DeclareLaunchArgument('mode', default_value='lockstep', choices=['lockstep', 'realtime'],
+                              description="the simulator's timing: 'lockstep' (sim time, "
+                              "/clock) or 'realtime' (steady clock)"),
+        DeclareLaunchArgument('record', default_value='false', choices=['true', 'false'],
+                              description='record the run to a bag (the bag argument)'),
+        DeclareLaunchArgument('bag', default_value='closed_loop_bag',
+                              description='output directory of the bag with record:=true '
+                              '(must not exist)'),
+        DeclareLaunchArgument('log_level', default_value='info',
+                              choices=['debug', 'info', 'warn', 'error', 'fatal'],
+                              description="every node's log level"),
     ]
+    record = LaunchConfiguration('record')
     on_rig = PythonExpression(["'", LaunchConfiguration('plant'), f"' == '{RIG.plant}'"])
     # The control side follows the simulator's /clock, and the wall clock on the rig.
     sim_time = PythonExpression(["'", LaunchConfiguration('plant'), f"' != '{RIG.plant}'"])
@@ -59,8 +97,13 @@ def generate_launch_description():
                   if node.follows_clock}
     run_values[REFERENCE.name].update(signal=LaunchConfiguration('signal'),
                                       duration=LaunchConfiguration('duration'))
-    run_values[SIMULATED.plant_node.name] = {'seed': LaunchConfiguration('seed'),
-                                             'duration': LaunchConfiguration('duration')}
+    run_values[SIMULATED.plant_node.name] = {
+        'seed': LaunchConfiguration('seed'), 'duration': LaunchConfiguration('duration'),
+        'mode': LaunchConfiguration('mode'),
+        # Recorded: the plant waits for the recorder (one more listener of measurement).
+        'lockstep.wait_for_recorder': record,
+        'lockstep.expected_subscribers': PythonExpression(
+            ["4 if '", record, "' == 'true' else 3"])}
     run_values[RIG.plant_node.name] = {'duration': LaunchConfiguration('duration')}
     environment = []
     if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ:
@@ -68,14 +111,27 @@ def generate_launch_description():
                                                   'LOCALHOST'))
     params_file = LaunchConfiguration('params_file')
 
+    namespace = LaunchConfiguration('namespace')
+    log_level = ['--log-level', LaunchConfiguration('log_level')]
+
     def node(spec, **kwargs):
         return Node(package=spec.package, executable=spec.executable, name=spec.name,
-                    output='screen', parameters=[params_file, run_values.get(spec.name, {})],
-                    **kwargs)
+                    namespace=namespace, output='screen', ros_arguments=log_level,
+                    parameters=[params_file, run_values.get(spec.name, {})], **kwargs)
 
+    recorder = Node(package=RECORDER.package, executable=RECORDER.executable,
+                    name=RECORDER.name, namespace=namespace, output='screen',
+                    arguments=['-o', LaunchConfiguration('bag'), '--confirm-publishers'],
+                    ros_arguments=log_level, condition=IfCondition(record))
     nodes = [node(spec) for spec in CONTROL_SIDE]
     # The plant side: one of the two, chosen by the `plant` argument.
-    nodes += [node(SIMULATED.plant_node, condition=UnlessCondition(on_rig)),
-              node(RIG.plant_node, condition=IfCondition(on_rig))]
+    plant_sides = [node(SIMULATED.plant_node, condition=UnlessCondition(on_rig)),
+                   node(RIG.plant_node, condition=IfCondition(on_rig))]
+    # The plant side's process ends when its run is over: so does the launch (every node is
+    # stopped; the evaluator logs its final RMSE as it stops).
+    ends = [RegisterEventHandler(OnProcessExit(target_action=plant, on_exit=[
+        LogInfo(msg=['the plant side exited (signal ', LaunchConfiguration('signal'),
+                     '): stopping the launch']),
+        Shutdown(reason='the plant side finished')])) for plant in plant_sides]
     # The environment first: the node processes inherit it when they are started.
-    return LaunchDescription(environment + args + nodes)
+    return LaunchDescription(environment + args + [recorder] + nodes + plant_sides + ends)

@@ -223,15 +223,26 @@ def main(argv=None):
     """Command line entry point (``make compare``)."""
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--preset', default='tuned',
-                        choices=('tuned', 'tuned_smooth', 'paper', 'default'))
-    parser.add_argument('--trials', type=int, default=TRIALS)
-    parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(METHODS))
-    parser.add_argument('--signals', nargs='+', choices=SIGNALS, default=list(SIGNALS))
+                        choices=('tuned', 'tuned_smooth', 'paper', 'default'),
+                        help='gain preset of every method (docs/presets.md; default: tuned)')
+    parser.add_argument('--trials', type=int, default=TRIALS,
+                        help=f'randomised rigs per method and signal (default: {TRIALS})')
+    parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(METHODS),
+                        help='controllers to compare (default: all six)')
+    parser.add_argument('--signals', nargs='+', choices=SIGNALS, default=list(SIGNALS),
+                        help='reference signals, one table each (default: all three)')
     parser.add_argument('--workers', type=int, default=None,
                         help='worker processes (default: one per CPU)')
-    parser.add_argument('--out', default='results/compare')
-    parser.add_argument('--no-plots', dest='plots', action='store_false')
+    parser.add_argument('--out', default='results/compare',
+                        help='folder of the tables, runs.json and plots (created; default: '
+                        'results/compare)')
+    parser.add_argument('--no-plots', dest='plots', action='store_false',
+                        help='no plots (and no traces kept: faster)')
+    parser.add_argument('--no-progress', dest='progress', action='store_false',
+                        help='no progress on stderr')
     args = parser.parse_args(argv)
+    if args.trials < 1:
+        parser.error(f'--trials {args.trials}: must be at least 1')
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     total = len(args.methods) * len(args.signals) * args.trials
@@ -239,14 +250,19 @@ def main(argv=None):
           f'{args.trials} trials = {total} runs of 20 s on the nonlinear rig, preset '
           f'{args.preset!r}')
 
-    def progress(done, total_runs, seconds):
-        print(f'\r  {done}/{total_runs} runs, {seconds:5.1f} s', end='', flush=True)
-
+    from pneumatic_servo_bringup.progress import job_callback, Progress
     start = time.perf_counter()
-    results = run_study(args.methods, args.signals, args.trials, args.preset, args.workers,
-                        keep_traces=args.plots, progress=progress)
+    try:
+        with Progress(total, desc='comparison', unit='run', enabled=args.progress) as bar:
+            results = run_study(args.methods, args.signals, args.trials, args.preset,
+                                args.workers, keep_traces=args.plots,
+                                progress=job_callback(bar))
+    except KeyboardInterrupt:
+        print(f'compare: interrupted after {bar.n} of {total} runs; no tables written',
+              file=sys.stderr)
+        return 130
     wall = time.perf_counter() - start
-    print(f'\n  {total} runs in {wall:.1f} s wall')
+    print(f'  {total} runs in {wall:.1f} s wall')
     rows = tables(results, args.methods, args.signals, args.trials)
     text = markdown(rows, args.preset, args.trials)
     (out / 'tables.md').write_text(text + '\n')

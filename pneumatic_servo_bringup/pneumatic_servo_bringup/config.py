@@ -145,11 +145,12 @@ def undeclared_warnings(given, node_names):
                 warnings.append(f"{node}: no parameter '{name}' (it is {owners[0]}'s); "
                                 'ignored')
                 continue
-            closest = difflib.get_close_matches(name, sorted(declared[node]), n=1,
-                                                cutoff=0.0) or difflib.get_close_matches(
-                                                    name, every_name, n=1, cutoff=0.0)
+            wildcard = name in everywhere and len(node_names) > 1
+            closest = difflib.get_close_matches(
+                name, every_name if wildcard else sorted(declared[node]), n=1, cutoff=0.0)
             hint = f"; did you mean '{closest[0]}'?" if closest else ''
-            warnings.append(f"{node}: no parameter '{name}'{hint} (ignored)")
+            where = 'no node' if wildcard else node
+            warnings.append(f"{where}: no parameter '{name}'{hint} (ignored)")
     return warnings
 
 

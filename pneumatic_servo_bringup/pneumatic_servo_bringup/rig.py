@@ -51,18 +51,30 @@ DEFAULT_SWITCH_INTERVAL = 2e-4  # s, sys.setswitchinterval during a run (module 
 
 
 def rig_parameters(*, preset='default', params_file=None, signal_name='sine', duration=60.0,
-                   driver=None, window_start=5.0):
-    """Node-keyed parameter tree of the composed rig graph (see the module docstring)."""
+                   driver=None, window_start=5.0, given=None):
+    """
+    Node-keyed parameter tree of the composed rig graph (see the module docstring).
+
+    ``given``: what the user's parameter files give each node (``graph_runner.
+    file_parameters``, resolved the rcl way); the evaluator's window, which the run only
+    derives from its duration, is left as the user gave it. ``params_file``: a node-keyed
+    file merged by exact node name.
+    """
     params = run_config.preset_parameters(preset)
     if params_file is not None:
         params = tree.merge(params, tree.load(params_file))
+    params = tree.merge(params, given or {})
+    evaluator_given = tree.node_parameters(given or {}, EVALUATOR.name)
     duration = float(duration)
     run = {node.name: {'use_sim_time': RIG.uses_sim_time(node)} for node in RIG.nodes}
     run[REFERENCE.name].update(
         signal=signal_name, duration=duration if duration > 0 else _REFERENCE_HORIZON)
-    run[EVALUATOR.name].update(
-        window_start=float(min(window_start, duration / 2) if duration > 0 else window_start),
-        window_end=duration if duration > 0 else 1e6)
+    window = {
+        'window_start': float(min(window_start, duration / 2) if duration > 0
+                              else window_start),
+        'window_end': duration if duration > 0 else 1e6}
+    run[EVALUATOR.name].update({name: value for name, value in window.items()
+                                if name not in evaluator_given})
     # The first sample waits for the listeners of measurement (the control side's three
     # nodes), all in this process.
     run[RIG_DRIVER.name].update(duration=duration, exit_when_done=True)
@@ -111,7 +123,7 @@ def _scheduling(priority, switch_interval):
 
 def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
             handle_signals=False, hooks=(), timeout=None, on_started=None,
-            switch_interval=DEFAULT_SWITCH_INTERVAL):
+            switch_interval=DEFAULT_SWITCH_INTERVAL, params_files=(), given=None):
     """
     Run the composed rig graph until the driver's run is over or the context shuts down.
 
@@ -122,7 +134,9 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     built. ``handle_signals`` (main thread only): SIGINT/SIGTERM end the run cleanly.
     ``timeout``: longest wall time, s (then the run is stopped, valve centred, and
     ``TimeoutError`` raised). ``switch_interval``: the interpreter's thread switch interval
-    during the run, s (None: left as it is); restored afterwards.
+    during the run, s (None: left as it is); restored afterwards. ``params_files``: handed
+    to every node's rcl arguments (``params`` wins where ``given``, their resolution,
+    differs).
     """
     from pneumatic_servo_bringup.graph_runner import ComposedGraph
     params = tree.merge(params, {})
@@ -131,7 +145,8 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
         driver_tree.setdefault('realtime', {})['priority'] = min(99, priority + 1)
     with _scheduling(priority, switch_interval) as fifo, ComposedGraph(
             RIG, params, domain_id=domain_id, namespace=namespace,
-            executor_kind=executor_kind, handle_signals=handle_signals) as run:
+            executor_kind=executor_kind, handle_signals=handle_signals,
+            params_files=params_files, given=given) as run:
         driver, evaluator = run.plant, run.nodes[EVALUATOR.name]
         try:
             run.start()
@@ -167,15 +182,22 @@ def main(argv=None):
     """Command line entry point (installed as ``run_rig``)."""
     parser = argparse.ArgumentParser(prog='run_rig', description=__doc__.strip().split('\n\n')[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    from pneumatic_servo_control.schema.controller import PRESETS
     parser.add_argument('--port', default=None, help='serial port of the I/O board '
                         "(serial.port; default: the parameter file's or /dev/ttyACM0)")
-    parser.add_argument('--backend', default=None, choices=('serial', 'iio'))
-    parser.add_argument('--signal', default='sine', choices=('sine', 's_curve', 'multi_sine'))
+    parser.add_argument('--backend', default=None, choices=('serial', 'iio', 'nidaqmx'),
+                        help="the driver's I/O backend (default: the parameter file's or "
+                        'serial)')
+    parser.add_argument('--signal', default='sine', choices=('sine', 's_curve', 'multi_sine'),
+                        help='reference signal (default: sine)')
     parser.add_argument('--duration', type=float, default=60.0,
                         help='s; 0 runs until SIGINT/SIGTERM')
-    parser.add_argument('--preset', default='default', help='controller gain preset')
-    parser.add_argument('--params-file', default=None,
-                        help='node-keyed params YAML applied on top of the preset')
+    parser.add_argument('--preset', default='default', choices=sorted(PRESETS),
+                        help='controller gain preset (docs/presets.md; default: default)')
+    parser.add_argument('--params-file', action='append', default=None, metavar='FILE',
+                        help='parameter file on top of the preset, matched to the nodes as '
+                        'rcl does (node:, /node:, /**:, namespaces, ros2 param dump output); '
+                        'repeatable, a later file wins')
     parser.add_argument('--driver-param', action='append', default=[], metavar='NAME=VALUE',
                         help='a rig_driver parameter (repeatable), e.g. serial.timeout=0.02')
     parser.add_argument('--priority', type=int, default=0,
@@ -184,10 +206,15 @@ def main(argv=None):
     parser.add_argument('--switch-interval', type=float, default=DEFAULT_SWITCH_INTERVAL,
                         help='s: Python thread switch interval during the run (bounds how '
                         'long the sampling thread can wait for the interpreter lock)')
-    parser.add_argument('--namespace', default=None)
-    parser.add_argument('--domain-id', type=int, default=None)
+    parser.add_argument('--namespace', default=None,
+                        help='namespace of every node (default: the root)')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help="ROS_DOMAIN_ID of the run (default: the environment's)")
     parser.add_argument('--output', default=None, help='write the figures here as JSON')
     args = parser.parse_args(argv)
+    for path in args.params_file or ():
+        if not os.path.isfile(path):
+            parser.error(f'--params-file {path}: no such file')
 
     driver = {}
     for item in args.driver_param:
@@ -200,12 +227,19 @@ def main(argv=None):
     if args.backend is not None:
         driver['backend'] = args.backend
     try:
-        params = rig_parameters(preset=args.preset, params_file=args.params_file,
-                                signal_name=args.signal, duration=args.duration,
-                                driver=driver)
+        from pneumatic_servo_bringup.graph_runner import file_parameters
+        files = args.params_file or []
+        given = file_parameters(files, RIG.names(), args.namespace, args.domain_id)
+        for warning in run_config.undeclared_warnings(
+                tree.merge(given, {RIG_DRIVER.name: {'ros__parameters': tree.nest(driver)}}),
+                RIG.names()):
+            print(f'run_rig: warning: {warning}', file=sys.stderr)
+        params = rig_parameters(preset=args.preset, signal_name=args.signal,
+                                duration=args.duration, driver=driver, given=given)
         result = run_rig(params, namespace=args.namespace, domain_id=args.domain_id,
                          priority=args.priority, handle_signals=True,
-                         switch_interval=args.switch_interval)
+                         switch_interval=args.switch_interval, params_files=files,
+                         given=given)
     except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
         print(f'run_rig: {exc}', file=sys.stderr)
         return 1

@@ -136,12 +136,10 @@ def _evaluate(candidates, workers, progress_label, max_du_rms=math.inf):
                             key=(i, seed)))
             owners.append(i)
 
-    def progress(done, total, seconds):
-        print(f'\r  {progress_label}: {done}/{total} runs, {seconds:5.1f} s', end='',
-              flush=True)
-
-    results = run_jobs(jobs, workers=workers, keep_traces=False, progress=progress)
-    print()
+    from pneumatic_servo_bringup.progress import job_callback, Progress
+    with Progress(len(jobs), desc=f'  {progress_label}', unit='run') as bar:
+        results = run_jobs(jobs, workers=workers, keep_traces=False,
+                           progress=job_callback(bar))
     per = {}
     for owner, result in zip(owners, results):
         per.setdefault(owner, []).append(result)
@@ -230,7 +228,8 @@ def write_presets(report, directory):
     """
     variant = report['procedure']['variant']
     name, description = VARIANT_PRESETS[variant]
-    path = pathlib.Path(directory) / f'{name}.yaml'
+    path = pathlib.Path(directory).expanduser().resolve() / f'{name}.yaml'
+    path.parent.mkdir(parents=True, exist_ok=True)
     previous = preset_files.read(name, directory) if path.exists() else {}
     values = dict(previous.get('values', {}))
     costs = dict(previous.get('cost_mm', {}))
@@ -244,23 +243,48 @@ def write_presets(report, directory):
     return path
 
 
+def source_presets_dir(start=None):
+    """Return the source tree's preset folder at or above ``start`` (cwd), or None."""
+    here = pathlib.Path(start or pathlib.Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        candidate = folder / PRESETS_SOURCE_DIR
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
 def main(argv=None):
     """Command line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
-    parser.add_argument('--methods', nargs='+', choices=sorted(SEARCH_SPACES), default=None)
-    parser.add_argument('--workers', type=int, default=None)
+    parser.add_argument('--methods', nargs='+', choices=sorted(SEARCH_SPACES), default=None,
+                        help='methods to tune (default: all six)')
+    parser.add_argument('--workers', type=int, default=None,
+                        help='worker processes (default: one per CPU)')
     parser.add_argument('--variant', choices=sorted(MAX_DU_RMS), default='rmse',
                         help="'rmse' (preset tuned) or 'smooth' (preset tuned_smooth: rms "
                         'step change of the command <= 0.5 V)')
     parser.add_argument('--write', action='store_true',
                         help="save the tuned sets into the variant's preset file")
-    parser.add_argument('--presets-dir', default=PRESETS_SOURCE_DIR,
-                        help='where the preset files are (default: the source tree)')
-    parser.add_argument('--out', default='results/tune')
+    parser.add_argument('--presets-dir', default=None,
+                        help='where --write puts the preset file (created if missing; '
+                        f'default: {PRESETS_SOURCE_DIR} of the source tree this is run in)')
+    parser.add_argument('--out', default='results/tune',
+                        help='folder of report.json, per variant (created; default: '
+                        'results/tune)')
     args = parser.parse_args(argv)
+    presets_dir = args.presets_dir
+    if args.write and presets_dir is None:
+        presets_dir = source_presets_dir()
+        if presets_dir is None:
+            parser.error(f'--write: no {PRESETS_SOURCE_DIR} in {pathlib.Path.cwd()} or above; '
+                         'run it in the source tree or give --presets-dir')
     print(f'tuning {", ".join(args.methods or SEARCH_SPACES)}: budget {BUDGET} evaluations '
           f'x {len(TUNING_SEEDS)} runs per method')
-    report = tune(args.methods, args.workers, args.variant)
+    try:
+        report = tune(args.methods, args.workers, args.variant)
+    except KeyboardInterrupt:
+        print('tune: interrupted; no report or preset written', file=sys.stderr)
+        return 130
     out = pathlib.Path(args.out) / args.variant
     out.mkdir(parents=True, exist_ok=True)
     with open(out / 'report.json', 'w') as f:
@@ -272,7 +296,7 @@ def main(argv=None):
         print('             ' + ', '.join(f'{k} = {v:.4g}' for k, v in e['values'].items()))
     print(f"wall {report['wall_s']:.1f} s; report {out / 'report.json'}")
     if args.write:
-        path = write_presets(report, args.presets_dir)
+        path = write_presets(report, presets_dir)
         print(f'presets written to {path} (make build installs them)')
     return 0
 

@@ -27,6 +27,11 @@ def _fake_modules(monkeypatch):
     actions = types.ModuleType('launch.actions')
     actions.DeclareLaunchArgument = _Recorder
     actions.SetEnvironmentVariable = _Recorder
+    actions.RegisterEventHandler = type('RegisterEventHandler', (_Recorder,), {})
+    actions.Shutdown = type('Shutdown', (_Recorder,), {})
+    actions.LogInfo = type('LogInfo', (_Recorder,), {})
+    handlers = types.ModuleType('launch.event_handlers')
+    handlers.OnProcessExit = type('OnProcessExit', (_Recorder,), {})
     subs = types.ModuleType('launch.substitutions')
     subs.LaunchConfiguration = _Recorder
     subs.PathJoinSubstitution = _Recorder
@@ -41,6 +46,7 @@ def _fake_modules(monkeypatch):
     ament.get_package_share_directory = lambda pkg: f'/share/{pkg}'
     for name, module in {'launch': launch, 'launch.actions': actions,
                          'launch.substitutions': subs, 'launch.conditions': conditions,
+                         'launch.event_handlers': handlers,
                          'launch_ros': launch_ros,
                          'launch_ros.actions': ros_actions,
                          'ament_index_python.packages': ament}.items():
@@ -68,12 +74,54 @@ def test_launch_file_starts_the_four_installed_executables(monkeypatch):
         ('pneumatic_servo_control', 'absmc_controller'),
         ('pneumatic_servo_control', 'rmse_evaluator'),
         ('pneumatic_servo_sim', 'plant_simulator'),
-        ('pneumatic_servo_sim', 'rig_driver')}
+        ('pneumatic_servo_sim', 'rig_driver'),
+        ('pneumatic_servo_bringup', 'record')}  # with record:=true
     for node in nodes:
         assert node['executable'] in _console_scripts(node['package'])
-        assert node['name'] == node['executable']  # the params file is keyed by node name
+        if node['executable'] != 'record':  # the params file is keyed by node name
+            assert node['name'] == node['executable']
     arguments = {e.args[0] for e in entities if e.args}
-    assert {'preset', 'params_file', 'signal', 'seed', 'duration', 'plant'} <= arguments
+    assert {'preset', 'params_file', 'signal', 'seed', 'duration', 'plant', 'namespace',
+            'mode', 'record', 'bag', 'log_level'} <= arguments
+    for e in entities:
+        if 'default_value' in e.kwargs:  # a DeclareLaunchArgument
+            assert e.kwargs.get('description'), f'launch argument {e.args[0]} is undescribed'
+
+
+def test_preset_argument_names_and_describes_every_preset(monkeypatch):
+    from pneumatic_servo_control.schema.controller import PRESETS
+    entities = _describe(monkeypatch)
+    preset = next(e for e in entities if e.args and e.args[0] == 'preset')
+    assert sorted(preset.kwargs['choices']) == sorted(PRESETS)
+    for name in PRESETS:
+        assert f'{name}:' in preset.kwargs['description']
+        assert (ROOT / 'pneumatic_servo_bringup' / 'config' / f'{name}.yaml').exists()
+
+
+def test_the_launch_ends_when_the_plant_side_exits(monkeypatch):
+    entities = _describe(monkeypatch)
+    plants = [e for e in entities if e.kwargs.get('executable') in ('plant_simulator',
+                                                                    'rig_driver')]
+    handlers = [e.args[0] for e in entities if type(e).__name__ == 'RegisterEventHandler']
+    assert {id(h.kwargs['target_action']) for h in handlers} == {id(p) for p in plants}
+    for handler in handlers:
+        assert type(handler).__name__ == 'OnProcessExit'
+        assert any(type(a).__name__ == 'Shutdown' for a in handler.kwargs['on_exit'])
+
+
+def test_namespace_log_level_and_record_reach_the_nodes(monkeypatch):
+    entities = _describe(monkeypatch)
+    nodes = {e.kwargs['executable']: e.kwargs for e in entities if 'executable' in e.kwargs}
+    for name, node in nodes.items():
+        assert node['namespace'].args == ('namespace',), name
+        level = node['ros_arguments']
+        assert level[0] == '--log-level' and level[1].args == ('log_level',), name
+    recorder = nodes['record']
+    assert type(recorder['condition']).__name__ == 'IfCondition'
+    assert recorder['condition'].args[0].args == ('record',)
+    simulator = nodes['plant_simulator']['parameters'][1]
+    assert simulator['mode'].args == ('mode',)
+    assert simulator['lockstep.wait_for_recorder'].args == ('record',)
 
 
 def test_plant_argument_swaps_the_simulator_for_the_rig_driver(monkeypatch):
@@ -101,6 +149,6 @@ def test_discovery_stays_on_the_host_unless_the_user_chose(monkeypatch):
     assert not any(e.args and e.args[0] == 'ROS_AUTOMATIC_DISCOVERY_RANGE' for e in entities)
 
 
-@pytest.mark.parametrize('preset', ['default', 'paper'])
+@pytest.mark.parametrize('preset', ['default', 'paper', 'smooth', 'tuned', 'tuned_smooth'])
 def test_launch_default_params_files_exist(preset):
     assert (ROOT / 'pneumatic_servo_bringup' / 'config' / f'{preset}.yaml').exists()

@@ -3,8 +3,9 @@ RMSE evaluator node: tracking error and the running RMSE of paper eq. 31.
 
 Pairs measurement and reference by stamp, publishes e_k = y_k - y_m(t_k) with the RMSE over
 the window [window_start, window_end) accumulated so far. The window is in reference time
-(seconds since the first sample). With ``result_file`` set, the final figures are written there
-as JSON at shutdown, so a runner in another process can read them.
+(seconds since the first sample). At shutdown it logs the final RMSE (what a ``ros2 launch``
+user sees); with ``result_file`` set, the final figures are also written there as JSON, so a
+runner in another process can read them.
 
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
@@ -98,7 +99,12 @@ class RmseEvaluator(Node):
         }
 
     def close(self):
-        """Write the result file, if one was asked for."""
+        """Log the final figures (a launch user sees them); write the result file, if set."""
+        result = self.result()
+        self.get_logger().info(
+            f"final RMSE {result['rmse_mm']:.3f} mm over [{self.window[0]:g}, "
+            f"{self.window[1]:g}) s ({result['window_samples']} samples in the window, "
+            f"{self.samples} in all), max |e| {result['max_abs_error_mm']:.3f} mm")
         if self.result_file:
             with open(self.result_file, 'w') as f:
                 json.dump(self.result(), f, indent=2)

@@ -4,6 +4,7 @@ Identify the third-order linear model (a1, a2, a3, b of paper eq. 2) from input-
     identify_plant                          # excite the nonlinear simulator, fit, report
     identify_plant --mass 10 --seed 3       # another payload / noise seed
     identify_plant --csv run.csv            # recorded: columns t [s], u [V from centre], y [m]
+    ros2 run pneumatic_servo_bringup identify --bag runs/<id>/sine/bag   # a recorded bag
 
 Prints the fit next to the numbers printed for ref. [16] (n2 = 29.5, n1 = 218.43, n0 = 0,
 m0 = 5531.3, read as a3 = -29.5, a2 = -218.43, a1 = 0, 1/b = 5531.3) and the parameter
@@ -31,10 +32,20 @@ def _load_csv(path):
     return data[:, 0], data[:, 1], data[:, 2]
 
 
-def main(argv=None):
-    """Command line entry point (installed as `identify_plant`)."""
+def main(argv=None, bag_loader=None):
+    """
+    Command line entry point (installed as `identify_plant`).
+
+    ``bag_loader(path) -> (t, u, y)`` adds ``--bag BAG`` (the bringup's ``identify``, which
+    reads bags; this package does not).
+    """
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
-    parser.add_argument('--csv', help='recorded data instead of the simulator')
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument('--csv', help='recorded data instead of the simulator: columns t [s], '
+                        'u [V from the valve centre], y [m]')
+    if bag_loader is not None:
+        source.add_argument('--bag', help='a recorded bag instead of the simulator: the '
+                            'measurement and valve_command of each sample, paired by stamp')
     parser.add_argument('--seed', type=int, default=0, help='simulator noise seed')
     parser.add_argument('--mass', type=float, default=None, help='simulator moving mass, kg')
     parser.add_argument('--randomise', action='store_true',
@@ -43,7 +54,10 @@ def main(argv=None):
     parser.add_argument('--fit-a1', action='store_true', help='fit a1 too (default a1 = 0)')
     args = parser.parse_args(argv)
 
-    if args.csv:
+    if getattr(args, 'bag', None):
+        t, u, y = bag_loader(args.bag)
+        source = args.bag
+    elif args.csv:
         t, u, y = _load_csv(args.csv)
         source = args.csv
     else:

@@ -69,6 +69,10 @@ PAPER_VALUES = {k: v for k, v in preset_files.read('paper')['values'].items()
                 if _is_baseline(k)}
 
 _DEFAULT = PRESETS['default']
+#: The projection radii's "unbounded". The adaptation gains, which span decades (tune.py
+#: searches them on a log scale), get finite upper bounds instead, about 100 times beyond
+#: every preset and the tuning's search box, so that a slider (rqt_reconfigure) over the
+#: descriptor's range is usable.
 _BIG = 1.0e15
 
 
@@ -91,13 +95,13 @@ _ABSMC_PARAMETERS = (
     _live('gains.k2', 'double', '1/s', 'sliding-surface weight k2 on z2 (eq. 14)',
           0.0, 1.0e3),
     _live('gains.beta1', 'double', 'm^3/(V s)', 'adaptation gain beta1 of tau1_hat (eq. 17)',
-          0.0, _BIG),
+          0.0, 1.0e4),
     _live('gains.beta2', 'double', 'm^3/(V s^3)', 'adaptation gain beta2 of tau2_hat '
-          '(eq. 17)', 0.0, _BIG),
+          '(eq. 17)', 0.0, 1.0e4),
     _live('gains.beta3', 'double', 'm^3/(V s^5)', 'adaptation gain beta3 of tau3_hat '
-          '(eq. 17)', 0.0, _BIG),
+          '(eq. 17)', 0.0, 1.0e8),
     _live('gains.lambda', 'double', 'm^3/(V s^7)', 'adaptation gain lambda of b_hat (eq. 17)',
-          0.0, _BIG),
+          0.0, 1.0e12),
     _live('adaptation.enabled', 'bool', '', 'integrate the adaptive law (eq. 17)'),
     _live('adaptation.projection', 'bool', '',
           'keep b_hat in [b_min, b_max] (not in the paper)'),
@@ -157,20 +161,20 @@ _BASELINE_PARAMETERS = (
     _live('ren11.c3', 'double', '1/s', '[11] backstepping gain c3 (not printed; read as c1)',
           0.0, 1000.0),
     _live('ren11.gamma', 'double', 'SI', '[11] adaptation gain, Gamma = gamma I on (a1, a2, '
-          'a3): units 1/(m^2 s^2), 1/m^2, s^2/m^2 per component', 0.0, _BIG),
+          'a3): units 1/(m^2 s^2), 1/m^2, s^2/m^2 per component', 0.0, 1.0e8),
     _live('ren11.lambda', 'double', 'V s^7/m^3', '[11] adaptation gain of rho_hat (estimate '
-          'of b)', 0.0, _BIG),
+          'of b)', 0.0, 1.0e3),
     _live('ren12.c1', 'double', '1/s', '[12] backstepping gain c1', 0.0, 1000.0),
     _live('ren12.c2', 'double', '1/s', '[12] backstepping gain c2', 0.0, 1000.0),
     _live('ren12.c3', 'double', '1/s', '[12] backstepping gain c3 (not printed; read as c1)',
           0.0, 1000.0),
     _live('ren12.beta0', 'double', '1/(m^2 s^2)', '[12] adaptation gain of the a1 estimate',
-          0.0, _BIG),
+          0.0, 1.0e8),
     _live('ren12.beta1', 'double', '1/m^2', '[12] adaptation gain of the a2 estimate',
-          0.0, _BIG),
+          0.0, 1.0e8),
     _live('ren12.beta2', 'double', 's^2/m^2', '[12] adaptation gain of the a3 estimate',
-          0.0, _BIG),
-    _live('ren12.lambda', 'double', '1/(V^2 s^2)', '[12] adaptation gain of g_hat', 0.0, _BIG),
+          0.0, 1.0e8),
+    _live('ren12.lambda', 'double', '1/(V^2 s^2)', '[12] adaptation gain of g_hat', 0.0, 1.0e9),
     _live('nguyen14.omega', 'double', 'rad/s', '[14] sliding-surface bandwidth omega',
           0.0, 1000.0),
     _live('nguyen14.xi', 'double', '', '[14] sliding-surface damping ratio xi', 0.0, 100.0),
@@ -206,7 +210,7 @@ _BASELINE_PARAMETERS = (
           0.0, 1000.0),
     _live('boubakir21.k', 'double', '1/s', '[21] linear gain K on s', 0.0, 1.0e4),
     _live('boubakir21.eta0', 'double', 'SI', '[21] adaptation gain of the PID gains: units '
-          '1/(m^2 s^2), 1/(m^2 s^4), 1/m^2 for P, I, D', 0.0, _BIG),
+          '1/(m^2 s^2), 1/(m^2 s^4), 1/m^2 for P, I, D', 0.0, 1.0e10),
     _live('boubakir21.sigma', 'double', '1/s', '[21] sigma-modification (leakage to 0)',
           0.0, 1.0e3),
 )
