@@ -84,10 +84,8 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
             if tap:
                 recorder.tap(run.nodes.values())
         plant, evaluator = run.plant, run.nodes[EVALUATOR.name]
-        if progress is not None:
-            from pneumatic_servo_bringup.progress import step_hooks
-            hooks = list(hooks) + step_hooks(progress.total, progress)
-        done = run.spin(hooks=hooks, timeout=timeout)
+        done = run.spin(hooks=hooks, timeout=timeout,
+                        on_progress=None if progress is None else progress.update_to)
         if run.stopped_by_signal:
             raise KeyboardInterrupt(f'stopped by a signal at step {plant.k}')
         if not done:

@@ -14,8 +14,9 @@ events executor by default); on a plant side that publishes ``/clock``, one /clo
 subscription shared by all the nodes (``ros.runner.share_sim_time``); spinning until the
 plant side's run is done; then, on every way out, the nodes destroyed (extra nodes first, then
 the graph's, plant side first) and the context shut down. With ``handle_signals`` SIGINT and
-SIGTERM shut the context down, which ends the spin; a callback already queued that then fails
-on the closed context is the stop, not an error.
+SIGTERM end the spin within a quarter second (nodes with threads of their own are told at
+once, ``request_stop``); the nodes are then destroyed before the context goes, so that no
+callback fails on a closed context.
 
 The experiment runner (simulator, lockstep) and the rig runner (rig driver, real time) are
 thin wrappers of this: what differs (a recorder, result figures, scheduling, the valve) is
@@ -26,13 +27,18 @@ import pathlib
 import signal
 import time
 
-from pneumatic_servo_control.ros.runner import make_executor, share_sim_time, spin_until_done
+from pneumatic_servo_control.ros.runner import make_executor, share_sim_time
 from pneumatic_servo_control.schema import tree
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
+
+#: s of wall time between the spin's checks (a signal, the timeout, progress).
+SLICE_S = 0.25
 
 
 def params_file_args(params_files):
@@ -181,13 +187,15 @@ class ComposedGraph:
 
     def _stop(self, signum, _frame):
         self.stopped_by_signal = True
-        # Nodes with threads of their own (the rig driver's sampling thread) hear of the stop
-        # before the context goes, so that a publish failing on it is known to be the stop.
+        # Nodes with threads of their own (the rig driver's sampling thread) stop at once;
+        # the spin ends within one slice, and the context goes only when the nodes are
+        # destroyed, so that no callback still running fails on a closed context.
         for node in list(self.nodes.values()) + self.extras:
             request_stop = getattr(node, 'request_stop', None)
             if request_stop is not None:
                 request_stop()
-        rclpy.try_shutdown(context=self.context)
+        if self.executor is None:  # not spinning yet: nothing else will notice the flag
+            rclpy.try_shutdown(context=self.context)
 
     def add(self, node):
         """Add a node of this context to the run (before it starts spinning); return it."""
@@ -205,41 +213,62 @@ class ComposedGraph:
                 self.executor.add_node(node)
         return self.executor
 
-    def spin(self, hooks=(), timeout=None):
+    def spin(self, hooks=(), timeout=None, on_progress=None):
         """
-        Spin until the plant side's run is done, the context shuts down or `timeout` (s).
+        Spin until the plant side's run is done, a signal stops it, or `timeout` (s).
 
         ``hooks``: [(k, fn(nodes))], each called once from the spinning thread as soon as the
-        plant side has reached step (sample) k. Returns whether the run is done.
+        plant side has reached step (sample) k. ``on_progress(k)``: called with the plant
+        side's step about every quarter second. Returns whether the run is done.
         """
         executor = self.start()
         plant, context = self.plant, self.context
         deadline = None if timeout is None else time.monotonic() + timeout
         pending = sorted(hooks, key=lambda hook: hook[0])
+
+        def going():
+            return not plant.done and context.ok() and not self.stopped_by_signal and (
+                deadline is None or time.monotonic() < deadline)
+
+        # The events executor's own timeout is not kept while callbacks keep coming (a
+        # lockstep run): each slice ends on a future that a steady timer (every quarter
+        # second) or the end of the run completes.
+        wake = {'future': Future()}
+
+        def end_slice(*_):
+            if not wake['future'].done():
+                wake['future'].set_result(True)
+
+        plant.done_future.add_done_callback(end_slice)
+        timer = plant.create_timer(SLICE_S, end_slice,
+                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
         try:
-            while pending and not plant.done and context.ok():
-                if deadline is not None and time.monotonic() > deadline:
-                    break
-                executor.spin_once(timeout_sec=0.01)
-                while pending and plant.k >= pending[0][0]:
-                    pending.pop(0)[1](self.nodes)
-            if not plant.done and context.ok():
-                spin_until_done(executor, plant.done_future, context=context,
-                                timeout=None if deadline is None
-                                else max(0.0, deadline - time.monotonic()))
+            while going():
+                if pending:  # step by step, to call each hook at its step
+                    executor.spin_once(timeout_sec=0.01)
+                    while pending and plant.k >= pending[0][0]:
+                        pending.pop(0)[1](self.nodes)
+                else:  # in slices: the executor runs many callbacks per call
+                    wake['future'] = Future()
+                    executor.spin_until_future_complete(wake['future'], timeout_sec=SLICE_S)
+                if on_progress is not None:
+                    on_progress(plant.k)
         except Exception as exc:  # noqa: B902
             # After SIGINT/SIGTERM shut the context down, a callback already queued may still
             # run and fail to publish on the closed context: that is the stop, not an error.
             if not (self.stopped_by_signal and (isinstance(exc, ExternalShutdownException)
                                                 or not context.ok())):
                 raise
+        finally:
+            plant.destroy_timer(timer)
         return plant.done
 
     def spin_while(self, condition, seconds):
         """Spin while ``condition()`` holds, at most `seconds` of wall time (the last messages)."""
         executor = self.start()
         deadline = time.monotonic() + seconds
-        while self.context.ok() and condition() and time.monotonic() < deadline:
+        while self.context.ok() and not self.stopped_by_signal and condition() \
+                and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
 
     def __exit__(self, exc_type, exc, tb):

@@ -71,13 +71,6 @@ class Progress:
         return False
 
 
-def step_hooks(total_steps, progress, count=20):
-    """Run hooks (``ComposedGraph.spin``) that move ``progress`` to each step reached."""
-    total_steps = max(1, int(total_steps))
-    marks = sorted({max(1, round(total_steps * i / count)) for i in range(1, count + 1)})
-    return [(k, lambda _nodes, k=k: progress.update_to(k)) for k in marks]
-
-
 def job_callback(progress):
     """Return a ``run_jobs`` progress callback ``(done, total, seconds)`` moving ``progress``."""
     return lambda done, _total, _seconds: progress.update_to(done)

@@ -161,3 +161,25 @@ def test_written_preset_file_reads_back_exactly_and_keeps_what_was_not_tuned(tmp
     assert tuned['cost_mm']['absmc'] == {'given': 2.0, 'tuned': 1.0}
     assert preset_files.read('tuned_smooth', tmp_path)['values'] == {
         'absmc': {'gains.c1': 40.0}}
+
+
+def test_the_tuning_search_box_lies_within_the_schema_ranges():
+    from pneumatic_servo_control.schema.controller import CONTROLLER_PARAMETERS
+    specs = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
+    for method, space in tune.SEARCH_SPACES.items():
+        for names, low, high in space:
+            for name in names:
+                assert specs[name].min <= low and high <= specs[name].max, (method, name)
+
+
+def test_tune_write_puts_the_presets_where_asked_and_creates_the_folder(tmp_path,
+                                                                          monkeypatch):
+    target = tmp_path / 'new' / 'presets'
+    path = tune.write_presets(_report('rmse', {'absmc': {'gains.c1': 50.0}}), target)
+    assert path == (target / 'tuned.yaml').resolve() and path.is_file()
+    # The source tree's folder is found from any folder inside it, never relative to cwd.
+    inside = tmp_path / 'tree' / 'a' / 'b'
+    inside.mkdir(parents=True)
+    (tmp_path / 'tree' / tune.PRESETS_SOURCE_DIR).mkdir(parents=True)
+    assert tune.source_presets_dir(inside) == (tmp_path / 'tree' / tune.PRESETS_SOURCE_DIR)
+    assert tune.source_presets_dir(tmp_path) is None

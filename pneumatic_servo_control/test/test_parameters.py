@@ -128,3 +128,15 @@ def test_build_controller_refuses_an_invalid_set_with_all_reasons():
 def test_unknown_preset():
     with pytest.raises(ValueError, match="'fast'.*'default', 'paper', 'smooth'"):
         preset_values('fast')
+
+
+def test_every_live_gain_has_a_finite_slider_range_that_holds_every_preset():
+    """rqt_reconfigure draws a slider over a descriptor's range: 1e15 makes it useless."""
+    sentinels = {'adaptation.tau1_radius', 'adaptation.tau2_radius', 'adaptation.tau3_radius'}
+    for spec in CONTROLLER_PARAMETERS:
+        if spec.type != 'double' or spec.read_only or spec.name in sentinels:
+            continue
+        assert spec.min is not None and spec.max is not None, spec.name
+        assert spec.max <= 1e12, f'{spec.name}: max {spec.max:g}'
+        for name, values in PRESETS.items():
+            assert spec.min <= values[spec.name] <= spec.max, (name, spec.name)
