@@ -53,7 +53,7 @@ class _EvaluatorProgress:
         kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
         rclpy.init(context=self.context, args=['--ros-args', '--disable-rosout-logs'],
                    **kwargs)
-        self.node = rclpy.create_node('run_experiment_progress', context=self.context)
+        self.node = rclpy.create_node('_run_experiment_progress', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         codec = get_codec(TrackingError)

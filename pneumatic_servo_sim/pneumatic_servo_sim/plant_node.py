@@ -16,13 +16,13 @@ sim time stops and nothing is integrated, the sample is only sent again.
 
 Start gate (lockstep): step 0 is sent once ``lockstep.expected_subscribers`` readers of the
 measurement and a command writer are matched, and, with ``lockstep.wait_for_recorder``, once
-a bag recorder has announced on ``recorder_ready`` that it has matched every publisher it
+a bag recorder has announced on ``_recorder_ready`` that it has matched every publisher it
 records (a recorder in another process would otherwise miss the first samples of a topic it
 had not matched yet). Waiting ends after ``lockstep.start_timeout`` with a warning.
 
 Topics (relative names; ``/clock`` is absolute):
     publishes  ``measurement`` (Measurement), ``plant_state`` (PlantState), ``/clock``
-    subscribes ``valve_command`` (ValveCommand), ``recorder_ready`` (std_msgs/Bool, latched;
+    subscribes ``valve_command`` (ValveCommand), ``_recorder_ready`` (std_msgs/Bool, latched;
                only with ``lockstep.wait_for_recorder``)
 """
 

@@ -19,7 +19,9 @@ def loop_qos(depth=1000):
 
 #: Relative topic on which a bag recorder announces (std_msgs/Bool, latched) that it has
 #: matched every publisher of the topics it records; a lockstep plant can wait for it.
-READY_TOPIC = 'recorder_ready'
+#: Plumbing between runner and nodes: hidden (a leading underscore), so ``ros2 topic list``
+#: shows it only with ``--include-hidden-topics``.
+READY_TOPIC = '_recorder_ready'
 
 
 def ready_qos():
@@ -29,5 +31,6 @@ def ready_qos():
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-#: Node-private topic on which a node process reports its publishers' matched subscribers.
-MATCH_REPORT_TOPIC = '~/publishers_matched'
+#: Node-private topic on which a node process reports its publishers' matched subscribers
+#: (hidden, as READY_TOPIC).
+MATCH_REPORT_TOPIC = '~/_publishers_matched'

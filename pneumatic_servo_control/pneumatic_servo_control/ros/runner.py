@@ -20,7 +20,7 @@ class MatchReporter:
     DDS matching is per side: a subscriber in another process (a bag recorder) can see its
     reader matched to a writer while that writer has not matched the reader yet, and the
     writer's samples until then never reach it. Only the writer's side can tell, so each node
-    process reports on ``~/publishers_matched`` (std_msgs/String, JSON, latched):
+    process reports on ``~/_publishers_matched`` (std_msgs/String, JSON, latched):
     ``{topic: [fully qualified names of the subscribing nodes]}``, listing a topic's
     subscribers once the publisher's matched count has reached the number of subscriptions
     the graph lists for it (before that, an empty list). Sent whenever it changes; polled on

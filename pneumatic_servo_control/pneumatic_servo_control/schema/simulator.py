@@ -16,7 +16,7 @@ SIMULATOR_PARAMETERS = (
     read_only('lockstep.expected_subscribers', 'integer', 3, '', 'Subscribers of measurement to '
               'wait for before step 0 (reference generator, controller, evaluator)', 0, 100),
     read_only('lockstep.wait_for_recorder', 'bool', False, '', 'Before step 0, also wait '
-              "until a bag recorder announces on 'recorder_ready' that it has matched every "
+              "until a bag recorder announces on '_recorder_ready' that it has matched every "
               'publisher it records, and until every subscriber the graph lists for this '
               "node's topics is matched (so a recorder in another process misses nothing)"),
     read_only('lockstep.start_timeout', 'double', 30.0, 's', 'Wall time to wait for them', 0.0,
