@@ -169,3 +169,24 @@ def test_every_declared_key_resolves_on_stock_jazzy():
     unknown = {f'{package}: {key}' for package in PACKAGES
                for key in manifest(package)['all'] if key not in known}
     assert not unknown, f'keys stock Jazzy does not know: {sorted(unknown)}'
+
+
+def test_the_install_messages_name_the_declared_keys():
+    """The tools' one-line "install X" messages give the key the manifests declare."""
+    from pneumatic_servo_bringup import dependencies
+    for name, (pip, key, _) in dependencies.INSTALL.items():
+        assert IMPORT_KEYS[name] == key, name
+    line = dependencies.describe(ModuleNotFoundError("No module named 'rosbags'",
+                                                     name='rosbags'))
+    assert '\n' not in line and 'pip install rosbags' in line and 'python3-rosbags-pip' in line
+
+
+def test_a_missing_numba_is_one_line_naming_it(monkeypatch):
+    from pneumatic_servo_sim.plant_factory import make_plant
+    for name in list(sys.modules):
+        if name == 'numba' or name.startswith(('numba.', 'pneumatic_servo_sim.core.')):
+            monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, 'numba', None)
+    with pytest.raises(RuntimeError, match='needs numba: install it') as info:
+        make_plant({'model': 'nonlinear'})
+    assert '\n' not in str(info.value)

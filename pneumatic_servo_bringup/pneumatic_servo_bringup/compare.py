@@ -261,6 +261,10 @@ def main(argv=None):
         print(f'compare: interrupted after {bar.n} of {total} runs; no tables written',
               file=sys.stderr)
         return 130
+    except ModuleNotFoundError as exc:
+        from pneumatic_servo_bringup.dependencies import describe
+        print(f'compare: {describe(exc)}', file=sys.stderr)
+        return 1
     wall = time.perf_counter() - start
     print(f'  {total} runs in {wall:.1f} s wall')
     rows = tables(results, args.methods, args.signals, args.trials)
@@ -277,8 +281,12 @@ def main(argv=None):
     print()
     print(text)
     if args.plots:
-        for path in plot(results, out, args.methods, args.signals, args.trials):
-            print(f'plot: {path}')
+        try:
+            for path in plot(results, out, args.methods, args.signals, args.trials):
+                print(f'plot: {path}')
+        except ModuleNotFoundError as exc:  # the tables are written; only the plots need it
+            from pneumatic_servo_bringup.dependencies import describe
+            print(f'compare: no plots: {describe(exc)}', file=sys.stderr)
     print(f"tables: {out / 'tables.md'}, {out / 'tables.csv'}")
     return 0
 

@@ -292,8 +292,9 @@ def main(argv=None):
             interrupted = True
             break
         except Exception as exc:  # report per signal and carry on with the others
-            print(f'  {name:<11} FAILED: {exc}', file=sys.stderr)
-            summary['signals'][name] = {'error': str(exc)}
+            from pneumatic_servo_bringup.dependencies import describe
+            print(f'  {name:<11} FAILED: {describe(exc)}', file=sys.stderr)
+            summary['signals'][name] = {'error': describe(exc)}
             failed = True
             continue
         with open(result['params_file']) as f:

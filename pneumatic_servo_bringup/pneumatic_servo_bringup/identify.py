@@ -26,6 +26,7 @@ def _stamp_ns(msg):
 def load_bag(path):
     """Return (t [s], u [V from centre], y [m]) of the one loop recorded in the bag at `path`."""
     from pneumatic_servo_bringup.bag_reader import BagError, open_bag
+    from pneumatic_servo_bringup.dependencies import describe
     try:
         bag = open_bag(path)
         loops = {}  # namespace -> ({stamp: y}, {stamp: u})
@@ -40,6 +41,8 @@ def load_bag(path):
                 u[_stamp_ns(m.msg)] = float(m.msg.u)
     except (BagError, OSError) as exc:
         raise SystemExit(f'{path}: {exc}')
+    except ModuleNotFoundError as exc:
+        raise SystemExit(f'identify --bag: {describe(exc)}')
     if len(loops) > 1:
         raise SystemExit(f'{path}: several loops recorded ({", ".join(sorted(loops))}); '
                          'identify needs one')

@@ -241,7 +241,8 @@ def main(argv=None):
                          switch_interval=args.switch_interval, params_files=files,
                          given=given)
     except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
-        print(f'run_rig: {exc}', file=sys.stderr)
+        from pneumatic_servo_bringup.dependencies import describe
+        print(f'run_rig: {describe(exc)}', file=sys.stderr)
         return 1
     stats = result['stats']
     print(f"run_rig: {stats['samples']} samples, RMSE {result['rmse_mm']:.3f} mm, latency "

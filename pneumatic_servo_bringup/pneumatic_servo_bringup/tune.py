@@ -285,6 +285,10 @@ def main(argv=None):
     except KeyboardInterrupt:
         print('tune: interrupted; no report or preset written', file=sys.stderr)
         return 130
+    except ModuleNotFoundError as exc:
+        from pneumatic_servo_bringup.dependencies import describe
+        print(f'tune: {describe(exc)}', file=sys.stderr)
+        return 1
     out = pathlib.Path(args.out) / args.variant
     out.mkdir(parents=True, exist_ok=True)
     with open(out / 'report.json', 'w') as f:

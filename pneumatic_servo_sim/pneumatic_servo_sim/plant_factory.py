@@ -55,7 +55,13 @@ def make_plant(values=None):
                             g=v['linear.g'], sensor=sensor)
     else:
         # Imported here: the nonlinear model compiles its inner loop (numba) on first use.
-        from pneumatic_servo_sim.core.plant import NonlinearPlant
+        try:
+            from pneumatic_servo_sim.core.plant import NonlinearPlant
+        except ModuleNotFoundError as exc:
+            if exc.name != 'numba':
+                raise
+            raise RuntimeError('the nonlinear plant needs numba: install it (pip install '
+                               'numba, or the rosdep key python3-numba)') from None
         plant = NonlinearPlant(make_rig_parameters(v), seed=seed)
     plant.reset(v['initial_position'])
     return plant
