@@ -85,9 +85,22 @@ def test_progress_is_plain_lines_when_piped():
     assert silent.lines == []
 
 
-def test_identify_reads_a_bag_and_names_a_bad_one(tmp_path):
+def test_identify_reads_a_bag_and_names_a_bad_one(tmp_path, capfd):
+    from pneumatic_servo_bringup.config import experiment_parameters
+    from pneumatic_servo_bringup.experiment import run_composed_recorded
+    from pneumatic_servo_control.ros.testing import unique_domain_id
     with pytest.raises(SystemExit, match='nowhere'):
         identify.load_bag(tmp_path / 'nowhere')
+    bag = tmp_path / 'bag'
+    result, _ = run_composed_recorded(experiment_parameters('sine', duration=6.0), bag,
+                                      domain_id=unique_domain_id())
+    t, u, y = identify.load_bag(bag)
+    assert len(t) == result['steps'] and t[0] == 0.0
+    assert abs(t[1] - 0.01) < 1e-9 and 0.0 < y.min() < y.max() < 0.45
+    capfd.readouterr()
+    assert identify.main(['--bag', str(bag)]) == 0
+    out = capfd.readouterr().out
+    assert f'identified from {bag}' in out and 'model.g:' in out
 
 
 @pytest.mark.skipif(sys.platform == 'win32', reason='POSIX signals')
