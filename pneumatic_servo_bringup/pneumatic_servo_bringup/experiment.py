@@ -214,7 +214,8 @@ def _report(name, result):
 def parse_args(argv=None):
     """Parse the command line; refuse a missing parameter file before anything starts."""
     from pneumatic_servo_control.schema.controller import PRESETS
-    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0],
+    parser = argparse.ArgumentParser(prog='run_experiment',
+                                     description=__doc__.strip().split('\n\n')[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--signals', nargs='+', default=list(SIGNALS), choices=SIGNALS,
                         help='reference signals to run, one run each (default: all three)')
@@ -272,8 +273,8 @@ def main(argv=None):
                'preset': args.preset,
                'plant': None, 'seed': args.seed, 'duration_s': args.duration,
                'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
-    seed = '(from --config or 0)' if args.seed is None else args.seed
-    duration = '(from --config or 20)' if args.duration is None else f'{args.duration:g}'
+    seed = "--config's or 0" if args.seed is None else args.seed
+    duration = "--config's or 20" if args.duration is None else f'{args.duration:g}'
     print(f"run {run_id}: controller {args.controller or '(from the parameters)'}, preset "
           f'{args.preset!r}, seed {seed}, {duration} s per signal, {args.mode}, '
           'lockstep sim time', flush=True)
