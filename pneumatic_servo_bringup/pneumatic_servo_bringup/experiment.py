@@ -273,8 +273,9 @@ def main(argv=None):
                'preset': args.preset,
                'plant': None, 'seed': args.seed, 'duration_s': args.duration,
                'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
-    seed = "--config's or 0" if args.seed is None else args.seed
-    duration = "--config's or 20" if args.duration is None else f'{args.duration:g}'
+    seed = args.seed if args.seed is not None else "--config's or 0" if args.config else 0
+    duration = (f'{args.duration:g}' if args.duration is not None
+                else "--config's or 20" if args.config else '20')
     print(f"run {run_id}: controller {args.controller or '(from the parameters)'}, preset "
           f'{args.preset!r}, seed {seed}, {duration} s per signal, {args.mode}, '
           'lockstep sim time', flush=True)
