@@ -95,12 +95,16 @@ def experiment_parameters(signal, *, preset='default', seed=0, duration=20.0,
         return name in tree_util.node_parameters(given, node) or name in \
             tree_util.node_parameters(overrides or {}, node)
 
+    # Lockstep: the control side follows the simulator's /clock (a dump of a node run on the
+    # wall clock must not change that).
     run = {
-        'reference_generator': {'signal': signal, 'duration': float(duration)},
+        'reference_generator': {'signal': signal, 'duration': float(duration),
+                                'use_sim_time': True},
+        'absmc_controller': {'use_sim_time': True},
         'plant_simulator': {'seed': int(seed), 'duration': float(duration),
                             'mode': 'lockstep', 'exit_when_done': True,
-                            'stats_file': stats_file},
-        'rmse_evaluator': {'result_file': result_file},
+                            'stats_file': stats_file, 'use_sim_time': False},
+        'rmse_evaluator': {'result_file': result_file, 'use_sim_time': True},
     }
     if not user_gave('rmse_evaluator', 'window_end'):
         run['rmse_evaluator']['window_end'] = float(min(20.0, duration))
