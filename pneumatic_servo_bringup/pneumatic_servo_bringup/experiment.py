@@ -271,7 +271,10 @@ def main(argv=None):
                 {'sensor.pressures': True})}
     summary = {'run_id': run_id, 'controller': args.controller or 'absmc',
                'preset': args.preset,
-               'plant': None, 'seed': args.seed, 'duration_s': args.duration,
+               'plant': None,
+               'seed': args.seed if args.seed is not None or args.config else 0,
+               'duration_s': args.duration if args.duration is not None or args.config
+               else 20.0,
                'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
     seed = args.seed if args.seed is not None else "--config's or 0" if args.config else 0
     duration = (f'{args.duration:g}' if args.duration is not None
