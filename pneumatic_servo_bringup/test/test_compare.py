@@ -99,8 +99,11 @@ def test_compare_command_writes_tables_plots_and_agrees_with_its_cells(tmp_path,
     out = tmp_path / 'cmp'
     assert compare.main(['--trials', '2', '--methods', 'absmc', 'bone16', '--signals',
                          'sine', '--out', str(out), '--workers', '2']) == 0
-    printed = capsys.readouterr().out
-    assert 'Table 1.' in printed and '4/4 runs' in printed
+    captured = capsys.readouterr()
+    printed = captured.out
+    # The tables on stdout; progress on stderr, one plain line per step when not a terminal.
+    assert 'Table 1.' in printed and '4 runs in' in printed
+    assert 'comparison: 100% (4/4 run)' in captured.err and '\r' not in captured.err
     for name in ('tables.md', 'tables.csv', 'runs.json', 'sine.png', 'summary.png'):
         assert (out / name).stat().st_size > 0
     with open(out / 'tables.csv') as f:
