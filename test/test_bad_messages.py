@@ -276,7 +276,7 @@ def test_recorder_drops_match_reports_that_are_not_reports(tmp_path):
         text = get_codec(String)
         reports = [text.encode(data) for data in ('not JSON', '[1, 2]', '{"/measurement": 5}')]
         reports.append(b'\x00\x01\x00\x00\x03\x00\x00\x00\xff\xfe\x00')  # not UTF-8
-        topic = '/foreign_publisher/publishers_matched'
+        topic = '/foreign_publisher/_publishers_matched'
         for report in reports:  # latched: one at a time, each must reach the recorder
             n = recorder.dropped_messages.total
             foreign.publish(topic, String, [report], latched=True)

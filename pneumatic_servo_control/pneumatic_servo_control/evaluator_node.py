@@ -6,8 +6,9 @@ the window [window_start, window_end) accumulated so far. The window is in refer
 (seconds since the first sample). A sample whose position or time is not finite is left out
 (the sample of the same stamp that is finite still pairs) and counted in
 ``non_finite_samples``; a payload that does not decode is dropped and counted in
-``dropped_messages`` (both in the result). With ``result_file`` set, the final figures are
-written there as JSON at shutdown, so a runner in another process can read them.
+``dropped_messages`` (both in the result). At shutdown it logs the final RMSE (what a
+``ros2 launch`` user sees); with ``result_file`` set, the final figures are also written
+there as JSON, so a runner in another process can read them.
 
 Topics (relative names):
     subscribes ``measurement`` (Measurement), ``reference`` (Reference)
@@ -115,7 +116,12 @@ class RmseEvaluator(Node):
         }
 
     def close(self):
-        """Write the result file, if one was asked for."""
+        """Log the final figures (a launch user sees them); write the result file, if set."""
+        result = self.result()
+        self.get_logger().info(
+            f"final RMSE {result['rmse_mm']:.3f} mm over [{self.window[0]:g}, "
+            f"{self.window[1]:g}) s ({result['window_samples']} samples in the window, "
+            f"{self.samples} in all), max |e| {result['max_abs_error_mm']:.3f} mm")
         if self.result_file:
             with open(self.result_file, 'w') as f:
                 json.dump(self.result(), f, indent=2)
