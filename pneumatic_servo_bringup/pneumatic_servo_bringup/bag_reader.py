@@ -6,61 +6,178 @@ Read rosbag2 MCAP bags, closed or not, with no ROS graph: a plain generator API.
         m.topic, m.log_time_ns, m.msg.position
     bag.closed, bag.problems                 # filled in while reading
 
-The MCAP file is read front to back with the mcap library's non-seeking reader, which needs
-neither the summary section nor the footer nor metadata.yaml: a bag whose recorder was
-killed is read up to its last complete chunk (the recorder's last flush). Messages are
-decoded with a rosbags typestore built from the ros2msg schemas stored in the file itself,
-so no message package needs to be installed. What cannot be read is reported in
-``bag.problems`` (truncated file, unknown message type) and reading goes on where it can.
+The MCAP files are read front to back (``mcap_records.McapScan``), which needs neither the
+summary section nor the footer nor metadata.yaml: a bag whose recorder was killed is read up
+to its last complete chunk (the recorder's last flush). Messages are decoded with a rosbags
+typestore built from the ros2msg schemas stored in the file itself, so no message package
+needs to be installed, and nothing named in a bag is ever imported. What cannot be read is
+reported in ``bag.problems`` and reading goes on where it can.
+
+No bag can crash, hang or fool the reader: only regular files are opened (a FIFO, a device,
+a directory named ``*.mcap`` or a symbolic link loop is a BagError), metadata.yaml is read
+only up to ``MAX_METADATA_BYTES``, the files it lists must lie inside the bag directory,
+chunks are bounded and CRC-checked (``mcap_records``), and every name from a bag that goes
+into a problem's text is escaped (``printable``), so that no terminal control sequence in
+a topic name reaches the terminal.
 """
 
 import collections
+import errno
+import os
 import pathlib
+import stat
 
-MCAP_MAGIC = b'\x89MCAP0\r\n'
+from pneumatic_servo_bringup.mcap_records import Damaged, MAGIC as MCAP_MAGIC, McapScan
+
 _SEPARATOR = '=' * 80
+#: metadata.yaml of a real bag is some kB; a longer one is not read.
+MAX_METADATA_BYTES = 2 ** 20
+#: Distinct schemas parsed per bag at most (each parse costs some ms).
+MAX_SCHEMAS = 256
 
 BagMessage = collections.namedtuple('BagMessage', 'topic type log_time_ns data msg')
 BagMessage.__doc__ = 'One recorded message: raw CDR `data` and the decoded `msg` (or None).'
+
+
+def printable(text):
+    """Return `text` with control and format characters escaped (\\x1b, \\u202e, ...)."""
+    text = str(text)
+    if text.isprintable():
+        return text
+    return ''.join(ch if ch.isprintable() else ch.encode('unicode_escape').decode('ascii')
+                   for ch in text)
 
 
 class BagError(Exception):
     """A bag that cannot be read at all; the message names the file and the problem."""
 
     def __init__(self, path, problem):
-        super().__init__(f'{path}: {problem}')
+        super().__init__(f'{printable(path)}: {problem}')
         self.path = str(path)
         self.problem = problem
 
 
-def _find_mcap(path):
-    """(mcap file, metadata.yaml or None) of a bag directory or a bare .mcap file."""
+def _stat(path, what='bag'):
+    """os.stat of `path`, or a BagError saying why it cannot be had."""
+    try:
+        return os.stat(path)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise BagError(path, 'a symbolic link loop') from None
+        if exc.errno in (errno.ENOENT, errno.ENOTDIR):
+            raise BagError(path, 'no such file or directory') from None
+        raise BagError(path, f'cannot be read ({exc.strerror})') from None
+
+
+def _kind(mode):
+    for test, name in ((stat.S_ISDIR, 'a directory'), (stat.S_ISFIFO, 'a FIFO'),
+                       (stat.S_ISSOCK, 'a socket'), (stat.S_ISCHR, 'a character device'),
+                       (stat.S_ISBLK, 'a block device')):
+        if test(mode):
+            return name
+    return 'not a regular file'
+
+
+def open_regular(path):
+    """
+    Open `path` for binary reading only when it is a regular file; return (file, size).
+
+    Opened without blocking (a FIFO would wait for a writer forever), then checked on the
+    open descriptor, so that what was checked is what is read.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, 'O_NOCTTY', 0)
+                     | getattr(os, 'O_CLOEXEC', 0))
+    except OSError as exc:
+        _stat(path)  # the named reason
+        raise BagError(path, f'cannot be opened ({exc.strerror})') from None
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(fd)
+        raise BagError(path, f'is {_kind(info.st_mode)}, not a regular file: not read')
+    return os.fdopen(fd, 'rb'), info.st_size
+
+
+def _inside(base, name):
+    """The file `name` of metadata.yaml as a path inside `base`, or None when it is not."""
+    if not isinstance(name, str) or not name or '\0' in name:
+        return None
+    rel = pathlib.PurePosixPath(name)
+    if rel.is_absolute() or '..' in rel.parts:
+        return None
+    full = base / rel
+    try:
+        full.resolve().relative_to(base.resolve())
+    except (ValueError, OSError, RuntimeError):
+        return None
+    return full
+
+
+def _read_metadata(meta, problems):
+    """The rosbag2_bagfile_information of metadata.yaml, or None with a problem."""
+    import yaml
+    try:
+        f, size = open_regular(meta)
+    except BagError as exc:
+        problems.append(f'{exc}; the .mcap files of the directory are read instead')
+        return None
+    with f:
+        if size > MAX_METADATA_BYTES:
+            problems.append(f'{printable(meta)}: {size} bytes, above the limit of '
+                            f'{MAX_METADATA_BYTES}: not read (the .mcap files of the '
+                            'directory are read instead)')
+            return None
+        text = f.read(MAX_METADATA_BYTES + 1)
+    try:
+        info = yaml.safe_load(text)['rosbag2_bagfile_information']
+        if not isinstance(info, dict):
+            raise ValueError('rosbag2_bagfile_information is not a mapping')
+        return info
+    except Exception as exc:  # noqa: B902 - any damage: say so, read the data files
+        problems.append(f'{printable(meta)}: unreadable metadata.yaml '
+                        f'({printable(str(exc)[:200])}); the .mcap files of the directory '
+                        'are read instead')
+        return None
+
+
+def _mcap_files(path, problems):
+    """(mcap files, metadata.yaml or None, metadata) of a bag directory or a bare .mcap file."""
     path = pathlib.Path(path)
-    if not path.exists():
-        raise BagError(path, 'no such file or directory')
-    if path.is_file():
-        return path, None
+    mode = _stat(path).st_mode
+    if stat.S_ISREG(mode):
+        return [path], None, None
+    if not stat.S_ISDIR(mode):
+        raise BagError(path, f'is {_kind(mode)}, neither a bag directory nor an .mcap file')
     meta = path / 'metadata.yaml'
-    if meta.is_file():
-        import yaml
-        try:
-            info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
-            files = [path / name for name in info['relative_file_paths']]
-        except Exception as exc:  # noqa: B902 - any damage: say so, look for the data file
-            raise BagError(meta, f'unreadable metadata.yaml ({exc})') from None
-        if info.get('storage_identifier') != 'mcap':
-            raise BagError(path, f"storage {info.get('storage_identifier')!r} is not "
-                           'supported (only mcap)')
-        existing = [f for f in files if f.is_file()]
-        if not existing:
-            raise BagError(path, f'metadata.yaml lists {[f.name for f in files]} but none '
-                           'exists')
-        return existing[0], meta
-    found = sorted(path.glob('*.mcap'))
+    info = None
+    if os.path.lexists(meta):
+        info = _read_metadata(meta, problems)
+    if info is not None:
+        storage = info.get('storage_identifier')
+        if storage != 'mcap':
+            raise BagError(path, f'storage {printable(repr(storage))} is not supported '
+                           '(only mcap)')
+        names = info.get('relative_file_paths')
+        names = names if isinstance(names, list) else [names]
+        files = []
+        for name in names:
+            full = _inside(path, name)
+            if full is None:
+                problems.append(f'{printable(meta)}: relative_file_paths entry '
+                                f'{printable(repr(name))} is not a file inside the bag '
+                                'directory: not read')
+            elif os.path.lexists(full):
+                files.append(full)
+            else:
+                problems.append(f'{printable(meta)}: lists {printable(name)}, which does not '
+                                'exist')
+        if files:
+            return files, meta, info
+    found = sorted(p for p in path.glob('*.mcap'))
     if not found:
-        raise BagError(path, 'not a bag: no metadata.yaml and no .mcap file in the '
+        raise BagError(path, 'not a bag: no readable metadata.yaml and no .mcap file in the '
                        'directory')
-    return found[0], None
+    return found, (meta if info is not None else None), info
 
 
 def _split_definition(type_name, text):
@@ -105,45 +222,79 @@ def _undefined(store, type_name, seen=None):
     return missing
 
 
+_PARSED = {}  # (type name, schema text) -> (types, None) or (None, error text)
+
+
+def _parse_schema(type_name, text):
+    """The types a ros2msg schema defines, parsed once per process for each schema text."""
+    key = (type_name, text)
+    if key not in _PARSED:
+        from rosbags.typesys import get_types_from_msg
+        try:
+            types = {}
+            for name, part in _split_definition(type_name, text).items():
+                types.update(get_types_from_msg(part, name))
+            _PARSED[key] = (types, None)
+        except Exception as exc:  # noqa: B902 - whatever the parser says, report it
+            _PARSED[key] = (None, str(exc).splitlines()[0][:200] if str(exc) else
+                            type(exc).__name__)
+        if len(_PARSED) > 4 * MAX_SCHEMAS:
+            _PARSED.pop(next(iter(_PARSED)))
+    return _PARSED[key]
+
+
 class Bag:
     """An opened bag: metadata, and messages read on demand (see module docs)."""
 
-    def __init__(self, path):
+    def __init__(self, path, max_chunk_bytes=None):
         self.path = pathlib.Path(path)
-        self.mcap_path, self.metadata_path = _find_mcap(self.path)
-        with open(self.mcap_path, 'rb') as f:
-            head = f.read(len(MCAP_MAGIC))
-            if head != MCAP_MAGIC:
-                raise BagError(self.mcap_path, 'not an MCAP file (bad magic bytes '
-                               f'{head[:8]!r})')
-            f.seek(0, 2)
-            self.size = f.tell()
-            tail = b''
-            if self.size >= 2 * len(MCAP_MAGIC):
-                f.seek(-len(MCAP_MAGIC), 2)
-                tail = f.read()
-        self.has_footer = tail == MCAP_MAGIC
-        #: True when the recorder closed the bag: the MCAP footer, and metadata.yaml when
-        #: it is a bag directory (a bare .mcap file carries its metadata inside).
-        self.closed = self.has_footer and (self.metadata_path is not None
-                                           or self.path.is_file())
-        self.metadata = None
-        if self.metadata_path is not None:
-            import yaml
-            self.metadata = yaml.safe_load(self.metadata_path.read_text())[
-                'rosbag2_bagfile_information']
         self.problems = []
+        self.mcap_paths, self.metadata_path, self.metadata = _mcap_files(self.path,
+                                                                         self.problems)
+        self.mcap_path = self.mcap_paths[0]
+        self.max_chunk_bytes = max_chunk_bytes
+        self.size = 0
+        ends = []
+        for mcap in self.mcap_paths:
+            f, size = open_regular(mcap)
+            with f:
+                if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                    raise BagError(mcap, 'not an MCAP file (it does not start with the MCAP '
+                                   'magic)')
+                if size >= 2 * len(MCAP_MAGIC):
+                    f.seek(size - len(MCAP_MAGIC))
+                    ends.append(f.read() == MCAP_MAGIC)
+                else:
+                    ends.append(False)
+            self.size += size
+        self.has_footer = all(ends)
         self.truncated = False
+        self._read_closed = None  # what the last full read found (None: no full read yet)
         self._store = None
         self._decodable = {}
+        self._schemas_parsed = 0
+
+    @property
+    def closed(self):
+        """
+        Return True when the recorder closed the bag.
+
+        That is: the MCAP footer, and metadata.yaml when it is a bag directory (a bare .mcap
+        file carries its metadata inside); after a full read also a consistent end of file
+        (``mcap_records``).
+        """
+        closed = self.has_footer and (self.metadata is not None or self.path.is_file())
+        return closed and self._read_closed is not False
 
     def status(self):
         """One line on how the bag was closed."""
         if self.closed:
             return 'closed'
-        missing = [what for what, ok in (('metadata.yaml', self.metadata_path is not None
+        missing = [what for what, ok in (('metadata.yaml', self.metadata is not None
                                           or self.path.is_file()),
                                          ('MCAP footer', self.has_footer)) if not ok]
+        if not missing:
+            return 'DAMAGED: its end does not match its contents (see the problems)'
         return ('NOT CLOSED (no ' + ' and no '.join(missing) + '): the recorder did not '
                 'finish; read up to its last flush')
 
@@ -157,32 +308,42 @@ class Bag:
             self._store = get_typestore(Stores.EMPTY)
         return self._store
 
-    def _can_decode(self, schema, channel):
+    def _can_decode(self, schema, channel, mcap):
         """Register the channel's schema once; False (and a problem) when it cannot be."""
-        key = channel.id
+        key = (mcap, channel.id)
         if key in self._decodable:
             return self._decodable[key]
         ok = False
         type_name = schema.name if schema is not None else '?'
-        where = f'{self.mcap_path}: topic {channel.topic}'
+        where = f'{printable(mcap)}: topic {printable(channel.topic)}'
+        what = printable(repr(type_name))
         if schema is None or not schema.data:
-            self._problem(f'{where}: unknown message type {type_name!r} (no schema stored); '
+            self._problem(f'{where}: unknown message type {what} (no schema stored); '
                           'messages counted but not decoded')
         elif schema.encoding != 'ros2msg':
-            self._problem(f'{where}: schema encoding {schema.encoding!r} of {type_name} is '
-                          'not supported (only ros2msg); messages not decoded')
+            self._problem(f'{where}: schema encoding {printable(repr(schema.encoding))} of '
+                          f'{what} is not supported (only ros2msg); messages not decoded')
         elif channel.message_encoding != 'cdr':
-            self._problem(f'{where}: message encoding {channel.message_encoding!r} is not '
-                          'cdr; messages not decoded')
+            self._problem(f'{where}: message encoding '
+                          f'{printable(repr(channel.message_encoding))} is not cdr; messages '
+                          'not decoded')
+        elif self._schemas_parsed >= MAX_SCHEMAS:
+            self._problem(f'{printable(mcap)}: more than {MAX_SCHEMAS} schemas: the '
+                          'messages of the others are not decoded')
         else:
-            from rosbags.typesys import get_types_from_msg
+            self._schemas_parsed += 1
             store = self._typestore()
+            types, error = _parse_schema(type_name, schema.data.decode('utf8', 'replace'))
             try:
-                types = {}
-                for name, text in _split_definition(type_name, schema.data.decode()).items():
-                    if name not in store.fielddefs:
-                        types.update(get_types_from_msg(text, name))
-                store.register(types)
+                if error is not None:
+                    raise ValueError(error)
+                new = {name: t for name, t in types.items() if name not in store.fielddefs}
+                for name in types:
+                    if name in store.fielddefs and name not in new and \
+                            store.fielddefs[name] != types[name]:
+                        raise ValueError(f'it defines {name} otherwise than an earlier '
+                                         'schema of the bag')
+                store.register(new)
                 if type_name not in store.fielddefs:
                     raise ValueError('the schema does not define it')
                 missing = _undefined(store, type_name)
@@ -190,8 +351,8 @@ class Bag:
                     raise ValueError('it refers to undefined types ' + ', '.join(missing))
                 ok = True
             except Exception as exc:  # noqa: B902 - whatever the parser says, report it
-                self._problem(f'{where}: unknown message type {type_name!r} (schema not '
-                              f'parseable: {exc}); messages not decoded')
+                self._problem(f'{where}: unknown message type {what} (schema not '
+                              f'parseable: {printable(exc)}); messages not decoded')
         self._decodable[key] = ok
         return ok
 
@@ -199,40 +360,42 @@ class Bag:
         """
         Yield BagMessage in file order (recording order), optionally only some topics.
 
-        A truncated file ends the iteration after the last complete chunk, with a problem
-        recorded in ``self.problems``.
+        Damage ends the iteration or skips what is damaged (``mcap_records``), each with a
+        problem recorded in ``self.problems``; a full read also checks the end of the file.
         """
-        from mcap.reader import NonSeekingReader
         wanted = None if topics is None else set(topics)
-        count = 0
-        with open(self.mcap_path, 'rb') as f:
-            reader = NonSeekingReader(f)
-            iterator = reader.iter_messages(log_time_order=False)
-            while True:
+        limit = {} if self.max_chunk_bytes is None else {'max_chunk_bytes':
+                                                         self.max_chunk_bytes}
+        closed = True
+        for mcap in self.mcap_paths:
+            f, size = open_regular(mcap)
+            with f:
+                scan = McapScan(f, size, printable(mcap), **limit)
                 try:
-                    schema, channel, message = next(iterator)
-                except StopIteration:
-                    break
-                except Exception as exc:  # noqa: B902 - EndOfFile, bad record, struct error
-                    self.truncated = True
-                    self._problem(
-                        f'{self.mcap_path}: truncated or damaged file ({type(exc).__name__}'
-                        f'{": " + str(exc) if str(exc) else ""}) after {count} messages at '
-                        f'byte {f.tell()} of {self.size}; the messages before it were read')
-                    break
-                if wanted is not None and channel.topic not in wanted:
-                    continue
-                count += 1
-                msg = None
-                type_name = schema.name if schema is not None else None
-                if decode and self._can_decode(schema, channel):
-                    try:
-                        msg = self._store.deserialize_cdr(message.data, type_name)
-                    except Exception as exc:  # noqa: B902 - one bad message, not the bag
-                        self._problem(f'{self.mcap_path}: topic {channel.topic}: a message '
-                                      f'could not be decoded as {type_name} ({exc})')
-                yield BagMessage(channel.topic, type_name, message.log_time, message.data,
-                                 msg)
+                    for schema, channel, message in scan.messages():
+                        if wanted is not None and channel.topic not in wanted:
+                            continue
+                        yield self._message(schema, channel, message, decode, mcap)
+                except Damaged as exc:
+                    raise BagError(mcap, str(exc)) from None
+                finally:
+                    for problem in scan.problems:
+                        self._problem(problem)
+            self.truncated = self.truncated or scan.truncated
+            closed = closed and scan.closed
+        self._read_closed = closed
+
+    def _message(self, schema, channel, message, decode, mcap):
+        msg = None
+        type_name = schema.name if schema is not None else None
+        if decode and self._can_decode(schema, channel, mcap):
+            try:
+                msg = self._store.deserialize_cdr(message.data, type_name)
+            except Exception as exc:  # noqa: B902 - one bad message, not the bag
+                self._problem(f'{printable(mcap)}: topic {printable(channel.topic)}: a '
+                              f'message could not be decoded as {printable(type_name)} '
+                              f'({printable(exc)})')
+        return BagMessage(channel.topic, type_name, message.log_time, message.data, msg)
 
     def topics(self):
         """{topic: (type, count)} from a full pass (does not need the summary)."""
@@ -243,9 +406,9 @@ class Bag:
         return out
 
 
-def open_bag(path):
+def open_bag(path, max_chunk_bytes=None):
     """Open a bag directory (or a bare .mcap file); raise BagError when it is not one."""
-    return Bag(path)
+    return Bag(path, max_chunk_bytes=max_chunk_bytes)
 
 
 def read_messages(path, topics=None, decode=True):

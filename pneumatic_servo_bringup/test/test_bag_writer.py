@@ -1,4 +1,11 @@
-"""The pure bag writer against rosbags' own writer: the same messages give the same bytes."""
+"""
+The pure bag writer against rosbags' own writer: the same messages give the same bytes.
+
+rosbags writes every CRC as 0 and bounds chunks by size only; with ``crc=False`` and
+``chunk_span_ns=None`` this writer does the same, and its defaults differ from that file in
+the CRC fields and the chunk bounds only (tested: the mcap library's CRC-checking reader
+accepts them, and they read back to the same messages).
+"""
 
 import importlib.metadata
 import random
@@ -12,8 +19,9 @@ from pneumatic_servo_bringup.bag_reader import open_bag  # noqa: E402
 from pneumatic_servo_bringup.bag_writer import BagWriter, qos_profile  # noqa: E402
 from pneumatic_servo_bringup.typestore import has_header, project_typestore  # noqa: E402
 
-#: What rosbags 0.11.9 puts where this writer has its own values.
-ROSBAGS = {'ros_distro': 'rosbags', 'library': f"rosbags-{importlib.metadata.version('rosbags')}"}
+#: What rosbags 0.11.9 puts where this writer has its own values (and does not do).
+ROSBAGS = {'ros_distro': 'rosbags', 'library': f"rosbags-{importlib.metadata.version('rosbags')}",
+           'crc': False, 'chunk_span_ns': None, 'fsync': False}
 RELIABLE = {'history': 1, 'depth': 10, 'reliability': 1, 'durability': 2}
 LATCHED = {'history': 1, 'depth': 1, 'reliability': 1, 'durability': 1,
            'deadline_ns': 1_500_000_000, 'liveliness': 3,
@@ -137,7 +145,7 @@ def test_defaults_name_jazzy_and_the_metadata_is_otherwise_rosbags(tmp_path, sto
     import yaml
     messages = _messages(store, 200)
     _write_rosbags(tmp_path / 'rosbags', store, messages)
-    _write_ours(tmp_path / 'ours', store, messages)
+    _write_ours(tmp_path / 'ours', store, messages, chunk_span_ns=None)
     ours = yaml.safe_load((tmp_path / 'ours' / 'metadata.yaml').read_text())
     theirs = yaml.safe_load((tmp_path / 'rosbags' / 'metadata.yaml').read_text())
     ours, theirs = ours['rosbag2_bagfile_information'], theirs['rosbag2_bagfile_information']
@@ -166,7 +174,7 @@ def test_qos_profiles_are_named_as_rosbags_names_them():
 
 def test_a_flushed_bag_reads_back_without_its_summary(tmp_path, store):
     messages = _messages(store, 300)
-    writer = BagWriter(tmp_path / 'cut')
+    writer = BagWriter(tmp_path / 'cut', chunk_span_ns=None)  # chunks closed at flush only
     msgdef, _ = store.generate_msgdef('std_msgs/msg/String', ros_version=2)
     channel = writer.add_connection('/chatter', 'std_msgs/msg/String', msgdef=msgdef,
                                     rihs01=store.hash_rihs01('std_msgs/msg/String'))
@@ -181,3 +189,33 @@ def test_a_flushed_bag_reads_back_without_its_summary(tmp_path, store):
     assert open_bag(tmp_path / 'cut').closed
     with pytest.raises(FileExistsError, match='exists already'):
         BagWriter(tmp_path / 'cut')
+
+
+def test_defaults_write_crcs_and_one_second_chunks_the_mcap_reader_checks(tmp_path, store):
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+    import zlib
+    messages = _messages(store, 3000)  # 30 s of log time
+    _write_ours(tmp_path / 'plain', store, messages, **ROSBAGS)
+    _write_ours(tmp_path / 'crc', store, messages, ros_distro='rosbags',
+                library=ROSBAGS['library'])
+    with open(tmp_path / 'crc' / 'crc.mcap', 'rb') as f:
+        summary = make_reader(f).get_summary()
+        chunks = summary.chunk_indexes
+        assert len(chunks) >= 30
+        assert all(c.message_end_time - c.message_start_time < 10 ** 9 for c in chunks)
+        f.seek(0)
+        assert list(StreamReader(f, validate_crcs=True).records)  # raises on a bad CRC
+        f.seek(0)
+        records = list(StreamReader(f, emit_chunks=True).records)
+    crcs = [r.uncompressed_crc for r in records if type(r).__name__ == 'Chunk']
+    assert len(crcs) == len(chunks) and all(crcs)
+    assert [zlib.crc32(r.data) for r in records if type(r).__name__ == 'Chunk'] == crcs
+    footer = records[-1]
+    assert type(footer).__name__ == 'Footer' and footer.summary_crc != 0
+
+    def read(name):
+        return [(m.topic, m.log_time_ns, bytes(m.data))
+                for m in open_bag(tmp_path / name).messages(decode=False)]
+    assert read('crc') == read('plain') and len(read('crc')) == 3000
+    assert not open_bag(tmp_path / 'crc').problems
