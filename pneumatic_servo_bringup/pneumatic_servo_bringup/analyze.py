@@ -1,44 +1,66 @@
 """
 Analyse recorded runs: summary, RMSE recomputed from the bag, plots, comparison table.
 
-    analyze BAG [BAG ...] [--window 5 20] [--plots DIR] [--json FILE]
+    analyze BAG [BAG ...] [--window 5 20] [--plots DIR] [--json FILE] [--csv DIR]
 
-For each bag: duration, topics and message counts, how the bag was closed, the gains in
+For each bag (named ``<run-id>/<signal>`` for the runner's bags): duration, topics and message counts, how the bag was closed, the gains in
 force and when they changed (``controller_state.gains_hash``/``gains_revision`` and the
 controller's ``/parameter_events``), and the RMSE over the window recomputed from the
-recorded reference and measurement with ``pneumatic_servo_control.core.metrics.rmse``, next
-to the evaluator's online figure (the last ``tracking_error.rmse``). With several bags a
-comparison table follows. A bag that is damaged is read as far as it goes; every problem is
-printed with the file it is in, and the exit status is 1 when there was any.
+recorded reference and measurement with ``pneumatic_servo_control.core.metrics.rmse`` (the
+header gives the samples the window actually held), next to the evaluator's online figure
+(the last ``tracking_error.rmse``). With several bags a comparison table follows, and with
+``--plots`` an overlay of the runs. ``--csv``/``--parquet`` export the loop topics
+(``bag_export``). A bag that is damaged is read as far as it goes; a loop topic of another
+type than the project's is named and left out; every problem is printed with the file it
+is in (names from a bag escaped), and the exit status is 1 when there was any, an unclosed
+bag included.
 """
 
 import argparse
 import json
 import math
 import pathlib
+import re
 import sys
 
 import numpy as np
 
-from pneumatic_servo_bringup.bag_reader import BagError, open_bag
+from pneumatic_servo_bringup.bag_reader import BagError, open_bag, printable
 
 DEFAULT_WINDOW = (5.0, 20.0)
 _NS = 1e9
 CONTROLLER_NODE = 'absmc_controller'
+#: The type each loop topic must have to be analysed (by the topic's last name).
+LOOP_TYPES = {
+    'measurement': 'pneumatic_servo_msgs/msg/Measurement',
+    'reference': 'pneumatic_servo_msgs/msg/Reference',
+    'valve_command': 'pneumatic_servo_msgs/msg/ValveCommand',
+    'controller_state': 'pneumatic_servo_msgs/msg/ControllerState',
+    'tracking_error': 'pneumatic_servo_msgs/msg/TrackingError',
+    'plant_state': 'pneumatic_servo_msgs/msg/PlantState',
+    'parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+}
 
 
 def bag_label(path):
     """
-    Short name of a bag for tables and plot files: its folder, or the run folder holding it.
+    Short name of a bag for tables and plots: ``<run-id>/<signal>`` for a runner's bag.
 
-    The runner records each signal to ``runs/<run-id>/<signal>/bag``, so 'bag' alone would
-    name every bag the same.
+    The runner records each signal to ``runs/<run-id>/<signal>/bag``, so neither 'bag' nor
+    the signal alone tells runs apart; any other bag is named by its folder (or file).
     """
     path = pathlib.Path(path)
     name = path.name.replace('.mcap', '')
     if name == 'bag' and path.parent.name:
         name = path.parent.name
-    return name
+        if path.parent.parent.name:
+            name = f'{path.parent.parent.name}/{name}'
+    return printable(name)
+
+
+def file_label(path):
+    """Return ``bag_label`` as a file name (``/`` and anything unusual as ``_``)."""
+    return re.sub(r'[^A-Za-z0-9._-]', '_', bag_label(path))
 
 
 def _base(topic):
@@ -68,6 +90,8 @@ class RunData:
         meas, ref, valve, state, truth = {}, {}, [], [], []
         self.tracking_last = None
         self.param_changes = []
+        self._problems = []
+        rejected = set()
         for m in self.bag.messages():
             self.counts[m.topic] = self.counts.get(m.topic, 0) + 1
             self.types[m.topic] = m.type
@@ -75,23 +99,40 @@ class RunData:
             self.first_ns = t if self.first_ns is None else min(self.first_ns, t)
             self.last_ns = t if self.last_ns is None else max(self.last_ns, t)
             msg = m.msg
-            if msg is None:
-                continue
             base = _base(m.topic)
-            if base == 'measurement':
-                meas.setdefault(_stamp_ns(msg), msg.position)  # a re-sent sample: the first
-            elif base == 'reference':
-                ref.setdefault(_stamp_ns(msg), (msg.time, msg.position))
-            elif base == 'valve_command':
-                valve.append((_stamp_ns(msg), msg.voltage, msg.saturated))
-            elif base == 'controller_state':
-                state.append((_stamp_ns(msg), msg))
-            elif base == 'tracking_error':
-                self.tracking_last = msg
-            elif base == 'plant_state':
-                truth.append((_stamp_ns(msg), msg.position, msg.velocity, msg.acceleration))
-            elif base == 'parameter_events':
-                self._parameter_event(t, msg)
+            if msg is None or base not in LOOP_TYPES or m.topic in rejected:
+                continue
+            if m.type != LOOP_TYPES[base]:
+                rejected.add(m.topic)
+                self._problems.append(
+                    f'{printable(self.path)}: topic {printable(m.topic)} has type '
+                    f'{printable(m.type)}, not {LOOP_TYPES[base]}: not analysed')
+                continue
+            try:
+                if base == 'measurement':
+                    meas.setdefault(_stamp_ns(msg), float(msg.position))  # a re-sent: first
+                elif base == 'reference':
+                    ref.setdefault(_stamp_ns(msg), (float(msg.time), float(msg.position)))
+                elif base == 'valve_command':
+                    valve.append((_stamp_ns(msg), float(msg.voltage), bool(msg.saturated)))
+                elif base == 'controller_state':
+                    str(msg.gains_hash), int(msg.gains_revision), float(msg.z1)
+                    state.append((_stamp_ns(msg), msg))
+                elif base == 'tracking_error':
+                    self.tracking_last = msg
+                    float(msg.rmse)
+                elif base == 'plant_state':
+                    truth.append((_stamp_ns(msg), float(msg.position), float(msg.velocity),
+                                  float(msg.acceleration)))
+                else:
+                    self._parameter_event(t, msg)
+            except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+                rejected.add(m.topic)
+                self._problems.append(
+                    f'{printable(self.path)}: topic {printable(m.topic)}: its messages do not '
+                    f'have the fields of {LOOP_TYPES[base]} ({printable(exc)}): not analysed')
+                if base == 'tracking_error':
+                    self.tracking_last = None
         stamps = sorted(set(meas) & set(ref))
         self.stamps_ns = np.array(stamps, dtype=np.int64)
         self.t = np.array([ref[s][0] for s in stamps], dtype=np.float64)
@@ -136,7 +177,10 @@ class RunData:
     @property
     def problems(self):
         """Return what could not be read or computed (each names the file)."""
-        return self.bag.problems
+        problems = list(self.bag.problems) + self._problems
+        if not self.bag.closed:
+            problems.append(f'{printable(self.path)}: {self.bag.status()}')
+        return problems
 
 
 def recompute_rmse(run, window=DEFAULT_WINDOW):
@@ -150,29 +194,38 @@ def summarize(run, window=DEFAULT_WINDOW):
     duration = None
     if run.first_ns is not None:
         duration = (run.last_ns - run.first_ns) / _NS
-    out = {'bag': run.path, 'status': run.bag.status(), 'closed': run.bag.closed,
+    out = {'bag': run.path, 'label': bag_label(run.path), 'status': run.bag.status(),
+           'closed': run.bag.closed,
            'duration_s': duration, 'messages': sum(run.counts.values()),
            'topics': {t: {'type': run.types[t], 'count': n}
                       for t, n in sorted(run.counts.items())},
-           'window_s': list(window), 'rmse_mm': None, 'online_rmse_mm': None,
+           'window_s': list(window), 'window_used_s': None, 'window_samples': 0,
+           'rmse_mm': None, 'online_rmse_mm': None,
            'rmse_difference_m': None, 'max_abs_error_mm': None,
            'gains': run.gains, 'parameter_changes': run.param_changes,
            'valve_saturated_steps': run.valve_saturated}
     problems = []
     for needed in ('measurement', 'reference'):
         if not any(_base(t) == needed for t in run.counts):
-            problems.append(f'{run.path}: missing topic /{needed}: the RMSE cannot be '
-                            'recomputed')
+            problems.append(f'{printable(run.path)}: missing topic /{needed}: the RMSE cannot '
+                            'be recomputed')
     if run.stamps_ns.size:
+        from pneumatic_servo_control.core.metrics import window_mask
+        inside = window_mask(run.t, window[0], window[1])
+        if inside.any():
+            used = run.t[inside]
+            out['window_used_s'] = [float(used[0]), float(used[-1])]
+            out['window_samples'] = int(inside.sum())
         try:
             value = recompute_rmse(run, window)
             out['rmse_mm'] = 1e3 * value
             e = run.y - run.y_m
-            from pneumatic_servo_control.core.metrics import window_mask
-            inside = window_mask(run.t, window[0], window[1])
             out['max_abs_error_mm'] = 1e3 * float(np.max(np.abs(e[inside])))
+            if not math.isfinite(value):
+                problems.append(f'{printable(run.path)}: the recomputed RMSE is {value} (the '
+                                'bag holds non-finite positions)')
         except ValueError as exc:
-            problems.append(f'{run.path}: {exc}')
+            problems.append(f'{printable(run.path)}: {exc}')
     if run.tracking_last is not None:
         online = float(run.tracking_last.rmse)
         out['online_rmse_mm'] = 1e3 * online
@@ -180,79 +233,16 @@ def summarize(run, window=DEFAULT_WINDOW):
         if out['rmse_mm'] is not None and not math.isnan(online):
             out['rmse_difference_m'] = abs(out['rmse_mm'] / 1e3 - online)
     elif not any(_base(t) == 'tracking_error' for t in run.counts):
-        problems.append(f'{run.path}: missing topic /tracking_error: no online RMSE to '
-                        'compare with')
+        problems.append(f'{printable(run.path)}: missing topic /tracking_error: no online '
+                        'RMSE to compare with')
     out['problems'] = list(run.problems) + problems
     return out
 
 
 def plot(run, out_dir):
-    """Write <name>_tracking.png and <name>_controller.png into out_dir; return their paths."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    out_dir = pathlib.Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    name = bag_label(run.path)
-    paths = []
-
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    axes[0].plot(run.t, 1e3 * run.y_m, label='reference y_m')
-    axes[0].plot(run.t, 1e3 * run.y, '--', label='measured y')
-    if run.truth.size:
-        axes[0].plot(run.truth_t, 1e3 * run.truth[:, 0], ':', label='true x1')
-    axes[0].set_ylabel('position, mm')
-    axes[0].legend(loc='upper right')
-    axes[1].plot(run.t, 1e3 * (run.y - run.y_m))
-    axes[1].set_ylabel('error y - y_m, mm')
-    axes[2].plot(run.valve_t, run.valve_v)
-    axes[2].set_ylabel('valve voltage, V')
-    axes[2].set_xlabel('time, s')
-    fig.suptitle(name)
-    fig.tight_layout()
-    paths.append(out_dir / f'{name}_tracking.png')
-    fig.savefig(paths[-1], dpi=80)
-    plt.close(fig)
-
-    if run.state:
-        msgs = [m for _, m in run.state]
-        t = run.state_t
-
-        def series(field):
-            return np.array([getattr(m, field) for m in msgs], dtype=float)
-
-        fig, axes = plt.subplots(6, 1, figsize=(10, 16), sharex=True)
-        # Each backstepping error on its own axis: their scales differ by orders of magnitude.
-        axes[0].plot(t, series('z1'))
-        axes[0].set_ylabel('z1, m')
-        axes[1].plot(t, series('z2'))
-        axes[1].set_ylabel('z2, m/s')
-        axes[2].plot(t, series('z3'), label='z3')
-        axes[2].plot(t, series('s'), label='s', alpha=0.6)
-        axes[2].set_ylabel('m/s^2')
-        axes[2].legend(loc='upper right')
-        axes[3].plot(t, series('velocity_estimate'), label='velocity estimate')
-        if run.truth.size:
-            axes[3].plot(run.truth_t, run.truth[:, 1], ':', label='true velocity')
-        axes[3].set_ylabel('m/s')
-        axes[3].legend(loc='upper right')
-        tau = np.array([list(m.tau_hat) for m in msgs], dtype=float)
-        for i in range(tau.shape[1]):
-            axes[4].plot(t, tau[:, i], label=f'tau{i + 1} estimate')
-        axes[4].plot(t, series('b_hat'), label='b estimate')
-        axes[4].set_yscale('symlog', linthresh=1e-3)
-        axes[4].legend(loc='upper right')
-        axes[5].plot(t, series('u_unsaturated'), label='u unsaturated')
-        axes[5].plot(t, series('u_applied'), '--', label='u applied')
-        axes[5].set_ylabel('V (relative to 5 V)')
-        axes[5].set_xlabel('time, s')
-        axes[5].legend(loc='upper right')
-        fig.suptitle(f'{name}: controller internal signals and estimates')
-        fig.tight_layout()
-        paths.append(out_dir / f'{name}_controller.png')
-        fig.savefig(paths[-1], dpi=80)
-        plt.close(fig)
-    return [str(p) for p in paths]
+    """Write <name>_tracking.png and <name>_controller.png into out_dir (``analyze_plots``)."""
+    from pneumatic_servo_bringup.analyze_plots import plot_run
+    return plot_run(run, out_dir, file_label(run.path))
 
 
 def _fmt(value, spec='.4f'):
@@ -261,36 +251,47 @@ def _fmt(value, spec='.4f'):
 
 def format_summary(summary):
     """Human-readable text of one summary."""
-    lines = [f"bag {summary['bag']}: {summary['status']}",
+    lines = [f"bag {printable(summary['bag'])} ({summary['label']}): {summary['status']}",
              f"  duration {_fmt(summary['duration_s'], '.2f')} s, "
              f"{summary['messages']} messages"]
     for topic, info in summary['topics'].items():
-        lines.append(f"    {topic:<22} {info['count']:>7}  {info['type']}")
-    w = summary['window_s']
-    lines.append(f"  RMSE over [{w[0]:g}, {w[1]:g}) s: {_fmt(summary['rmse_mm'])} mm recomputed, "
+        lines.append(f"    {printable(topic):<22} {info['count']:>7}  "
+                     f"{printable(info['type'])}")
+    w, used = summary['window_s'], summary.get('window_used_s')
+    if used is None:
+        span = f'[{w[0]:g}, {w[1]:g}) s (no samples in it)'
+    elif used[0] - w[0] > 0.02 or w[1] - used[1] > 0.02:
+        span = (f'samples {used[0]:.2f}..{used[1]:.2f} s ({summary["window_samples"]}, of the '
+                f'window [{w[0]:g}, {w[1]:g}) s asked for)')
+    else:
+        span = f'[{w[0]:g}, {w[1]:g}) s ({summary["window_samples"]} samples)'
+    lines.append(f"  RMSE over {span}: {_fmt(summary['rmse_mm'])} mm recomputed, "
                  f"{_fmt(summary['online_rmse_mm'])} mm online (evaluator); difference "
                  f"{_fmt(summary['rmse_difference_m'], '.3g')} m; max |e| "
                  f"{_fmt(summary['max_abs_error_mm'], '.3f')} mm")
     for g in summary['gains']:
-        lines.append(f"  gains {g['gains_hash']} (revision {g['revision']}) from "
+        lines.append(f"  gains {printable(g['gains_hash'])} (revision {g['revision']}) from "
                      f"t = {g['t_s']:.2f} s")
     for change in summary['parameter_changes']:
-        values = ', '.join(f'{k}={v:g}' if isinstance(v, float) else f'{k}={v}'
+        values = ', '.join(f'{printable(k)}={v:g}' if isinstance(v, float)
+                           else f'{printable(k)}={printable(v)}'
                            for k, v in sorted(change['parameters'].items()))
         lines.append(f"  parameter event at {change['log_time_s']:.2f} s: {values}")
     for problem in summary['problems']:
-        lines.append(f'  PROBLEM: {problem}')
+        lines.append(f'  PROBLEM: {printable(problem)}')
     return '\n'.join(lines)
 
 
 def comparison_table(summaries):
     """Text table: one row per bag."""
-    head = (f"{'bag':<28} {'status':<10} {'dur s':>7} {'msgs':>7} {'RMSE mm':>9} "
+    head = (f"{'run':<28} {'status':<10} {'dur s':>7} {'msgs':>7} {'RMSE mm':>9} "
             f"{'online mm':>9} {'max|e| mm':>9} {'gain sets':>9}")
     rows = [head, '-' * len(head)]
     for s in summaries:
-        name = bag_label(s['bag'])[-28:]
+        name = s.get('label', bag_label(s['bag']))[-28:]
         status = 'closed' if s.get('closed') else ('ERROR' if 'error' in s else 'NOT CLOSED')
+        if status == 'closed' and s.get('problems'):
+            status = "PROBLEMS"
         rows.append(f"{name:<28} {status:<10} {_fmt(s.get('duration_s'), '.2f'):>7} "
                     f"{s.get('messages', 0):>7} {_fmt(s.get('rmse_mm')):>9} "
                     f"{_fmt(s.get('online_rmse_mm')):>9} "
@@ -301,39 +302,69 @@ def comparison_table(summaries):
 
 def analyze(paths, window=DEFAULT_WINDOW, plot_dir=None):
     """Summaries of the bags (an unreadable one gives {'bag', 'error', 'problems'})."""
-    summaries = []
+    summaries, runs = [], []
     for path in paths:
         try:
             run = RunData(path)
         except BagError as exc:
-            summaries.append({'bag': str(path), 'error': str(exc), 'problems': [str(exc)]})
+            summaries.append({'bag': str(path), 'label': bag_label(path), 'error': str(exc),
+                              'problems': [str(exc)]})
             continue
         summary = summarize(run, window)
         if plot_dir is not None and run.stamps_ns.size:
             summary['plots'] = plot(run, plot_dir)
+            runs.append((run, summary))
         summaries.append(summary)
+    if plot_dir is not None and len(runs) > 1:
+        from pneumatic_servo_bringup.analyze_plots import plot_overlay
+        overlay = plot_overlay([r for r, _ in runs], [s['label'] for _, s in runs], plot_dir)
+        for _, summary in runs:
+            summary['plots'].append(overlay)
     return summaries
 
 
 def main(argv=None):
-    """Command line entry point (installed as `analyze`)."""
+    """
+    Command line entry point (installed as `analyze`).
+
+    Exit status: 0 when every bag was read whole and analysed, 1 when any problem was
+    reported (damaged or unclosed bag, missing topic, ...), 2 for a bad command line.
+    """
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('bags', nargs='+', metavar='BAG', help='bag directory or .mcap file')
     parser.add_argument('--window', nargs=2, type=float, default=DEFAULT_WINDOW,
                         metavar=('START', 'END'), help='RMSE window [START, END) s')
-    parser.add_argument('--plots', metavar='DIR', default=None, help='write PNG plots here')
+    parser.add_argument('--plots', metavar='DIR', default=None,
+                        help='write PNG plots here (several bags: also one overlay)')
     parser.add_argument('--json', metavar='FILE', default=None, help='write summaries here')
+    parser.add_argument('--csv', metavar='DIR', default=None,
+                        help='export the loop topics, one CSV file per bag and topic')
+    parser.add_argument('--parquet', metavar='DIR', default=None,
+                        help='export the loop topics as Parquet (needs pyarrow)')
     args = parser.parse_args(argv)
+    if args.parquet:
+        from pneumatic_servo_bringup.bag_export import parquet_available
+        if not parquet_available():
+            parser.error('--parquet needs pyarrow: install it (pip install pyarrow, or apt '
+                         'install python3-pyarrow)')
     summaries = analyze(args.bags, tuple(args.window), args.plots)
     failed = False
     for s in summaries:
         if 'error' in s:
-            print(f"bag {s['bag']}: ERROR {s['error']}", file=sys.stderr)
+            print(f"bag {printable(s['bag'])}: ERROR {printable(s['error'])}",
+                  file=sys.stderr)
         else:
             print(format_summary(s))
             for p in s.get('plots', []):
-                print(f'  plot {p}')
+                print(f'  plot {printable(p)}')
         failed = failed or bool(s['problems'])
+    for kind, out_dir in (('csv', args.csv), ('parquet', args.parquet)):
+        if out_dir:
+            from pneumatic_servo_bringup.bag_export import export
+            for s in summaries:
+                if 'error' not in s:
+                    for path in export(s['bag'], out_dir, kind, file_label(s['bag'])):
+                        print(f'  {kind} {printable(path)}')
     if len(summaries) > 1:
         print()
         print(comparison_table(summaries))

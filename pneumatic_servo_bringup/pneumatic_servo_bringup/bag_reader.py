@@ -270,6 +270,8 @@ class Bag:
         self.has_footer = all(ends)
         self.truncated = False
         self._read_closed = None  # what the last full read found (None: no full read yet)
+        #: {topic: its mcap_records.Schema (None when stored without)}, filled while reading.
+        self.topic_schemas = {}
         self._store = None
         self._decodable = {}
         self._schemas_parsed = 0
@@ -373,6 +375,8 @@ class Bag:
                 scan = McapScan(f, size, printable(mcap), **limit)
                 try:
                     for schema, channel, message in scan.messages():
+                        if channel.topic not in self.topic_schemas:
+                            self.topic_schemas[channel.topic] = schema
                         if wanted is not None and channel.topic not in wanted:
                             continue
                         yield self._message(schema, channel, message, decode, mcap)

@@ -29,6 +29,7 @@ import time
 
 from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, RECORDER, SIMULATED, SIMULATOR
+from pneumatic_servo_bringup.run_dirs import new_run_dir
 from pneumatic_servo_control.schema import tree
 import yaml
 
@@ -76,7 +77,8 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                        share_clock=share_clock) as run:
         recorder = None
         if bag_dir is not None:
-            recorder = run.add(make_recorder(run.context, bag_dir, **(recorder_kwargs or {})))
+            kwargs = dict({'use_sim_time': True}, **(recorder_kwargs or {}))
+            recorder = run.add(make_recorder(run.context, bag_dir, **kwargs))
             if tap:
                 recorder.tap(run.nodes.values())
         plant, evaluator = run.plant, run.nodes[EVALUATOR.name]
@@ -207,7 +209,8 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
     if bag_dir is not None:
         commands[RECORDER.name] = [
             sys.executable, executable_path(RECORDER.package, RECORDER.executable), '-o',
-            str(bag_dir), '--confirm-publishers', '--ros-args', '--disable-rosout-logs']
+            str(bag_dir), '--confirm-publishers', '--use-sim-time', '--ros-args',
+            '--disable-rosout-logs']
     for node in SIMULATED.nodes:
         # Through this interpreter: the script's own shebang may name another Python
         # (an apt install builds with /usr/bin/python3) without this one's packages.
@@ -338,7 +341,10 @@ def main(argv=None):
 
     run_id = args.run_id or (datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
                              + f'-{random.randrange(16 ** 4):04x}')
-    run_root = pathlib.Path(args.runs_dir) / run_id
+    try:
+        run_root = new_run_dir(args.runs_dir, run_id)
+    except (ValueError, FileExistsError) as exc:
+        parser.error(str(exc))
     overrides = None
     if args.controller is not None:
         overrides = {CONTROLLER.name: {'ros__parameters': tree.nest(

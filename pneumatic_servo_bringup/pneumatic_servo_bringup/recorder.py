@@ -10,8 +10,11 @@ from the project's typestore, and the publishers' offered QoS profiles from the 
 Timestamps: the log time of a message is its ``header.stamp`` when the type starts with a
 ``std_msgs/Header`` (all loop topics: in lockstep that is the sim time t_k the sample is
 for, independent of the order deliveries happen in), the value itself for ``/clock``, and the
-recorder's clock otherwise (``/parameter_events``; with ``use_sim_time`` true, which is the
-default here, that is sim time, as ``ros2 bag record --use-sim-time`` does).
+recorder's clock otherwise (``/parameter_events``). That clock is the wall clock unless a
+``/clock`` publisher exists (the graph is polled; the switch is logged), as ``ros2 bag
+record`` reads it; ``use_sim_time`` (``--use-sim-time``, ``--no-sim-time``) fixes it either
+way. A real-time loop (the rig, a simulator paced by the wall clock) is thus recorded on one
+timeline.
 
 How messages reach it. Stand-alone (``record``): one raw DDS subscription per topic, as
 ``ros2 bag record`` does. Composed with the loop: ``tap(nodes)`` wraps the nodes' publishers
@@ -19,9 +22,15 @@ How messages reach it. Stand-alone (``record``): one raw DDS subscription per to
 bag is the same either way (topics, types, schemas, offered QoS, stamps, bytes; tested).
 
 Writes are batched; the MCAP summary, footer and metadata.yaml are written at close. So that
-a SIGKILL loses at most ``flush_period`` (default 0.5 s wall), a steady-clock timer writes the
-batch, closes the MCAP chunk and flushes the file; the file up to the last flush is readable
-without a footer (``bag_reader`` says the bag was not closed). SIGINT/SIGTERM close it.
+a SIGKILL loses at most one second, the buffer is written into the bag and its chunk closed
+and flushed (one write; fsync in a thread) every ``flush_period`` of wall time (at most 1 s,
+default 0.5 s, on a steady-clock timer) and, on sim time, whenever ``/clock`` has advanced
+by a second since the last flush (the writer also bounds each chunk to 1 s of log time). The
+file up to the last flush is readable without a footer (``bag_reader`` says the bag was not
+closed). SIGINT/SIGTERM close it. A write error (disk full) ends the recording: the bag is
+closed with what was written before it (``bag_writer``), the error is logged and kept in
+``error``, and ``flush``/``drain`` raise it (``BagWriteError``), so that a composed run stops
+and its nodes are destroyed; ``close`` and ``destroy_node`` never raise it again.
 
 Composed with the loop (``graph_runner``): ``make_recorder(context, bag_dir)`` once the loop's
 nodes exist, optionally ``recorder.tap(nodes)``, add it to the executor, spin the run, then
@@ -30,25 +39,20 @@ A recorder that is never closed leaves a bag readable up to its last flush, but 
 metadata.yaml.
 """
 
-import argparse
-import json
 import pathlib
-import signal
+import struct
 import sys
-import time
 
 from pneumatic_servo_bringup import publisher_tap
-from pneumatic_servo_bringup.bag_writer import BagWriter, qos_profile
+from pneumatic_servo_bringup.bag_writer import BagWriteError, BagWriter, qos_profile
 from pneumatic_servo_bringup.graph import RECORDER
+from pneumatic_servo_bringup.recorder_ready import ReadyHandshake
 from pneumatic_servo_bringup.typestore import has_header, import_type, project_typestore
-from pneumatic_servo_control.ros.qos import MATCH_REPORT_TOPIC, ready_qos, READY_TOPIC
-from pneumatic_servo_control.ros.stamps import fq_node_name
-import rclpy
+from pneumatic_servo_control.ros.qos import READY_TOPIC
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool, String
 
 #: The experiment's topics and their types (relative names resolve in the node's namespace).
 EXPERIMENT_TOPICS = {
@@ -62,10 +66,8 @@ EXPERIMENT_TOPICS = {
     '/clock': 'rosgraph_msgs/msg/Clock',
 }
 
-#: Stopping the recorder process: how long nothing must have come, and the longest wait (s).
-QUIET_S = 0.3
-DRAIN_S = 5.0
-
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+_CLOCK = struct.Struct('<iI')  # rosgraph_msgs/Clock's CDR: header, then sec, nanosec
 
 def offered_qos(profile):
     """Convert an rclpy QoSProfile (or a publisher's offered one) to the bag's form."""
@@ -97,7 +99,7 @@ class _Topic:
         self.qos = qos
 
 
-class BagRecorder(Node):
+class BagRecorder(ReadyHandshake, Node):
     """
     Records topics into a rosbag2 MCAP directory, through raw subscriptions or taps.
 
@@ -122,11 +124,20 @@ class BagRecorder(Node):
     """
 
     def __init__(self, bag_dir, topics=None, flush_period=0.5, depth=1000,
-                 ready_topic=READY_TOPIC, confirm_publishers=False,
+                 ready_topic=READY_TOPIC, confirm_publishers=False, use_sim_time=None,
                  node_name=RECORDER.name, **kwargs):
+        if not 0 < flush_period <= 1.0:
+            raise ValueError(f'flush_period {flush_period!r} s: must be in (0, 1] (a crash '
+                             'loses at most one flush period)')
         overrides = list(kwargs.pop('parameter_overrides', []))
-        if not any(p.name == 'use_sim_time' for p in overrides):
-            overrides.append(Parameter('use_sim_time', value=True))
+        forced = [p.value for p in overrides if p.name == 'use_sim_time']
+        if use_sim_time is not None:
+            overrides = [p for p in overrides if p.name != 'use_sim_time']
+            overrides.append(Parameter('use_sim_time', value=bool(use_sim_time)))
+        elif not forced:
+            overrides.append(Parameter('use_sim_time', value=False))
+        #: True while the clock follows whether a /clock publisher exists (not fixed).
+        self.auto_sim_time = use_sim_time is None and not forced
         super().__init__(node_name, parameter_overrides=overrides, **kwargs)
         if topics is None:
             topics = dict(EXPERIMENT_TOPICS)
@@ -138,6 +149,10 @@ class BagRecorder(Node):
         self.store = project_typestore()
         self.writer = BagWriter(self.bag_dir)
         self.closed = False
+        #: The write error that ended the recording (bag_writer.BagWriteError), or None.
+        self.error = None
+        self._span_ns = self.writer.chunk_span_ns
+        self._flushed_clock_ns = None  # /clock's value at the last flush
         self.flushes = 0
         self.received = 0  # messages taken by the subscriptions (not the taps)
         self._buffer = []  # (bag channel, raw CDR, t_ns or None when the CDR has the stamp)
@@ -153,76 +168,43 @@ class BagRecorder(Node):
                 self._subscribe(resolved, type_name)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(flush_period, self.flush, clock=self._steady)
+        self._clock_timer = None
+        if self.auto_sim_time:
+            self._clock_timer = self.create_timer(0.2, self._follow_clock, clock=self._steady)
+            self._follow_clock()
         self._discovery_timer = None
-        self.announced_matched = False
-        self.confirm_publishers = bool(confirm_publishers)
-        self._reports = {}  # node -> its latest publishers_matched report
-        self._ready_pub = None
-        if ready_topic:
-            self._ready_pub = self.create_publisher(Bool, ready_topic, ready_qos())
-        self._matched_timer = self.create_timer(0.05, self._check_matched, clock=self._steady)
+        self._start_handshake(ready_topic, confirm_publishers)
         if self._pending:
             self._discovery_timer = self.create_timer(0.1, self._discover, clock=self._steady)
         self.get_logger().info(f'recording {len(topics)} topics into {self.bag_dir}')
 
-    # -- the ready handshake ------------------------------------------------------------------
-    def all_matched(self):
-        """
-        Return True when every recorded topic has all its publishers matched (or is tapped).
-
-        DDS matching, not the graph: a publisher can be listed before this side has matched
-        it, and its samples until then would be lost here. A subscription counts as matched
-        when it has at least one matched publisher and no fewer than the graph lists. With
-        ``confirm_publishers``, also the other side: matching is per side, and a writer in
-        another process can match this reader later than this reader matched it (seen
-        here: more than a second later, the first 30 steps of a run lost); so every node
-        publishing a recorded topic must also report (``ros.runner.MatchReporter``) that its
-        publisher has matched this node. ``/parameter_events`` is left out of that (every
-        node publishes it, mostly at start-up, and not every node reports).
-        """
-        if self._pending:
-            return False
-        for topic, sub in self._subs.items():
-            matched = sub.get_publisher_count()
-            if not matched or matched < self.count_publishers(topic):
-                return False
-        if self.confirm_publishers:
-            me = fq_node_name(self.get_namespace(), self.get_name())
-            for topic in self._subs:
-                if topic == '/parameter_events':
-                    continue
-                writers = {fq_node_name(i.node_namespace, i.node_name)
-                           for i in self.get_publishers_info_by_topic(topic)} - {me}
-                if not writers:
-                    return False
-                for writer in writers:
-                    if me not in self._match_report(writer).get(topic, ()):
-                        return False
-        return True
-
-    def _match_report(self, node):
-        """Return the latest publishers_matched report of a node ({} before the first)."""
-        if node not in self._reports:
-            self._reports[node] = {}
-
-            def on_report(msg, node=node):
-                self._reports[node] = json.loads(msg.data)
-
-            self.create_subscription(String, node + '/' + MATCH_REPORT_TOPIC.lstrip('~/'),
-                                     on_report, ready_qos())
-        return self._reports[node]
-
-    def _check_matched(self):
-        # A publisher may start before this side has matched it (its first samples are
-        # then lost here); the log line and the ready message let a supervisor, or the
-        # plant (lockstep.wait_for_recorder), wait for it.
-        if self.closed or not self.all_matched():
+    # -- the clock ----------------------------------------------------------------------------
+    def _follow_clock(self):
+        """Switch to sim time once a /clock publisher exists (auto mode; never back)."""
+        if self.closed or not self.count_publishers('/clock'):
             return
-        self.announced_matched = True
-        self._matched_timer.cancel()
-        if self._ready_pub is not None:
-            self._ready_pub.publish(Bool(data=True))
-        self.get_logger().info(f'all {len(self._topics)} topics matched')
+        self._clock_timer.cancel()
+        self.auto_sim_time = False
+        self.set_parameters([Parameter('use_sim_time', value=True)])
+        self.get_logger().info('a /clock publisher exists: untimed messages are stamped '
+                               'with sim time from now on')
+
+    def _clock_append(self, append):
+        """Wrap the buffer's append for /clock: flush once sim time has gone on by a second."""
+        unpack = _CLOCK.unpack_from
+
+        def append_clock(item):
+            append(item)
+            sec, nanosec = unpack(item[1], 4)
+            t_ns = sec * 1_000_000_000 + nanosec
+            last = self._flushed_clock_ns
+            if last is None:
+                self._flushed_clock_ns = t_ns
+            elif t_ns - last >= self._span_ns or t_ns < last:
+                self._flushed_clock_ns = t_ns
+                self.flush()
+
+        return append_clock
 
     # -- subscriptions ------------------------------------------------------------------------
     def _discover(self):
@@ -242,7 +224,7 @@ class BagRecorder(Node):
             return
         msg_class = import_type(type_name)
         qos = self._adapted_qos(topic)
-        timed = type_name == 'rosgraph_msgs/msg/Clock' or has_header(self.store, type_name)
+        timed = type_name == CLOCK_TYPE or has_header(self.store, type_name)
         rec = _Topic(topic, type_name, self.store, timed, qos)
         self._topics[topic] = rec
         self._subs[topic] = self.create_subscription(
@@ -268,6 +250,8 @@ class BagRecorder(Node):
     def _callback(self, rec):
         # Bound locals: this runs for every message of the run.
         append = self._buffer.append
+        if rec.type_name == CLOCK_TYPE:
+            append = self._clock_append(append)
         now = self.get_clock().now
         timed = rec.timed
 
@@ -313,8 +297,10 @@ class BagRecorder(Node):
                 self._connect(self._topics[topic])
         now = self.get_clock().now
         for pub, rec in taps:
-            publisher_tap.install(pub, self._buffer.append, rec.channel,
-                                  None if rec.timed else now)
+            append = self._buffer.append
+            if rec.type_name == CLOCK_TYPE:
+                append = self._clock_append(append)
+            publisher_tap.install(pub, append, rec.channel, None if rec.timed else now)
             self._taps.append(pub)
         for topic in tapped:
             sub = self._subs.pop(topic, None)
@@ -349,7 +335,18 @@ class BagRecorder(Node):
             return
         items = buffer[:n]
         del buffer[:n]  # what another thread appended meanwhile stays for the next drain
-        self.writer.write_batch(items)
+        try:
+            self.writer.write_batch(items)
+        except BagWriteError as exc:
+            self._failed(exc)
+
+    def _failed(self, exc):
+        """Stop recording after a write error (the writer has closed the bag); raise it."""
+        self.error = exc
+        self._buffer.clear()
+        self._stop()
+        self.get_logger().error(f'recording stopped: {exc}')
+        raise exc
 
     @property
     def counts(self):
@@ -363,26 +360,48 @@ class BagRecorder(Node):
         if self.closed:
             return
         self.drain()
-        self.writer.flush()
+        try:
+            self.writer.flush()
+        except BagWriteError as exc:
+            self._failed(exc)
         self.flushes += 1
 
+    def _stop(self):
+        self._untap()
+        self.closed = True
+        for timer in (self._flush_timer, self._discovery_timer, self._matched_timer,
+                      self._clock_timer):
+            if timer is not None:
+                timer.cancel()
+
     def close(self):
-        """Write the MCAP summary, footer and metadata.yaml; stop recording. Idempotent."""
+        """
+        Write the MCAP summary, footer and metadata.yaml; stop recording. Idempotent.
+
+        A write error is logged and kept in ``error``, not raised: the bag is then closed as
+        far as the disk let the writer (see the module docs).
+        """
         if self.closed:
             return
         self._untap()
-        self.drain()
-        self.closed = True
-        for timer in (self._flush_timer, self._discovery_timer, self._matched_timer):
-            if timer is not None:
-                timer.cancel()
-        self.writer.close()
+        try:
+            self.drain()
+            self._stop()
+            self.writer.close()
+        except BagWriteError as exc:
+            self.error = self.error or exc
+            self._stop()
+            self.get_logger().error(f'closing the bag: {exc}')
+            return
         self.get_logger().info(
             f'bag closed: {self.writer.message_count} messages in {self.bag_dir}')
 
     def destroy_node(self):
-        """Close the bag first, then destroy the node."""
-        self.close()
+        """Close the bag first (never raising a write error), then destroy the node."""
+        try:
+            self.close()
+        except BagWriteError:
+            pass  # logged and kept in ``error`` by close/drain
         super().destroy_node()
 
 
@@ -392,58 +411,9 @@ def make_recorder(context, bag_dir, topics=None, **kwargs):
 
 
 def main(argv=None):
-    """Record until SIGINT/SIGTERM, take what is still queued, then close the bag."""
-    from rclpy.signals import SignalHandlerOptions
-
-    from pneumatic_servo_control.ros.runner import make_executor
-    args_in = sys.argv[1:] if argv is None else list(argv)
-    ros_args = []
-    if '--ros-args' in args_in:
-        i = args_in.index('--ros-args')
-        args_in, ros_args = args_in[:i], args_in[i:]
-    parser = argparse.ArgumentParser(description='Record the experiment topics into a '
-                                     'rosbag2 MCAP directory.')
-    parser.add_argument('-o', '--output', required=True, help='bag directory (must not exist)')
-    parser.add_argument('--topics', nargs='+', default=None,
-                        help='topics to record (default: the experiment topics)')
-    parser.add_argument('--flush-period', type=float, default=0.5, help='wall s')
-    parser.add_argument('--confirm-publishers', action='store_true',
-                        help='count a topic as matched only when its publishing nodes also '
-                        "report having matched this recorder (the project's nodes do)")
-    parser.add_argument('--no-sim-time', action='store_true',
-                        help='stamp untimed messages with the wall clock')
-    args = parser.parse_args(args_in)
-    # Own signal handling: rclpy's would shut the context down at once, and the messages
-    # already delivered to this process but not yet taken would be lost.
-    rclpy.init(args=['--ros-args', '--disable-rosout-logs'] + ros_args[1:],
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, _: stop.append(signum))
-    node = None
-    try:
-        overrides = [Parameter('use_sim_time', value=not args.no_sim_time)]
-        node = BagRecorder(args.output, topics=args.topics, flush_period=args.flush_period,
-                           confirm_publishers=args.confirm_publishers,
-                           parameter_overrides=overrides)
-        executor = make_executor()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        # Take what is queued: spin until nothing has come for QUIET_S (at most DRAIN_S).
-        deadline = time.monotonic() + DRAIN_S
-        last, quiet_since = node.received, time.monotonic()
-        while rclpy.ok() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-            if node.received != last:
-                last, quiet_since = node.received, time.monotonic()
-            elif time.monotonic() - quiet_since > QUIET_S:
-                break
-    finally:
-        if node is not None:
-            node.destroy_node()  # closes the bag
-        rclpy.try_shutdown()
-    return 0
+    """Run the ``record`` command (``record_cli``: record until SIGINT/SIGTERM)."""
+    from pneumatic_servo_bringup.record_cli import main as record_main
+    return record_main(argv)
 
 
 if __name__ == '__main__':
