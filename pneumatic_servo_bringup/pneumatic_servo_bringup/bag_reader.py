@@ -129,7 +129,8 @@ def _read_metadata(meta, problems):
             return None
         text = f.read(MAX_METADATA_BYTES + 1)
     try:
-        info = yaml.safe_load(text)['rosbag2_bagfile_information']
+        loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml: some ms, not 100s
+        info = yaml.load(text, Loader=loader)['rosbag2_bagfile_information']
         if not isinstance(info, dict):
             raise ValueError('rosbag2_bagfile_information is not a mapping')
         return info
@@ -222,25 +223,50 @@ def _undefined(store, type_name, seen=None):
     return missing
 
 
-_PARSED = {}  # (type name, schema text) -> (types, None) or (None, error text)
+_STORES = {}  # (type name, schema text) -> (typestore, None) or (None, error text)
 
 
 def _parse_schema(type_name, text):
-    """The types a ros2msg schema defines, parsed once per process for each schema text."""
+    """The types a ros2msg schema defines ({name: definition}), or (None, error text)."""
+    from rosbags.typesys import get_types_from_msg
+    try:
+        types = {}
+        for name, part in _split_definition(type_name, text).items():
+            types.update(get_types_from_msg(part, name))
+        return types, None
+    except Exception as exc:  # noqa: B902 - whatever the parser says, report it
+        return None, (str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__)
+
+
+def _schema_store(type_name, text):
+    """
+    A rosbags typestore holding one schema's types, made once per process for each text.
+
+    One store per schema: a bag may define a type otherwise than another bag (or than
+    another schema of itself), and rosbags compiles a type's decoder once per store.
+    """
     key = (type_name, text)
-    if key not in _PARSED:
-        from rosbags.typesys import get_types_from_msg
-        try:
-            types = {}
-            for name, part in _split_definition(type_name, text).items():
-                types.update(get_types_from_msg(part, name))
-            _PARSED[key] = (types, None)
-        except Exception as exc:  # noqa: B902 - whatever the parser says, report it
-            _PARSED[key] = (None, str(exc).splitlines()[0][:200] if str(exc) else
-                            type(exc).__name__)
-        if len(_PARSED) > 4 * MAX_SCHEMAS:
-            _PARSED.pop(next(iter(_PARSED)))
-    return _PARSED[key]
+    if key not in _STORES:
+        from rosbags.typesys import get_typestore, Stores
+        types, error = _parse_schema(type_name, text)
+        result = (None, error)
+        if types is not None:
+            try:
+                store = get_typestore(Stores.EMPTY)
+                store.register(types)
+                if type_name not in store.fielddefs:
+                    raise ValueError('the schema does not define it')
+                missing = _undefined(store, type_name)
+                if missing:
+                    raise ValueError('it refers to undefined types ' + ', '.join(missing))
+                result = (store, None)
+            except Exception as exc:  # noqa: B902 - whatever rosbags says, report it
+                result = (None, str(exc).splitlines()[0][:200] if str(exc) else
+                          type(exc).__name__)
+        if len(_STORES) >= MAX_SCHEMAS:
+            _STORES.pop(next(iter(_STORES)))
+        _STORES[key] = result
+    return _STORES[key]
 
 
 class Bag:
@@ -272,7 +298,7 @@ class Bag:
         self._read_closed = None  # what the last full read found (None: no full read yet)
         #: {topic: its mcap_records.Schema (None when stored without)}, filled while reading.
         self.topic_schemas = {}
-        self._store = None
+        self._stores = {}  # (mcap, channel id) -> the typestore of its schema
         self._decodable = {}
         self._schemas_parsed = 0
 
@@ -304,12 +330,6 @@ class Bag:
         if text not in self.problems:
             self.problems.append(text)
 
-    def _typestore(self):
-        if self._store is None:
-            from rosbags.typesys import get_typestore, Stores
-            self._store = get_typestore(Stores.EMPTY)
-        return self._store
-
     def _can_decode(self, schema, channel, mcap):
         """Register the channel's schema once; False (and a problem) when it cannot be."""
         key = (mcap, channel.id)
@@ -334,27 +354,13 @@ class Bag:
                           'messages of the others are not decoded')
         else:
             self._schemas_parsed += 1
-            store = self._typestore()
-            types, error = _parse_schema(type_name, schema.data.decode('utf8', 'replace'))
-            try:
-                if error is not None:
-                    raise ValueError(error)
-                new = {name: t for name, t in types.items() if name not in store.fielddefs}
-                for name in types:
-                    if name in store.fielddefs and name not in new and \
-                            store.fielddefs[name] != types[name]:
-                        raise ValueError(f'it defines {name} otherwise than an earlier '
-                                         'schema of the bag')
-                store.register(new)
-                if type_name not in store.fielddefs:
-                    raise ValueError('the schema does not define it')
-                missing = _undefined(store, type_name)
-                if missing:
-                    raise ValueError('it refers to undefined types ' + ', '.join(missing))
-                ok = True
-            except Exception as exc:  # noqa: B902 - whatever the parser says, report it
+            store, error = _schema_store(type_name, schema.data.decode('utf8', 'replace'))
+            if store is None:
                 self._problem(f'{where}: unknown message type {what} (schema not '
-                              f'parseable: {printable(exc)}); messages not decoded')
+                              f'parseable: {printable(error)}); messages not decoded')
+            else:
+                self._stores[key] = store
+                ok = True
         self._decodable[key] = ok
         return ok
 
@@ -394,7 +400,7 @@ class Bag:
         type_name = schema.name if schema is not None else None
         if decode and self._can_decode(schema, channel, mcap):
             try:
-                msg = self._store.deserialize_cdr(message.data, type_name)
+                msg = self._stores[(mcap, channel.id)].deserialize_cdr(message.data, type_name)
             except Exception as exc:  # noqa: B902 - one bad message, not the bag
                 self._problem(f'{printable(mcap)}: topic {printable(channel.topic)}: a '
                               f'message could not be decoded as {printable(type_name)} '

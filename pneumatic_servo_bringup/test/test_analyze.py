@@ -91,8 +91,54 @@ def test_cli_compares_several_bags(bags, tmp_path, capsys):
     assert 'RMSE mm' in out and 'online mm' in out
     rows = [line for line in out.splitlines() if line.startswith(('sine ', 'multi '))]
     assert len(rows) == 2
-    assert len(list((tmp_path / 'plots').glob('*.png'))) == 4
+    assert len(list((tmp_path / 'plots').glob('*.png'))) == 5  # and one overlay of both
+    assert (tmp_path / 'plots' / 'overlay_tracking.png').exists()
     assert (tmp_path / 's.json').exists()
+
+
+def test_runner_bags_are_labelled_by_run_id_and_signal(tmp_path):
+    assert analyze.bag_label(tmp_path / 'runs' / 'r1' / 'sine' / 'bag') == 'r1/sine'
+    assert analyze.bag_label(tmp_path / 'runs' / 'r2' / 'sine' / 'bag') == 'r2/sine'
+    assert analyze.file_label(tmp_path / 'runs' / 'r2' / 'sine' / 'bag') == 'r2_sine'
+    assert analyze.bag_label(tmp_path / 'my_bag') == 'my_bag'
+
+
+def test_the_header_states_the_window_the_samples_cover(bags):
+    _, bag = bags['multi']
+    summary = analyze.summarize(analyze.RunData(bag), window=(15.0, 30.0))
+    assert summary['window_used_s'] == [15.0, 19.99]
+    text = analyze.format_summary(summary)
+    assert 'samples 15.00..19.99 s (500, of the window [15, 30) s asked for)' in text
+    full = analyze.format_summary(analyze.summarize(analyze.RunData(bag)))
+    assert 'RMSE over [5, 20) s (1500 samples)' in full
+
+
+def test_csv_export_of_the_loop_topics(bags, tmp_path, capsys):
+    import csv
+    _, bag = bags['sine']
+    assert analyze.main([str(bag), '--csv', str(tmp_path / 'csv')]) == 0
+    files = sorted(p.name for p in (tmp_path / 'csv').glob('*.csv'))
+    assert 'sine_measurement.csv' in files and 'sine_controller_state.csv' in files
+    with open(tmp_path / 'csv' / 'sine_measurement.csv') as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2000
+    assert int(rows[1]['stamp_ns']) == 10_000_000 and float(rows[1]['position']) > 0
+    with open(tmp_path / 'csv' / 'sine_controller_state.csv') as f:
+        head = next(csv.reader(f))
+    assert {'tau_hat_0', 'tau_hat_2', 'gains_hash', 'u_applied'} <= set(head)
+
+
+def test_parquet_without_pyarrow_is_a_one_line_error(bags, tmp_path, capsys):
+    from pneumatic_servo_bringup.bag_export import parquet_available
+    _, bag = bags['sine']
+    if parquet_available():
+        assert analyze.main([str(bag), '--parquet', str(tmp_path / 'pq')]) == 0
+        assert (tmp_path / 'pq' / 'sine_measurement.parquet').exists()
+        return
+    with pytest.raises(SystemExit) as exit_:
+        analyze.main([str(bag), '--parquet', str(tmp_path / 'pq')])
+    assert exit_.value.code == 2
+    assert 'install' in capsys.readouterr().err and not (tmp_path / 'pq').exists()
 
 
 def test_not_a_bag(tmp_path, capsys):
@@ -120,7 +166,7 @@ def test_truncated_file_is_read_up_to_the_damage(bags, tmp_path, capsys):
     run = analyze.RunData(cut)
     summary = analyze.summarize(run)
     assert not run.bag.closed
-    assert any('cut.mcap: truncated or damaged file' in p for p in summary['problems'])
+    assert any('cut.mcap: truncated' in p for p in summary['problems'])
     assert 0 < summary['topics']['/measurement']['count'] < 2000
     assert analyze.main([str(cut)]) == 1
     assert 'truncated' in capsys.readouterr().out
@@ -177,3 +223,4 @@ def test_unclosed_bag_falls_back_to_the_data_chunks(bags, tmp_path):
     summary = analyze.summarize(run)
     assert 'NOT CLOSED (no metadata.yaml)' in summary['status']
     assert summary['topics']['/measurement']['count'] == 2000
+    assert any('NOT CLOSED' in p for p in summary['problems'])  # analyze exits 1 for it
