@@ -32,7 +32,7 @@ def parquet_available():
 
 def _flatten(prefix, value, out):
     if dataclasses.is_dataclass(value):
-        names = [f.name for f in dataclasses.fields(value)]
+        names = [f.name for f in dataclasses.fields(value) if not f.name.startswith('__')]
         if names == ['sec', 'nanosec']:
             out[prefix.replace('header.stamp', 'stamp') + '_ns' if prefix else 'stamp_ns'] = \
                 int(value.sec) * 1_000_000_000 + int(value.nanosec)

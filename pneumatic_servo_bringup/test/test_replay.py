@@ -70,3 +70,54 @@ def test_rate_factor_paces_playback(recorded):
     # for a pass/fail test.
     assert halfway >= 0.24
     assert total >= 0.49
+
+
+def test_missing_bag_and_unknown_topic_are_clean_errors(recorded, tmp_path, capsys):
+    from pneumatic_servo_bringup import replay
+    bag, _ = recorded
+    assert replay.main([str(tmp_path / 'missing')]) == 2
+    assert 'no such file or directory' in capsys.readouterr().err
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'not a bag at all')
+    assert replay.main([str(junk)]) == 2
+    assert 'not an MCAP file' in capsys.readouterr().err
+    assert replay.main([str(bag), '--topics', '/measurment']) == 2
+    err = capsys.readouterr().err
+    assert 'no topic /measurment in the bag; it has' in err and '/measurement' in err
+
+
+def test_a_type_is_imported_only_when_installed_and_as_recorded(recorded):
+    from pneumatic_servo_bringup.mcap_records import Schema
+    from pneumatic_servo_bringup.replay import message_class, ReplayError
+    from pneumatic_servo_bringup.typestore import project_typestore
+    from std_msgs.msg import String
+    known = project_typestore()
+    text = known.generate_msgdef('std_msgs/msg/String', ros_version=2)[0]
+    assert message_class('std_msgs/msg/String', Schema(1, 'std_msgs/msg/String', 'ros2msg',
+                                                       text.encode()), known) is String
+    with pytest.raises(ReplayError, match='not a ROS 2 message type known here'):
+        message_class('this/msg/Zen', Schema(1, 'this/msg/Zen', 'ros2msg', b'string data'),
+                      known)
+    with pytest.raises(ReplayError, match='otherwise than the installed'):
+        message_class('std_msgs/msg/String', Schema(1, 'std_msgs/msg/String', 'ros2msg',
+                                                    b'int32 data'), known)
+
+
+def test_loop_inputs_are_not_replayed_onto_a_rig_driver(recorded):
+    from pneumatic_servo_msgs.msg import ValveCommand
+
+    from pneumatic_servo_bringup.graph import RIG_DRIVER
+    bag, _ = recorded
+    with RosHarness() as ros:
+        driver = ros.node(RIG_DRIVER.name)
+        heard = []
+        driver.create_subscription(ValveCommand, '/valve_command', heard.append, 10)
+        player = ros.add(BagPlayer(bag, rate=0.0, context=ros.context,
+                                   topics=['/valve_command', '/clock']))
+        assert ros.spin_until(lambda: player.done_future.done(), timeout=20.0)
+        assert player.refused and '/rig_driver' in player.refused
+        assert player.published == 0 and heard == []
+        allowed = ros.add(BagPlayer(bag, rate=0.0, context=ros.context, allow_rig=True,
+                                    topics=['/clock'], node_name='player2'))
+        assert ros.spin_until(lambda: allowed.done_future.done(), timeout=20.0)
+        assert allowed.refused is None and allowed.published == allowed.total > 0
