@@ -3,9 +3,10 @@ Analyse recorded runs: summary, RMSE recomputed from the bag, plots, comparison 
 
     analyze BAG [BAG ...] [--window 5 20] [--plots DIR] [--json FILE] [--csv DIR]
 
-For each bag (named ``<run-id>/<signal>`` for the runner's bags): duration, topics and message counts, how the bag was closed, the gains in
-force and when they changed (``controller_state.gains_hash``/``gains_revision`` and the
-controller's ``/parameter_events``), and the RMSE over the window recomputed from the
+For each bag (named ``<run-id>/<signal>`` for the runner's bags): duration, topics and
+message counts, how the bag was closed, the gains in force and when they changed
+(``controller_state.gains_hash``/``gains_revision`` and the controller's
+``/parameter_events``), and the RMSE over the window recomputed from the
 recorded reference and measurement with ``pneumatic_servo_control.core.metrics.rmse`` (the
 header gives the samples the window actually held), next to the evaluator's online figure
 (the last ``tracking_error.rmse``). With several bags a comparison table follows, and with
@@ -291,7 +292,7 @@ def comparison_table(summaries):
         name = s.get('label', bag_label(s['bag']))[-28:]
         status = 'closed' if s.get('closed') else ('ERROR' if 'error' in s else 'NOT CLOSED')
         if status == 'closed' and s.get('problems'):
-            status = "PROBLEMS"
+            status = 'PROBLEMS'
         rows.append(f"{name:<28} {status:<10} {_fmt(s.get('duration_s'), '.2f'):>7} "
                     f"{s.get('messages', 0):>7} {_fmt(s.get('rmse_mm')):>9} "
                     f"{_fmt(s.get('online_rmse_mm')):>9} "
@@ -342,6 +343,11 @@ def main(argv=None):
     parser.add_argument('--parquet', metavar='DIR', default=None,
                         help='export the loop topics as Parquet (needs pyarrow)')
     args = parser.parse_args(argv)
+    from pneumatic_servo_bringup.typestore import MissingDependency, require_rosbags
+    try:
+        require_rosbags()
+    except MissingDependency as exc:
+        parser.error(str(exc))
     if args.parquet:
         from pneumatic_servo_bringup.bag_export import parquet_available
         if not parquet_available():

@@ -40,7 +40,7 @@ BagMessage.__doc__ = 'One recorded message: raw CDR `data` and the decoded `msg`
 
 
 def printable(text):
-    """Return `text` with control and format characters escaped (\\x1b, \\u202e, ...)."""
+    r"""Return `text` with control and format characters escaped (\x1b, \u202e, ...)."""
     text = str(text)
     if text.isprintable():
         return text
@@ -99,7 +99,7 @@ def open_regular(path):
 
 
 def _inside(base, name):
-    """The file `name` of metadata.yaml as a path inside `base`, or None when it is not."""
+    """Return the file `name` of metadata.yaml as a path inside `base`, or None."""
     if not isinstance(name, str) or not name or '\0' in name:
         return None
     rel = pathlib.PurePosixPath(name)
@@ -114,7 +114,7 @@ def _inside(base, name):
 
 
 def _read_metadata(meta, problems):
-    """The rosbag2_bagfile_information of metadata.yaml, or None with a problem."""
+    """Return the rosbag2_bagfile_information of metadata.yaml, or None with a problem."""
     import yaml
     try:
         f, size = open_regular(meta)
@@ -227,7 +227,7 @@ _STORES = {}  # (type name, schema text) -> (typestore, None) or (None, error te
 
 
 def _parse_schema(type_name, text):
-    """The types a ros2msg schema defines ({name: definition}), or (None, error text)."""
+    """Return (the types a ros2msg schema defines, None), or (None, error text)."""
     from rosbags.typesys import get_types_from_msg
     try:
         types = {}
@@ -240,7 +240,9 @@ def _parse_schema(type_name, text):
 
 def _schema_store(type_name, text):
     """
-    A rosbags typestore holding one schema's types, made once per process for each text.
+    Return (a rosbags typestore of one schema's types, None), or (None, error text).
+
+    Made once per process for each schema text.
 
     One store per schema: a bag may define a type otherwise than another bag (or than
     another schema of itself), and rosbags compiles a type's decoder once per store.

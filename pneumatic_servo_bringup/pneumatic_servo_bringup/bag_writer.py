@@ -64,6 +64,7 @@ _STAMP = struct.Struct('<iI')
 #: log time, publish time (the length counts the 22 bytes after the length field + data).
 _MESSAGE_HEAD = struct.Struct('<BQHIQQ')
 
+
 def _string(text):
     data = text.encode()
     return struct.pack('<I', len(data)) + data

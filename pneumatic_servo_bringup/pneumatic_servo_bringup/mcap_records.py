@@ -130,7 +130,7 @@ class _Cursor:
 
 
 def parse_schema(body):
-    """Schema record body -> Schema (Damaged when it does not parse)."""
+    """Parse a Schema record's body (Damaged when it does not parse)."""
     c = _Cursor(body)
     (sid,) = c.unpack(_U16, 'schema id')
     return Schema(sid, c.string('schema name'), c.string('schema encoding'),
@@ -138,7 +138,7 @@ def parse_schema(body):
 
 
 def parse_channel(body):
-    """Channel record body -> Channel (Damaged when it does not parse)."""
+    """Parse a Channel record's body (Damaged when it does not parse)."""
     c = _Cursor(body)
     (cid,) = c.unpack(_U16, 'channel id')
     (schema_id,) = c.unpack(_U16, 'channel schema id')
@@ -147,7 +147,7 @@ def parse_channel(body):
 
 
 def parse_message(body):
-    """Message record body -> Message (Damaged when it does not parse)."""
+    """Parse a Message record's body (Damaged when it does not parse)."""
     c = _Cursor(body)
     channel_id, sequence, log_time, publish_time = c.unpack(_MESSAGE, 'message header')
     return Message(channel_id, sequence, log_time, publish_time, bytes(body[c.pos:]))
@@ -208,7 +208,7 @@ class McapScan:
         self._reported = set()
 
     def problem(self, text, once=None):
-        """Record a problem (with `once`, only the first of its kind)."""
+        """Add `text` to the problems (with `once`, only the first of its kind)."""
         if once is not None:
             if once in self._reported:
                 return
@@ -336,8 +336,8 @@ class McapScan:
             (name_len,) = c.unpack(_U32, 'chunk compression')
             if name_len > _MAX_NAME:
                 raise Damaged(f'compression name of {name_len} bytes')
-            compression = bytes(c.take(name_len, 'chunk compression')).decode('utf8',
-                                                                                'replace')
+            compression = bytes(c.take(name_len, 'chunk compression'))
+            compression = compression.decode('utf8', 'replace')
             (records_length,) = c.unpack(_U64, 'chunk records length')
             if records_length != c.end - c.pos:
                 raise Damaged(f'its records length {records_length} does not match the '

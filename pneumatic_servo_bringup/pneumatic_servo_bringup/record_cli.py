@@ -56,6 +56,11 @@ def main(argv=None):
     clock.add_argument('--no-sim-time', dest='sim_time', action='store_const', const=False,
                        help='stamp untimed messages with the wall clock, /clock or not')
     args = parser.parse_args(args_in)
+    from pneumatic_servo_bringup.typestore import MissingDependency, require_rosbags
+    try:
+        require_rosbags()
+    except MissingDependency as exc:
+        parser.error(str(exc))
     if os.path.lexists(args.output):
         parser.error(f'output directory {args.output} exists already; choose another (a bag '
                      'is never overwritten)')

@@ -69,6 +69,7 @@ EXPERIMENT_TOPICS = {
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 _CLOCK = struct.Struct('<iI')  # rosgraph_msgs/Clock's CDR: header, then sec, nanosec
 
+
 def offered_qos(profile):
     """Convert an rclpy QoSProfile (or a publisher's offered one) to the bag's form."""
     def ns(duration):

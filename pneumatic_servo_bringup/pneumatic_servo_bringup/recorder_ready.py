@@ -84,4 +84,3 @@ class ReadyHandshake:
         if self._ready_pub is not None:
             self._ready_pub.publish(Bool(data=True))
         self.get_logger().info(f'all {len(self._topics)} topics matched')
-

@@ -69,7 +69,7 @@ def _installed_interface(package, name):
 
 def message_class(type_name, schema, known):
     """
-    The rclpy class of a recorded type, or a ReplayError saying why it is not replayed.
+    Return the rclpy class of a recorded type, or raise a ReplayError saying why not.
 
     ``schema``: the bag's mcap Schema of it; ``known``: the project's rosbags typestore.
     """
@@ -79,7 +79,7 @@ def message_class(type_name, schema, known):
     if not isinstance(type_name, str) or not _TYPE_NAME.fullmatch(type_name) or \
             type_name not in known.fielddefs:
         raise ReplayError(f'type {shown} is not a ROS 2 message type known here (Jazzy '
-                          "or pneumatic_servo_msgs); nothing is imported for it")
+                          'or pneumatic_servo_msgs); nothing is imported for it')
     package, _, name = type_name.split('/')
     if not _installed_interface(package, name):
         raise ReplayError(f'type {shown}: {package} is not an installed interface package')
@@ -124,6 +124,7 @@ class BagPlayer(Node):
         burst: most messages published per timer tick.
         allow_rig: replay the loop's inputs even with a rig driver on the graph.
         discovery_s: wall seconds of graph discovery before the rig check and the start.
+
     Raises:
         BagError (not a bag), ReplayError (unknown topic, nothing to replay).
     """
@@ -327,6 +328,11 @@ def main(argv=None):
                         'with a rig driver on the graph (it would move the rig)')
     parser.add_argument('--no-progress', action='store_true', help='no progress on stderr')
     args = parser.parse_args(args_in)
+    from pneumatic_servo_bringup.typestore import MissingDependency, require_rosbags
+    try:
+        require_rosbags()
+    except MissingDependency as exc:
+        parser.error(str(exc))
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'] + ros_args)
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None

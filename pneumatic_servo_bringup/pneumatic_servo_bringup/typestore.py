@@ -9,14 +9,65 @@ ROS graph. ``import_type('pkg/msg/Type')`` is the rclpy class of a type name, fo
 subscribes or publishes a type it only knows by name (rosidl_runtime_py may be missing here).
 """
 
+import functools
 import importlib
 import pathlib
+import sys
 
 HEADER_TYPE = 'std_msgs/msg/Header'
+#: The rosbags release this project is tested with; what it uses of rosbags is public API
+#: only (``rosbags.typesys``: get_typestore, Stores.ROS2_JAZZY/EMPTY, get_types_from_msg,
+#: Typestore.register/fielddefs/generate_msgdef/hash_rihs01/serialize_cdr/deserialize_cdr),
+#: checked by ``require_rosbags`` whatever the version. The bag writer uses no rosbags.
+ROSBAGS_TESTED = '0.11.9'
+_INSTALL = ("install rosbags (pip install 'rosbags>=0.11.9', or the rosdep key "
+            'python3-rosbags-pip)')
+
+
+class MissingDependency(ImportError):
+    """A Python package the tools need is missing or lacks an API; the text says what to do."""
+
+
+@functools.lru_cache(maxsize=None)
+def require_rosbags():
+    """
+    Return rosbags' version after checking that the API used here is there.
+
+    Raises MissingDependency (one line: what to install) when rosbags is missing or lacks
+    a function this project calls; prints one warning line on stderr when its version is
+    not the tested one (the API check passed, so it is expected to work).
+    """
+    try:
+        import rosbags.typesys as typesys
+    except ImportError:
+        raise MissingDependency(f'rosbags is not installed: {_INSTALL}') from None
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        found = version('rosbags')
+    except PackageNotFoundError:
+        found = 'unknown'
+    needed = [('get_typestore', typesys), ('get_types_from_msg', typesys),
+              ('Stores', typesys)]
+    missing = [name for name, where in needed if not hasattr(where, name)]
+    if not missing:
+        missing = [f'Stores.{s}' for s in ('ROS2_JAZZY', 'EMPTY')
+                   if not hasattr(typesys.Stores, s)]
+    if not missing:
+        store = typesys.get_typestore(typesys.Stores.EMPTY)
+        missing = [f'Typestore.{m}' for m in ('register', 'generate_msgdef', 'hash_rihs01',
+                                              'serialize_cdr', 'deserialize_cdr', 'fielddefs')
+                   if not hasattr(store, m)]
+    if missing:
+        raise MissingDependency(f'rosbags {found} lacks {", ".join(missing)}: {_INSTALL}')
+    if found != ROSBAGS_TESTED:
+        print(f'note: rosbags {found} (tested with {ROSBAGS_TESTED}); its API checks out',
+              file=sys.stderr)
+    return found
 
 
 def project_typestore():
     """Return a rosbags typestore with the Jazzy and the pneumatic_servo_msgs types."""
+    require_rosbags()
     from rosbags.typesys import get_types_from_msg, get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
