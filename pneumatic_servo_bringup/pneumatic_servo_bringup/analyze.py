@@ -154,6 +154,8 @@ class RunData:
         self.state = state
         self.state_t = np.array([(s - t0) / _NS for s, _ in state])
         self.gains = self._gains_history(state, t0)
+        for change in self.param_changes:  # on the run's time axis, as the gains are
+            change['t_s'] = (change.pop('log_time_ns') - t0) / _NS
 
     def _parameter_event(self, t_ns, msg):
         if _base(msg.node) != CONTROLLER_NODE:
@@ -162,7 +164,8 @@ class RunData:
                    for p in list(msg.new_parameters) + list(msg.changed_parameters)
                    if p.name.startswith('gains.')}
         if changed:
-            self.param_changes.append({'log_time_s': t_ns / _NS, 'node': msg.node,
+            self.param_changes.append({'log_time_s': t_ns / _NS, 'log_time_ns': t_ns,
+                                       'node': msg.node,
                                        'parameters': changed})
 
     @staticmethod
@@ -277,7 +280,7 @@ def format_summary(summary):
         values = ', '.join(f'{printable(k)}={v:g}' if isinstance(v, float)
                            else f'{printable(k)}={printable(v)}'
                            for k, v in sorted(change['parameters'].items()))
-        lines.append(f"  parameter event at {change['log_time_s']:.2f} s: {values}")
+        lines.append(f"  parameter event at t = {change['t_s']:.2f} s: {values}")
     for problem in summary['problems']:
         lines.append(f'  PROBLEM: {printable(problem)}')
     return '\n'.join(lines)
