@@ -38,11 +38,11 @@ from itertools import chain
 import os
 import pathlib
 import struct
-import threading
 import zlib
 
 from pneumatic_servo_bringup import bag_metadata
 from pneumatic_servo_bringup.bag_metadata import qos_profile  # noqa: F401 - its API
+from pneumatic_servo_bringup.file_sync import BackgroundSync
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 PROFILE = 'ros2'
@@ -116,39 +116,6 @@ class _Chunk:
 
 class BagWriteError(OSError):
     """Writing the bag failed (disk full, I/O error); the message says what is kept."""
-
-
-class _Syncer:
-    """fsync of one file in a thread of its own, so that a flush costs the loop no disk wait."""
-
-    def __init__(self, fd):
-        self.fd = fd
-        self.error = None
-        self._wanted = threading.Event()
-        self._stop = False
-        self._thread = threading.Thread(target=self._run, name='bag-fsync', daemon=True)
-        self._thread.start()
-
-    def _run(self):
-        while True:
-            self._wanted.wait()
-            self._wanted.clear()
-            if self._stop:
-                return
-            try:
-                os.fsync(self.fd)
-            except OSError as exc:
-                self.error = exc
-
-    def request(self):
-        """Sync the file soon (what was written before this call)."""
-        self._wanted.set()
-
-    def stop(self):
-        """End the thread (the caller syncs the file itself at close)."""
-        self._stop = True
-        self._wanted.set()
-        self._thread.join()
 
 
 class BagWriter:
@@ -381,7 +348,7 @@ class BagWriter:
             self.close_chunk()
         if self._fsync:
             if self._syncer is None:
-                self._syncer = _Syncer(self._file.fileno())
+                self._syncer = BackgroundSync(self._file.fileno())
             if self._syncer.error is not None:
                 self._fail(self._syncer.error)
             self._syncer.request()
