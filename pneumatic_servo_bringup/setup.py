@@ -28,7 +28,7 @@ setup(
         'console_scripts': [
             'run_experiment = pneumatic_servo_bringup.experiment:main',
             'run_rig = pneumatic_servo_bringup.rig:main',
-            'record = pneumatic_servo_bringup.recorder:main',
+            'record = pneumatic_servo_bringup.record_cli:main',
             'analyze = pneumatic_servo_bringup.analyze:main',
             'replay = pneumatic_servo_bringup.replay:main',
             'compare = pneumatic_servo_bringup.compare:main',

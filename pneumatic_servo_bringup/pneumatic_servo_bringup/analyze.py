@@ -26,21 +26,12 @@ import sys
 
 import numpy as np
 
+from pneumatic_servo_bringup.bag_export import LOOP_TYPES
 from pneumatic_servo_bringup.bag_reader import BagError, open_bag, printable
 
 DEFAULT_WINDOW = (5.0, 20.0)
 _NS = 1e9
 CONTROLLER_NODE = 'absmc_controller'
-#: The type each loop topic must have to be analysed (by the topic's last name).
-LOOP_TYPES = {
-    'measurement': 'pneumatic_servo_msgs/msg/Measurement',
-    'reference': 'pneumatic_servo_msgs/msg/Reference',
-    'valve_command': 'pneumatic_servo_msgs/msg/ValveCommand',
-    'controller_state': 'pneumatic_servo_msgs/msg/ControllerState',
-    'tracking_error': 'pneumatic_servo_msgs/msg/TrackingError',
-    'plant_state': 'pneumatic_servo_msgs/msg/PlantState',
-    'parameter_events': 'rcl_interfaces/msg/ParameterEvent',
-}
 
 
 def bag_label(path):

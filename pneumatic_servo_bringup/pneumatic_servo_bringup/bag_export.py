@@ -6,7 +6,7 @@ Export the loop topics of a bag as tables: one CSV (or Parquet) file per topic.
 Each row is one message: ``log_time_ns``, then its fields flattened in definition order
 (``header.stamp`` as ``stamp_ns``, ``header.frame_id`` as ``frame_id``, a fixed array
 ``tau_hat`` as ``tau_hat_0``, ``tau_hat_1``, ...). Values are in the message's SI units.
-Only the loop topics of the project's types are exported (``analyze.LOOP_TYPES``, without
+Only the loop topics of the project's types are exported (``LOOP_TYPES``, without
 ``/parameter_events``, which is no table); a topic of another type is left out (``analyze``
 names it). CSV rows are streamed; Parquet needs pyarrow and holds a topic in memory.
 """
@@ -17,6 +17,16 @@ import pathlib
 
 from pneumatic_servo_bringup.bag_reader import open_bag
 
+#: The type each loop topic must have to be analysed (by the topic's last name).
+LOOP_TYPES = {
+    'measurement': 'pneumatic_servo_msgs/msg/Measurement',
+    'reference': 'pneumatic_servo_msgs/msg/Reference',
+    'valve_command': 'pneumatic_servo_msgs/msg/ValveCommand',
+    'controller_state': 'pneumatic_servo_msgs/msg/ControllerState',
+    'tracking_error': 'pneumatic_servo_msgs/msg/TrackingError',
+    'plant_state': 'pneumatic_servo_msgs/msg/PlantState',
+    'parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+}
 #: How many elements of a sequence field are written as columns at most.
 MAX_ARRAY = 64
 
@@ -59,7 +69,6 @@ def rows(msg):
 
 def export(bag_path, out_dir, kind='csv', label='bag'):
     """Write the tables of one bag; return the paths written."""
-    from pneumatic_servo_bringup.analyze import LOOP_TYPES
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tables = {}  # topic -> [path, columns, file, writer] (csv) or [path, columns, rows]

@@ -38,8 +38,8 @@ def main(argv=None):
     if '--ros-args' in args_in:
         i = args_in.index('--ros-args')
         args_in, ros_args = args_in[:i], args_in[i:]
-    parser = argparse.ArgumentParser(description='Record the experiment topics into a '
-                                     'rosbag2 MCAP directory.')
+    parser = argparse.ArgumentParser(prog='record', description='Record the experiment '
+                                     'topics into a rosbag2 MCAP directory.')
     parser.add_argument('-o', '--output', required=True,
                         help='bag directory to create (refused when it exists)')
     parser.add_argument('--topics', nargs='+', default=None,

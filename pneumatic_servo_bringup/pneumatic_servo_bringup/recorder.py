@@ -41,7 +41,6 @@ metadata.yaml.
 
 import pathlib
 import struct
-import sys
 
 from pneumatic_servo_bringup import publisher_tap
 from pneumatic_servo_bringup.bag_writer import BagWriteError, BagWriter, qos_profile
@@ -411,11 +410,6 @@ def make_recorder(context, bag_dir, topics=None, **kwargs):
     return BagRecorder(bag_dir, topics=topics, context=context, **kwargs)
 
 
-def main(argv=None):
-    """Run the ``record`` command (``record_cli``: record until SIGINT/SIGTERM)."""
-    from pneumatic_servo_bringup.record_cli import main as record_main
-    return record_main(argv)
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+if __name__ == '__main__':  # the ``record`` command (``record_cli``), by its old name
+    import runpy
+    runpy.run_module('pneumatic_servo_bringup.record_cli', run_name='__main__')
