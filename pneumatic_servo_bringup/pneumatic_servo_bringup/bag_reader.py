@@ -176,8 +176,9 @@ def _mcap_files(path, problems):
             return files, meta, info
     found = sorted(p for p in path.glob('*.mcap'))
     if not found:
+        why = f' ({problems[-1]})' if problems else ''
         raise BagError(path, 'not a bag: no readable metadata.yaml and no .mcap file in the '
-                       'directory')
+                       f'directory{why}')
     return found, (meta if info is not None else None), info
 
 

@@ -181,6 +181,25 @@ def _decompress(compression, data, size):
     raise Damaged(f'chunk compression {compression!r} is not supported (only zstd, lz4)')
 
 
+def _definitions(summary):
+    """({id: Schema}, {id: Channel}) of a summary section (what parses of it)."""
+    schemas, channels = {}, {}
+    c = _Cursor(summary)
+    try:
+        while c.pos < c.end:
+            op, length = c.unpack(_HEAD, 'summary record')
+            body = c.take(length, 'summary record')
+            if op == OP_SCHEMA:
+                schema = parse_schema(body)
+                schemas[schema.id] = schema
+            elif op == OP_CHANNEL:
+                channel = parse_channel(body)
+                channels[channel.id] = channel
+    except (Damaged, struct.error):
+        pass
+    return schemas, channels
+
+
 class McapScan:
     """
     One front-to-back read of an MCAP file (see the module docs).
@@ -206,6 +225,7 @@ class McapScan:
         self.message_count = 0
         self.chunk_count = 0
         self._reported = set()
+        self._summary_defs = None  # ({schema id: Schema}, {channel id: Channel}) or None
 
     def problem(self, text, once=None):
         """Add `text` to the problems (with `once`, only the first of its kind)."""
@@ -398,11 +418,50 @@ class McapScan:
         else:
             self.message_count += 1
             channel = self.channels.get(message.channel_id)
+            if channel is None and message.channel_id in self._spare()[1]:
+                channel = self._adopt(message.channel_id)
             if channel is None:
                 self.problem(f'messages on channel {message.channel_id}, never defined: '
                              'skipped', once=('channel', message.channel_id))
                 return
             yield self.schemas.get(channel.schema_id), channel, message
+
+    def _spare(self):
+        """
+        Schemas and channels of the summary, when its CRC vouches for them; else empty.
+
+        A chunk skipped as damaged may have held the definitions of channels whose messages
+        come later; a closed file repeats them in its summary, so those messages are still
+        read (the damaged chunk itself is reported).
+        """
+        if self._summary_defs is None:
+            self._summary_defs = ({}, {})
+            here = self.f.tell()
+            try:
+                footer = self._footer()
+                if footer is not None and footer[0] and footer[2]:
+                    summary_start, footer_at, crc, _ = footer
+                    n = footer_at - summary_start
+                    if 0 < n <= self.max_chunk_bytes:
+                        self.f.seek(summary_start)
+                        summary = self.f.read(n + _FOOTER_SIZE - 4)
+                        if zlib.crc32(summary) == crc:
+                            self._summary_defs = _definitions(memoryview(summary)[:n])
+            finally:
+                self.f.seek(here)
+        return self._summary_defs
+
+    def _adopt(self, cid):
+        schemas, channels = self._spare()
+        channel = channels[cid]
+        if channel.schema_id and channel.schema_id not in self.schemas:
+            if channel.schema_id not in schemas:
+                return None
+            self.schemas[channel.schema_id] = schemas[channel.schema_id]
+        self.channels[cid] = channel
+        self.problem(f'channel {cid} ({channel.topic!r}) taken from the summary (its '
+                     'definition in the data was lost)', once=('adopted', cid))
+        return channel
 
     def _define(self, table, record, kind):
         known = table.get(record.id)

@@ -161,7 +161,11 @@ class BagPlayer(Node):
             except ReplayError as exc:
                 self.problems.append(f'topic {printable(topic)} not replayed: {exc}')
                 continue
-            self._pubs[topic] = self.create_publisher(cls, topic, qos)
+            try:
+                self._pubs[topic] = self.create_publisher(cls, topic, qos)
+            except Exception as exc:  # noqa: B902 - rclpy's InvalidTopicNameException & co.
+                self.problems.append(f'topic {printable(topic)} not replayed: not a valid '
+                                     f'topic name here ({type(exc).__name__})')
         if not self._pubs:
             raise ReplayError(f'{printable(bag_path)}: nothing to replay'
                               + ('' if not self.problems else ': ' + '; '.join(self.problems)))

@@ -409,3 +409,16 @@ def test_metadata_is_bounded_and_confined(store, original, tmp_path):
     os.mkfifo(fifo_meta / 'metadata.yaml')
     problems, got = figures(fifo_meta)
     assert any('is a FIFO' in p for p in problems) and got == fig
+
+
+def test_a_damaged_first_chunk_costs_only_its_own_messages(original, tmp_path):
+    path, data, _ = original
+    mutated = bytearray(data)
+    mutated[500] ^= 0x10  # inside the first chunk, which defines every channel
+    (tmp_path / 'flip.mcap').write_bytes(bytes(mutated))
+    bag = open_bag(tmp_path / 'flip.mcap')
+    got = [m.log_time_ns for m in bag.messages(decode=False)]
+    assert len(got) == 5 * STEPS + 1 - 50  # the first 0.1 s (10 steps of 5 topics) lost
+    assert any('fails its CRC' in p for p in bag.problems)
+    assert any('taken from the summary' in p for p in bag.problems)
+    assert not bag.closed  # the summary's counts disagree with what was read
