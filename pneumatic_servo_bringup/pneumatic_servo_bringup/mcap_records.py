@@ -18,7 +18,9 @@ memory bounded by ``max_chunk_bytes``:
   never into more than that size (a zstd or lz4 "bomb" is refused, not expanded);
 - a chunk whose records do not add up to its declared size, or whose CRC (when written,
   i.e. not 0) does not match, is skipped whole, and reading goes on with the next record;
-- a message on a channel never defined, or a channel on a schema never defined, is skipped.
+- a message on a channel never defined, or a channel on a schema never defined, is skipped;
+  a channel whose definition was in a skipped chunk is taken from the summary, when the
+  summary's CRC vouches for it (so a damaged chunk costs only its own messages).
 
 The end of the file is checked against itself: a closed file ends in Data End, then the
 summary, the Footer and the magic, at the offsets the footer gives; the summary's CRC (when
@@ -27,6 +29,7 @@ So a damaged length that made the reader skip a stretch of the file is always re
 The data section CRC is not checked (rosbag2 and this project's writer leave it 0).
 """
 
+import collections
 import struct
 import zlib
 
@@ -53,42 +56,12 @@ class Damaged(ValueError):
     """A record that does not parse; the message says which field."""
 
 
-class Schema:
-    """An MCAP Schema record."""
-
-    __slots__ = ('id', 'name', 'encoding', 'data')
-
-    def __init__(self, sid, name, encoding, data):
-        self.id, self.name, self.encoding, self.data = sid, name, encoding, data
-
-    def key(self):
-        """Return what makes two definitions of the same id the same."""
-        return (self.name, self.encoding, self.data)
-
-
-class Channel:
-    """An MCAP Channel record (metadata as a dict of str)."""
-
-    __slots__ = ('id', 'schema_id', 'topic', 'message_encoding', 'metadata')
-
-    def __init__(self, cid, schema_id, topic, message_encoding, metadata):
-        self.id, self.schema_id, self.topic = cid, schema_id, topic
-        self.message_encoding, self.metadata = message_encoding, metadata
-
-    def key(self):
-        """Return what makes two definitions of the same id the same."""
-        return (self.schema_id, self.topic, self.message_encoding,
-                tuple(sorted(self.metadata.items())))
-
-
-class Message:
-    """An MCAP Message record."""
-
-    __slots__ = ('channel_id', 'sequence', 'log_time', 'publish_time', 'data')
-
-    def __init__(self, channel_id, sequence, log_time, publish_time, data):
-        self.channel_id, self.sequence = channel_id, sequence
-        self.log_time, self.publish_time, self.data = log_time, publish_time, data
+Schema = collections.namedtuple('Schema', 'id name encoding data')
+Schema.__doc__ = 'An MCAP Schema record.'
+Channel = collections.namedtuple('Channel', 'id schema_id topic message_encoding metadata')
+Channel.__doc__ = 'An MCAP Channel record (metadata: a dict of str).'
+Message = collections.namedtuple('Message', 'channel_id sequence log_time publish_time data')
+Message.__doc__ = 'An MCAP Message record.'
 
 
 class _Cursor:
@@ -467,6 +440,6 @@ class McapScan:
         known = table.get(record.id)
         if known is None:
             table[record.id] = record
-        elif known.key() != record.key():
+        elif known != record:
             self.problem(f'{kind} {record.id} defined twice, differently: the first kept',
                          once=(kind + ' twice', record.id))
