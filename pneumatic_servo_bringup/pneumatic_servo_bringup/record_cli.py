@@ -77,15 +77,15 @@ def main(argv=None):
     try:
         node = BagRecorder(args.output, topics=args.topics, flush_period=args.flush_period,
                            confirm_publishers=args.confirm_publishers,
-                           use_sim_time=args.sim_time)
+                           use_sim_time=args.sim_time, raise_write_errors=False)
         executor = make_executor()
         executor.add_node(node)
-        while not stop and rclpy.ok():
+        while not stop and rclpy.ok() and node.error is None:
             executor.spin_once(timeout_sec=0.1)
         # Take what is queued: spin until nothing has come for QUIET_S (at most DRAIN_S).
         deadline = time.monotonic() + DRAIN_S
         last, quiet_since = node.received, time.monotonic()
-        while rclpy.ok() and time.monotonic() < deadline:
+        while rclpy.ok() and time.monotonic() < deadline and node.error is None:
             executor.spin_once(timeout_sec=0.02)
             if node.received != last:
                 last, quiet_since = node.received, time.monotonic()

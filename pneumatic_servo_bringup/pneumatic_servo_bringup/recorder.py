@@ -120,12 +120,16 @@ class BagRecorder(ReadyHandshake, Node):
         confirm_publishers: count a topic as matched only once each node publishing it
             has also reported that its publisher matched this recorder (see all_matched;
             the node processes of this project report, others do not).
+        use_sim_time: stamp untimed messages with sim time (True) or the wall clock
+            (False); None: the wall clock until a /clock publisher exists (module docs).
+        raise_write_errors: ``flush``/``drain`` raise a write error (a composed run then
+            stops); False: only ``error`` holds it (a process polls it).
         node_name, kwargs: passed to rclpy's Node (context, namespace, parameter_overrides).
     """
 
     def __init__(self, bag_dir, topics=None, flush_period=0.5, depth=1000,
                  ready_topic=READY_TOPIC, confirm_publishers=False, use_sim_time=None,
-                 node_name=RECORDER.name, **kwargs):
+                 raise_write_errors=True, node_name=RECORDER.name, **kwargs):
         if not 0 < flush_period <= 1.0:
             raise ValueError(f'flush_period {flush_period!r} s: must be in (0, 1] (a crash '
                              'loses at most one flush period)')
@@ -151,6 +155,7 @@ class BagRecorder(ReadyHandshake, Node):
         self.closed = False
         #: The write error that ended the recording (bag_writer.BagWriteError), or None.
         self.error = None
+        self.raise_write_errors = bool(raise_write_errors)
         self._span_ns = self.writer.chunk_span_ns
         self._flushed_clock_ns = None  # /clock's value at the last flush
         self.flushes = 0
@@ -346,7 +351,8 @@ class BagRecorder(ReadyHandshake, Node):
         self._buffer.clear()
         self._stop()
         self.get_logger().error(f'recording stopped: {exc}')
-        raise exc
+        if self.raise_write_errors:
+            raise exc
 
     @property
     def counts(self):

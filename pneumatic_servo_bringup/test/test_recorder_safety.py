@@ -191,3 +191,45 @@ def test_record_refuses_an_existing_output(tmp_path):
                            str(tmp_path / 'bag')], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert 'exists already' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_record_on_a_full_disk_keeps_what_fit_and_exits_1(tmp_path):
+    """A file-size limit (EFBIG) stands for a full disk: a real OS error on the real CLI."""
+    pytest.importorskip('rclpy')
+    import resource
+    import time
+
+    from std_msgs.msg import String
+
+    from pneumatic_servo_control.ros.testing import RosHarness, unique_domain_id
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+    domain_id = unique_domain_id()
+    bag = tmp_path / 'full'
+    proc = subprocess.Popen([sys.executable, '-m', 'pneumatic_servo_bringup.recorder', '-o',
+                             str(bag), '--topics', '/chatter', '--ros-args',
+                             '--disable-rosout-logs'],
+                            env=dict(os.environ, ROS_DOMAIN_ID=str(domain_id)),
+                            preexec_fn=limit, stderr=subprocess.PIPE, text=True)
+    try:
+        with RosHarness(domain_id=domain_id) as ros:
+            pub = ros.node('talker').create_publisher(String, '/chatter', 10)
+            deadline = time.monotonic() + 60.0
+            while proc.poll() is None and time.monotonic() < deadline:
+                pub.publish(String(data='x' * 2000))
+                ros.spin_until(lambda: False, timeout=0.002)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, err
+    assert 'record: error:' in err and 'File too large' in err and 'Traceback' not in err
+    reader = open_bag(bag)
+    got = list(reader.messages(decode=False))
+    assert reader.closed and not reader.problems and len(got) > 0
+    assert reader.metadata['message_count'] == len(got)
+    assert (bag / 'full.mcap').stat().st_size <= 300_000
