@@ -283,7 +283,8 @@ def test_sigkill_keeps_data_up_to_the_last_flush(tmp_path):
     assert max(sequences) >= k_one_second_before
     assert sequences == sorted(sequences)
     # the analysis tool reads it and says the bag was not closed
-    summary = analyze.summarize(analyze.RunData(bag), window=(5.0, 20.0))
+    # from t = 0: how far the run got before the kill depends on the machine's speed
+    summary = analyze.summarize(analyze.RunData(bag), window=(0.0, 20.0))
     assert summary['closed'] is False
     assert 'NOT CLOSED' in summary['status']
     assert summary['messages'] > 0 and summary['rmse_mm'] is not None
