@@ -47,7 +47,10 @@ ROS_PACKAGES = frozenset({
 } | set(PACKAGES))
 #: Optional imports without a rosdep key; the code that imports them says how to install
 #: them in one line when they are missing.
-OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driver)"}
+OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driver)",
+            # Compressed chunks in bags written by other tools; Parquet export.
+            'zstandard': 'pip install zstandard', 'lz4': 'pip install lz4',
+            'pyarrow': 'pip install pyarrow'}
 
 SNAPSHOT = pathlib.Path(os.environ.get('ROSDISTRO_SNAPSHOT',
                                        ROOT.parent / 'shared' / 'reference' / 'rosdistro'))

@@ -27,6 +27,7 @@ import sys
 from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup.experiment_processes import run_processes
 from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, SIMULATED, SIMULATOR
+from pneumatic_servo_bringup.run_dirs import new_run_dir
 from pneumatic_servo_control.schema import tree
 import yaml
 
@@ -80,7 +81,8 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                        given=given, handle_signals=handle_signals) as run:
         recorder = None
         if bag_dir is not None:
-            recorder = run.add(make_recorder(run.context, bag_dir, **(recorder_kwargs or {})))
+            kwargs = dict({'use_sim_time': True}, **(recorder_kwargs or {}))
+            recorder = run.add(make_recorder(run.context, bag_dir, **kwargs))
             if tap:
                 recorder.tap(run.nodes.values())
         plant, evaluator = run.plant, run.nodes[EVALUATOR.name]
@@ -261,7 +263,11 @@ def main(argv=None):
     args = parse_args(argv)
     run_id = args.run_id or (datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
                              + f'-{random.randrange(16 ** 4):04x}')
-    run_root = pathlib.Path(args.runs_dir) / run_id
+    try:
+        run_root = new_run_dir(args.runs_dir, run_id)
+    except (ValueError, FileExistsError) as exc:
+        print(f'run_experiment: error: {exc}', file=sys.stderr)
+        raise SystemExit(2) from None  # as a bad argument: nothing has run
     overrides = None
     if args.controller is not None:
         overrides = {CONTROLLER.name: {'ros__parameters': tree.nest(

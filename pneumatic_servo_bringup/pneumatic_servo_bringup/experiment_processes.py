@@ -105,7 +105,8 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
     if bag_dir is not None:
         commands[RECORDER.name] = [
             sys.executable, executable_path(RECORDER.package, RECORDER.executable), '-o',
-            str(bag_dir), '--confirm-publishers', '--ros-args', '--disable-rosout-logs']
+            str(bag_dir), '--confirm-publishers', '--use-sim-time', '--ros-args',
+            '--disable-rosout-logs']
     for node in SIMULATED.nodes:
         # Through this interpreter: the script's own shebang may name another Python
         # (an apt install builds with /usr/bin/python3) without this one's packages.

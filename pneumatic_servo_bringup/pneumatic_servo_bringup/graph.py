@@ -34,6 +34,9 @@ class GraphNode(NamedTuple):
     node_class: str
     #: True when it takes its time from ``/clock`` on a plant side that publishes one.
     follows_clock: bool
+    #: Module of the console script when it is not the node's module (the recorder's
+    #: command line lives beside it; ``python -m`` of the node's module still runs it).
+    script_module: str = ''
 
     @property
     def module(self):
@@ -83,7 +86,8 @@ RIG_DRIVER = GraphNode('rig_driver', 'pneumatic_servo_sim', 'rig_driver',
                        'pneumatic_servo_sim.hardware_node:RigDriver', False)
 #: The bag recorder: not part of the loop; the experiment runner adds it to record a run.
 RECORDER = GraphNode('bag_recorder', 'pneumatic_servo_bringup', 'record',
-                     'pneumatic_servo_bringup.recorder:BagRecorder', True)
+                     'pneumatic_servo_bringup.recorder:BagRecorder', True,
+                     'pneumatic_servo_bringup.record_cli')
 
 #: The nodes that are the same on every plant side, in start order.
 CONTROL_SIDE = (REFERENCE, CONTROLLER, EVALUATOR)

@@ -31,7 +31,8 @@ def test_the_loop_on_each_plant_side():
 
 @pytest.mark.parametrize('node', EVERY_NODE, ids=lambda node: node.name)
 def test_each_node_is_a_console_script_of_its_module(node):
-    assert _entry_points(node.package)[node.executable].partition(':')[0] == node.module
+    assert _entry_points(node.package)[node.executable].partition(':')[0] == (
+        node.script_module or node.module)
 
 
 @pytest.mark.parametrize('node', EVERY_NODE, ids=lambda node: node.name)
