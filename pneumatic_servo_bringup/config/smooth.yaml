@@ -120,6 +120,7 @@ plant_simulator:
     rig:
       randomise: false
       moving_mass: 0.0
+      io_delay_steps: 0
     seed: 0
     initial_position: 0.225
     linear:

@@ -18,12 +18,15 @@ from diverged estimates) latches a fault and the valve is held at its centre for
 the run; the run is flagged ``fault`` (with the time it latched) and its figures, over the
 one RMSE window of ``core.metrics``, still computed.
 
-Chunks run in worker processes (``workers``, default: the CPU count), each on one numba
-thread, so both cores of a small machine are used.
+Chunks run in this process, in worker processes on this host (``workers``, default: the CPU
+count), each on one numba thread, or as tasks on a Dask cluster (``executor``: a LocalCluster
+or any scheduler by address, :mod:`cluster`). Every path gives the same numbers, bit for bit.
 """
 
 import concurrent.futures
 import dataclasses
+import hashlib
+import json
 import math
 import multiprocessing
 import os
@@ -34,6 +37,9 @@ import numpy as np
 DT = 0.01
 DURATION = 20.0
 T_WINDOW = (5.0, 20.0)
+#: Largest chunk (runs per task) on Dask: a worker lost mid-study costs at most this much
+#: work, and the scheduler's per-task cost (about a millisecond) stays far below a chunk's.
+CHUNK_RUNS = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,8 +53,11 @@ class Job:
         seed: plant seed (sensor noise; with ``randomise`` also the rig's parameters).
         randomise: draw the rig's parameters within their ranges from the seed.
         initial_position: carriage position at t = 0, m (None: the reference's start).
-        duration: run length, s.
+        duration: run length, s (the RMSE window ends at ``min(20 s, duration)``, as the
+            evaluator node's ``window_end`` does).
         key: any hashable label the caller uses to find the result.
+        plant: further plant node parameters by their ROS names (``rig.moving_mass``,
+            ``rig.io_delay_steps``, ``sensor.noise_std``, ...), over ``make_plant``'s defaults.
 
     """
 
@@ -59,6 +68,7 @@ class Job:
     initial_position: float = None
     duration: float = DURATION
     key: object = None
+    plant: dict = None
 
 
 @dataclasses.dataclass
@@ -77,6 +87,7 @@ class RunResult:
     saturated_fraction: float
     fault: str
     du_rms: float = math.nan
+    worker: str = ''
     t: np.ndarray = None
     reference: np.ndarray = None
     measured: np.ndarray = None
@@ -105,9 +116,17 @@ def plant_values(job):
     """Return the plant node's parameters that build this job's rig (make_plant's schema)."""
     reference = make_signal(job.signal)
     start = reference.evaluate(0.0).position
-    return {'model': 'nonlinear', 'seed': int(job.seed), 'rig.randomise': bool(job.randomise),
-            'initial_position': start if job.initial_position is None
-            else float(job.initial_position)}
+    values = dict(job.plant or {})
+    values.update({'model': 'nonlinear', 'seed': int(job.seed),
+                   'rig.randomise': bool(job.randomise),
+                   'initial_position': start if job.initial_position is None
+                   else float(job.initial_position)})
+    return values
+
+
+def rmse_window(duration):
+    """The RMSE window of a run of ``duration`` s: [5 s, min(20 s, duration))."""
+    return T_WINDOW[0], min(T_WINDOW[1], float(duration))
 
 
 def run_chunk(jobs, keep_traces=True):
@@ -161,7 +180,7 @@ def run_chunk(jobs, keep_traces=True):
         batch.step(commands, DT)
     results = []
     for job, (_, _, record, _, _) in zip(jobs, rows):
-        figures = record.figures(T_WINDOW)
+        figures = record.figures(rmse_window(job.duration))
         result = RunResult(key=job.key, rmse_mm=1e3 * figures.rmse,
                            max_error_mm=1e3 * figures.max_error,
                            saturated_fraction=figures.saturated_fraction, fault=record.fault,
@@ -173,40 +192,107 @@ def run_chunk(jobs, keep_traces=True):
     return results
 
 
+def job_digest(job):
+    """
+    Hex digest of everything that decides a job's outcome (not its ``key``).
+
+    Equal digests mean equal runs, bit for bit: the sweep resumes by it and the Dask tasks
+    are keyed by it.
+    """
+    fields = {'values': job.values, 'signal': job.signal, 'seed': int(job.seed),
+              'randomise': bool(job.randomise), 'duration': float(job.duration),
+              'initial_position': None if job.initial_position is None
+              else float(job.initial_position), 'plant': job.plant or {}}
+    text = json.dumps(fields, sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def _worker_init():
     import numba
     numba.set_num_threads(1)
 
 
-def _run_chunk_timed(jobs, keep_traces):
-    start = time.perf_counter()
-    return run_chunk(jobs, keep_traces), time.perf_counter() - start
+def _run_chunk_tagged(jobs, keep_traces):
+    results = run_chunk(jobs, keep_traces)
+    worker = f'pid {os.getpid()}'
+    for result in results:
+        result.worker = worker
+    return results
 
 
-def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None):
+def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, executor=None,
+             on_results=None):
     """
     Run every job; return the RunResults in the order of ``jobs``.
 
     Args:
         jobs: sequence of :class:`Job`.
-        workers: worker processes (default: CPU count; 1 = in this process).
-        chunks: how many chunks to split the jobs into (default: 3 per worker).
+        workers: worker processes of the local paths (default: CPU count; 1 = in this
+            process) and of a LocalCluster started here for ``executor='local'``.
+        chunks: how many chunks to split the jobs into (default: 3 per worker; on Dask also
+            at most :data:`CHUNK_RUNS` runs per chunk).
         keep_traces: keep the time series of each run (for plots).
         progress: callable(done_runs, total_runs, seconds) called as chunks finish.
+        executor: None (a process pool on this host, or this process for ``workers=1``),
+            ``'in-process'``, a ``distributed.Client``, ``'local'`` (a LocalCluster for this
+            call) or the address of a Dask scheduler (:mod:`cluster`).
+        on_results: callable([(index in jobs, RunResult), ...]) called as chunks finish.
 
     """
     jobs = list(jobs)
-    workers = workers or os.cpu_count() or 1
+    if executor is None or executor == 'in-process':
+        workers = 1 if executor else (workers or os.cpu_count() or 1)
+        return _run_local(jobs, workers, chunks, keep_traces, progress, on_results)
+    from pneumatic_servo_bringup import cluster
+    if isinstance(executor, str):
+        with cluster.connect(None if executor == 'local' else executor, workers) as client:
+            return run_jobs(jobs, chunks=chunks, keep_traces=keep_traces, progress=progress,
+                            executor=client, on_results=on_results)
+    count = max(1, min(len(jobs), chunks or max(3 * cluster.worker_count(executor),
+                                                -(-len(jobs) // CHUNK_RUNS))))
+    parts, index = _split(jobs, count)
+    results = [None] * len(jobs)
+    start = time.perf_counter()
+    done = [0]
+
+    def on_chunk(i, chunk_results):
+        _place(results, index[i], chunk_results, on_results)
+        done[0] += len(chunk_results)
+        if progress:
+            progress(done[0], len(jobs), time.perf_counter() - start)
+
+    cluster.run_chunks(executor, parts, keep_traces, on_chunk)
+    return results
+
+
+def _split(jobs, count):
+    """Chunks of every count-th job (neighbours in a study differ, so chunks cost alike)."""
+    parts = [jobs[i::count] for i in range(count)]
+    index = [list(range(i, len(jobs), count)) for i in range(count)]
+    return parts, index
+
+
+def _place(results, idx, chunk_results, on_results):
+    if len(chunk_results) != len(idx):
+        raise RuntimeError(f'a chunk of {len(idx)} jobs returned {len(chunk_results)} results')
+    for j, r in zip(idx, chunk_results):
+        if results[j] is not None:
+            raise RuntimeError(f'job {j} came back twice')
+        results[j] = r
+    if on_results:
+        on_results(list(zip(idx, chunk_results)))
+
+
+def _run_local(jobs, workers, chunks, keep_traces, progress, on_results):
+    """The in-process path (``workers=1``) and the process pool on this host."""
     chunks = max(1, min(len(jobs), chunks or 3 * workers))
-    parts = [jobs[i::chunks] for i in range(chunks)]
-    index = [list(range(i, len(jobs), chunks)) for i in range(chunks)]
+    parts, index = _split(jobs, chunks)
     results = [None] * len(jobs)
     start = time.perf_counter()
     done = 0
     if workers == 1:
         for part, idx in zip(parts, index):
-            for j, r in zip(idx, run_chunk(part, keep_traces)):
-                results[j] = r
+            _place(results, idx, _run_chunk_tagged(part, keep_traces), on_results)
             done += len(part)
             if progress:
                 progress(done, len(jobs), time.perf_counter() - start)
@@ -215,12 +301,11 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None):
                                           multiprocessing.get_all_start_methods() else 'spawn')
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                                 initializer=_worker_init) as pool:
-        futures = {pool.submit(_run_chunk_timed, part, keep_traces): idx
+        futures = {pool.submit(_run_chunk_tagged, part, keep_traces): idx
                    for part, idx in zip(parts, index)}
         for future in concurrent.futures.as_completed(futures):
-            chunk_results, _ = future.result()
-            for j, r in zip(futures[future], chunk_results):
-                results[j] = r
+            chunk_results = future.result()
+            _place(results, futures[future], chunk_results, on_results)
             done += len(chunk_results)
             if progress:
                 progress(done, len(jobs), time.perf_counter() - start)

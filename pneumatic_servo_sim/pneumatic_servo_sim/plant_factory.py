@@ -27,13 +27,19 @@ def make_rig_parameters(values=None):
     v = dict(PLANT_DEFAULTS)
     v.update(values or {})
     overrides = {'position_noise_std': v['sensor.noise_std'],
-                 'position_adc_bits': v['sensor.adc_bits']}
+                 'position_adc_bits': v['sensor.adc_bits'],
+                 'io_delay_steps': int(v['rig.io_delay_steps'])}
+    fixed = ()
     if v['rig.moving_mass'] > 0.0:
+        # A payload is a configuration of the rig, not an uncertainty: a randomised rig
+        # keeps it (rig_parameters.yaml, the note above its parameters).
         overrides['moving_mass'] = v['rig.moving_mass']
+        fixed = ('moving_mass',)
     rig = default_parameters(**overrides)
     if v['rig.randomise']:
         # A separate stream from the sensor's, so randomising does not shift the noise.
-        rig = sample_parameters(np.random.default_rng([int(v['seed']), 1]), base=rig)
+        rig = sample_parameters(np.random.default_rng([int(v['seed']), 1]), base=rig,
+                                fixed=fixed)
     return rig
 
 

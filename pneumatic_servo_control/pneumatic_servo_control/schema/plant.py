@@ -17,7 +17,10 @@ PLANT_PARAMETERS = (
     read_only('rig.randomise', 'bool', False, '', 'Nonlinear model: draw the rig parameters '
               'within their stated ranges from the seed (a Monte-Carlo trial)'),
     read_only('rig.moving_mass', 'double', 0.0, 'kg', 'Nonlinear model: moving mass; 0 = the '
-              'value of rig_parameters.yaml', 0.0, 50.0),
+              'value of rig_parameters.yaml (kept when the rig is randomised)', 0.0, 50.0),
+    read_only('rig.io_delay_steps', 'integer', 0, 'sample', 'Nonlinear model: computation/IO '
+              'delay; 0 = each command acts over the interval it was given for, 1 = one step '
+              'later', 0, 1),
     read_only('seed', 'integer', 0, '', "Seed of the plant's random generator (sensor noise); "
               'the same seed gives the same run, bit for bit', 0, 2 ** 31 - 1),
     read_only('initial_position', 'double', 0.225, 'm', 'Carriage position at t = 0', 0.0, 0.45),

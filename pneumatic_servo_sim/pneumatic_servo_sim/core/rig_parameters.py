@@ -360,7 +360,7 @@ def _draw(rng, spec, low=None, high=None):
     return float(rng.uniform(low, high))
 
 
-def sample_parameters(rng, base=None):
+def sample_parameters(rng, base=None, fixed=()):
     """
     Draw one random rig: every parameter with a range, inside that range.
 
@@ -374,6 +374,8 @@ def sample_parameters(rng, base=None):
         rng: ``numpy.random.Generator`` (or a seed for ``numpy.random.default_rng``).
         base: :class:`RigParameters` whose unranged values are kept (default: the YAML
             defaults).
+        fixed: names whose ``base`` value is kept although they have a range (a payload's
+            ``moving_mass``); their variate is still drawn, so the other draws stay the same.
 
     Returns:
         RigParameters: the drawn rig.
@@ -383,10 +385,15 @@ def sample_parameters(rng, base=None):
         rng = np.random.default_rng(rng)
     specs = load_parameter_specs()
     values = (base or default_parameters()).as_dict()
+    unknown = sorted(set(fixed) - set(specs))
+    if unknown:
+        raise ValueError(f'fixed names unknown rig parameter(s): {unknown}')
     for name, spec in specs.items():
         if spec.range is None:
             continue
-        if name == 'static_friction':
+        if name in fixed:
+            _draw(rng, spec)
+        elif name == 'static_friction':
             values[name] = _draw(rng, spec, low=max(spec.range[0], values['coulomb_friction']))
         elif name == 'bristle_damping':
             critical = 2.0 * math.sqrt(values['bristle_stiffness'] * values['moving_mass'])

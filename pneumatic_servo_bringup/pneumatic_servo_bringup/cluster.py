@@ -1,0 +1,121 @@
+"""
+Studies on Dask distributed: a LocalCluster on this machine, or any cluster by address.
+
+:func:`connect` gives a ``distributed.Client``: by default on a new ``LocalCluster`` of one
+single-threaded worker process per core (the batch runner's numba kernels then use one
+thread each, and the workers share no interpreter), or on an existing scheduler given by
+its address (``tcp://host:8786``), whose workers must have this project installed.
+
+:func:`run_chunks` submits chunks of :class:`batch.Job` as tasks, each keyed by the digest
+of its jobs (:func:`batch.job_digest`) and of the submission: a task is a pure function of
+its jobs, so when a worker dies the scheduler runs its unfinished tasks again on another
+worker, and every job comes back exactly once (each chunk's results are placed by job
+index, once, when its task completes). Each result names the worker that ran it (``RunResult.worker``).
+"""
+
+import contextlib
+import hashlib
+import logging
+import os
+import uuid
+
+
+def local_cluster(workers=None, **options):
+    """Return a ``distributed.LocalCluster`` of ``workers`` single-threaded processes."""
+    from distributed import LocalCluster
+    options.setdefault('silence_logs', logging.ERROR)
+    return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1,
+                        processes=True, dashboard_address=None, host='127.0.0.1', **options)
+
+
+@contextlib.contextmanager
+def connect(scheduler=None, workers=None):
+    """
+    Yield a ``distributed.Client``; close what was opened here on exit.
+
+    Args:
+        scheduler: address of a running scheduler (``tcp://host:port``); None starts a
+            :func:`local_cluster` for the duration of the block.
+        workers: worker processes of the local cluster (default: one per core).
+
+    """
+    from distributed import Client
+    if scheduler:
+        with Client(scheduler) as client:
+            yield client
+        return
+    with local_cluster(workers) as cluster, Client(cluster) as client:
+        yield client
+
+
+def worker_count(client):
+    """Number of workers the scheduler knows now (at least 1)."""
+    return max(1, len(client.scheduler_info(n_workers=-1).get('workers', {})))
+
+
+def run_chunk_task(jobs, keep_traces):
+    """Task body: run one chunk on this worker with one numba thread; tag each result."""
+    import numba
+
+    from distributed import get_worker
+
+    from pneumatic_servo_bringup.batch import run_chunk
+    numba.set_num_threads(1)
+    results = run_chunk(jobs, keep_traces)
+    worker = get_worker().address
+    for result in results:
+        result.worker = worker
+    return results
+
+
+def chunk_key(index, jobs, keep_traces, token):
+    """Task key of chunk ``index`` of one submission ``token``, with a digest of its jobs."""
+    from pneumatic_servo_bringup.batch import job_digest
+    digest = hashlib.sha256(repr(bool(keep_traces)).encode())
+    for job in jobs:
+        digest.update(job_digest(job).encode())
+    return f'run_chunk-{digest.hexdigest()[:16]}-{token}-{index}'
+
+
+def _warm(duration):
+    import numba
+
+    from pneumatic_servo_bringup.batch import Job, run_chunk
+    from pneumatic_servo_control.schema.controller import preset_values
+    numba.set_num_threads(1)
+    run_chunk([Job(values=preset_values('default'), signal='sine', seed=0, duration=duration)],
+              False)
+    return os.getpid()
+
+
+def warm_up(client, duration=0.05):
+    """
+    Import the project and load the compiled kernels on every worker; return their pids.
+
+    A new worker pays this once (seconds) with its first task; benches call it first so
+    that they time the runs, not the start-up.
+    """
+    return client.run(_warm, duration)
+
+
+def run_chunks(client, parts, keep_traces, on_chunk):
+    """
+    Run each chunk of ``parts`` as one task on ``client``'s cluster.
+
+    ``on_chunk(i, results)`` is called in this thread once per chunk, as it completes, with
+    the chunk's index in ``parts``. A task that raises cancels the rest and the error is
+    raised here.
+    """
+    from distributed import as_completed
+    token = uuid.uuid4().hex[:8]
+    futures = {}
+    for i, part in enumerate(parts):
+        future = client.submit(run_chunk_task, part, keep_traces,
+                               key=chunk_key(i, part, keep_traces, token))
+        futures[future] = i
+    try:
+        for future in as_completed(list(futures)):
+            on_chunk(futures[future], future.result())
+    except BaseException:
+        client.cancel([f for f in futures if not f.done()])
+        raise
