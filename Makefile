@@ -12,12 +12,12 @@ SETUP_STAMP := .venv/.setup-done
 BUILD_STAMP := install/.build-stamp
 PYTEST_ARGS ?=
 
-.PHONY: all setup build demo test lint bench compare tune clean help
+.PHONY: all setup build demo test lint bench compare sweep tune clean help
 
 all: build
 
 help:
-	@echo "make demo | make test | make lint | make bench | make compare | make tune | make build | make setup | make clean"
+	@echo "make demo | make test | make lint | make bench | make compare | make sweep | make tune | make build | make setup | make clean"
 
 setup: $(SETUP_STAMP)
 
@@ -46,6 +46,12 @@ lint: setup
 # The paper's Tables 1-3 on the simulator (90 runs, about 10 s): results/compare/.
 compare: build
 	$(ENV) python -m pneumatic_servo_bringup.compare $(COMPARE_ARGS)
+
+# A factorial study on Dask (LocalCluster, one worker per core): SWEEP_SPEC's cross product,
+# resumable; results.csv/.parquet, summary.md and box plots in results/sweep/<spec name>/.
+SWEEP_SPEC ?= pneumatic_servo_bringup/config/sweep_example.yaml
+sweep: build
+	$(ENV) python -m pneumatic_servo_bringup.sweep $(SWEEP_SPEC) $(SWEEP_ARGS)
 
 # The common tuning procedure for all six methods, both variants (about 6 minutes); writes
 # the presets tuned and tuned_smooth into pneumatic_servo_control/schema/presets/*.yaml.

@@ -33,6 +33,7 @@ setup(
             'replay = pneumatic_servo_bringup.replay:main',
             'compare = pneumatic_servo_bringup.compare:main',
             'tune = pneumatic_servo_bringup.tune:main',
+            'sweep = pneumatic_servo_bringup.sweep:main',
         ],
     },
 )

@@ -125,7 +125,7 @@ def plant_values(job):
 
 
 def rmse_window(duration):
-    """The RMSE window of a run of ``duration`` s: [5 s, min(20 s, duration))."""
+    """Return the RMSE window of a run of ``duration`` s: [5 s, min(20 s, duration))."""
     return T_WINDOW[0], min(T_WINDOW[1], float(duration))
 
 
@@ -284,7 +284,7 @@ def _place(results, idx, chunk_results, on_results):
 
 
 def _run_local(jobs, workers, chunks, keep_traces, progress, on_results):
-    """The in-process path (``workers=1``) and the process pool on this host."""
+    """Run on the in-process path (``workers=1``) or a process pool on this host."""
     chunks = max(1, min(len(jobs), chunks or 3 * workers))
     parts, index = _split(jobs, chunks)
     results = [None] * len(jobs)

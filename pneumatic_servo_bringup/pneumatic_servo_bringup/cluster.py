@@ -10,7 +10,8 @@ its address (``tcp://host:8786``), whose workers must have this project installe
 of its jobs (:func:`batch.job_digest`) and of the submission: a task is a pure function of
 its jobs, so when a worker dies the scheduler runs its unfinished tasks again on another
 worker, and every job comes back exactly once (each chunk's results are placed by job
-index, once, when its task completes). Each result names the worker that ran it (``RunResult.worker``).
+index, once, when its task completes). Each result names the worker that ran it
+(``RunResult.worker``).
 """
 
 import contextlib
@@ -49,7 +50,7 @@ def connect(scheduler=None, workers=None):
 
 
 def worker_count(client):
-    """Number of workers the scheduler knows now (at least 1)."""
+    """Return the number of workers the scheduler knows now (at least 1)."""
     return max(1, len(client.scheduler_info(n_workers=-1).get('workers', {})))
 
 
