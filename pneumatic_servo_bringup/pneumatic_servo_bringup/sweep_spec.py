@@ -141,6 +141,7 @@ class Spec:
     def __init__(self, factors, name='sweep'):
         self.factors = factors
         self.name = name
+        self._values = {}
 
     def __len__(self):
         n = 1
@@ -159,13 +160,22 @@ class Spec:
             yield dict(zip(keys, combo))
 
     def controller_values(self, row):
-        """Complete controller parameter set of a row (preset, type, then the row's gains)."""
+        """
+        Complete controller parameter set of a row (preset, type, then the row's gains).
+
+        Rows with the same set share one dict (read only): a chunk of jobs then pickles
+        each set once, not once per run.
+        """
         from pneumatic_servo_control.schema.controller import preset_values
         controller, _ = _schemas()
-        values = preset_values(row['preset'])
-        values['controller.type'] = row['controller']
-        values.update({k: v for k, v in row.items() if k in controller})
-        return values
+        gains = tuple((k, v) for k, v in row.items() if k in controller)
+        key = (row['preset'], row['controller'], gains)
+        if key not in self._values:
+            values = preset_values(row['preset'])
+            values['controller.type'] = row['controller']
+            values.update(gains)
+            self._values[key] = values
+        return self._values[key]
 
     def job(self, row, key=None):
         """Return the :class:`batch.Job` of one row."""
