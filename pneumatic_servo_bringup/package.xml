@@ -18,11 +18,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- Studies (sweep, compare on a cluster): Dask distributed, progress bars, Parquet. -->
+  <!-- Studies (sweep, compare on a cluster): Dask distributed and progress bars; pyarrow
+       (Parquet output) has no rosdep key: pip installs it (README). -->
   <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -25,8 +25,11 @@ def local_cluster(workers=None, **options):
     """Return a ``distributed.LocalCluster`` of ``workers`` single-threaded processes."""
     from distributed import LocalCluster
     options.setdefault('silence_logs', logging.ERROR)
+    # The scheduler's HTTP server on a free port: None does not turn it off (dask/distributed
+    # issue 8136), and the default 8787 is taken by any other cluster on the host.
+    options.setdefault('dashboard_address', ':0')
     return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1,
-                        processes=True, dashboard_address=None, host='127.0.0.1', **options)
+                        processes=True, host='127.0.0.1', **options)
 
 
 @contextlib.contextmanager

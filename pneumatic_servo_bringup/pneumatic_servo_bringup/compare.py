@@ -86,11 +86,18 @@ def graph_parameters(method, signal, trial, preset='tuned', duration=20.0):
 
 
 def run_study(methods=METHODS, signals=SIGNALS, trials=TRIALS, preset='tuned', workers=None,
-              keep_traces=True, progress=None):
-    """Run the study; return {(method, signal, trial): RunResult}."""
+              keep_traces=True, progress=None, executor=None):
+    """
+    Run the study; return {(method, signal, trial): RunResult}.
+
+    ``executor`` as for :func:`batch.run_jobs`: None (default) is the process pool on this
+    host, which starts in milliseconds; a Dask client, ``'local'`` or a scheduler address
+    give the same results, bit for bit.
+    """
     jobs = [cell_job(m, s, t, preset) for s in signals for m in methods
             for t in range(1, trials + 1)]
-    results = run_jobs(jobs, workers=workers, keep_traces=keep_traces, progress=progress)
+    results = run_jobs(jobs, workers=workers, keep_traces=keep_traces, progress=progress,
+                       executor=executor)
     return {job.key: result for job, result in zip(jobs, results)}
 
 
@@ -229,6 +236,9 @@ def main(argv=None):
     parser.add_argument('--signals', nargs='+', choices=SIGNALS, default=list(SIGNALS))
     parser.add_argument('--workers', type=int, default=None,
                         help='worker processes (default: one per CPU)')
+    parser.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                        help="run on Dask: a scheduler's address, or 'local' for a "
+                        'LocalCluster (default: a process pool here)')
     parser.add_argument('--out', default='results/compare')
     parser.add_argument('--no-plots', dest='plots', action='store_false')
     args = parser.parse_args(argv)
@@ -244,7 +254,7 @@ def main(argv=None):
 
     start = time.perf_counter()
     results = run_study(args.methods, args.signals, args.trials, args.preset, args.workers,
-                        keep_traces=args.plots, progress=progress)
+                        keep_traces=args.plots, progress=progress, executor=args.scheduler)
     wall = time.perf_counter() - start
     print(f'\n  {total} runs in {wall:.1f} s wall')
     rows = tables(results, args.methods, args.signals, args.trials)

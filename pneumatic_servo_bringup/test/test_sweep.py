@@ -183,3 +183,16 @@ def test_every_spec_key_reaches_the_job():
     assert rig != make_rig_parameters({**batch.plant_values(job), 'rig.randomise': False})
     fixed = make_rig_parameters({**batch.plant_values(job), 'rig.randomise': False})
     assert (fixed.io_delay_steps, fixed.moving_mass, fixed.position_noise_std) == (1, 5.0, 1e-4)
+
+
+def test_the_comparison_study_on_dask_equals_its_process_pool(client):
+    from pneumatic_servo_bringup import compare
+    cells = dict(methods=('nguyen14',), signals=('s_curve',), trials=1, keep_traces=False)
+    on_dask = compare.run_study(executor=client, **cells)
+    on_pool = compare.run_study(workers=2, **cells)
+    assert list(on_dask) == list(on_pool) == [('nguyen14', 's_curve', 1)]
+    for key, result in on_dask.items():
+        assert result.worker in client.scheduler_info()['workers']
+        assert (result.rmse_mm, result.max_error_mm, result.du_rms, result.fault) == (
+            on_pool[key].rmse_mm, on_pool[key].max_error_mm, on_pool[key].du_rms,
+            on_pool[key].fault)
