@@ -21,15 +21,31 @@ import os
 import uuid
 
 
+#: Worker settings for runs: Dask's statistical profiler samples every thread's stack every
+#: 10 ms from another thread, and on a loaded host each sample can leave the run's thread
+#: waiting for the GIL while the sampler waits for a core; studies need no profile.
+WORKER_CONFIG = {'distributed.worker.profile.enabled': False,
+                 'distributed.admin.system-monitor.gil.enabled': False}
+
+
+def worker_environment():
+    """Environment variables that give a worker :data:`WORKER_CONFIG` (``dask worker``)."""
+    return {'DASK_' + key.upper().replace('.', '__').replace('-', '_'): str(value)
+            for key, value in WORKER_CONFIG.items()}
+
+
 def local_cluster(workers=None, **options):
     """Return a ``distributed.LocalCluster`` of ``workers`` single-threaded processes."""
+    import dask
     from distributed import LocalCluster
     options.setdefault('silence_logs', logging.ERROR)
+    options.setdefault('env', worker_environment())
     # The scheduler's HTTP server on a free port: None does not turn it off (dask/distributed
     # issue 8136), and the default 8787 is taken by any other cluster on the host.
     options.setdefault('dashboard_address', ':0')
-    return LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1,
-                        processes=True, host='127.0.0.1', **options)
+    with dask.config.set(WORKER_CONFIG):
+        return LocalCluster(n_workers=int(workers or os.cpu_count() or 1),
+                            threads_per_worker=1, processes=True, host='127.0.0.1', **options)
 
 
 @contextlib.contextmanager
