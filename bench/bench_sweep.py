@@ -63,8 +63,8 @@ def main():
     walls = {'in-process': [], '1': [], '2': []}
     with cluster.local_cluster(1) as one, Client(one) as c1, \
             cluster.local_cluster(2) as two, Client(two) as c2:
-        cluster.warm_up(c1)
-        cluster.warm_up(c2)
+        batch.warm_up_workers(c1)
+        batch.warm_up_workers(c2)
         paths = [('in-process', 'in-process'), ('1', c1), ('2', c2)]
         reference = None
         for repeat in range(REPEATS):

@@ -25,6 +25,7 @@ or any scheduler by address, :mod:`cluster`). Every path gives the same numbers,
 
 import concurrent.futures
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -261,8 +262,43 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
         if progress:
             progress(done[0], len(jobs), time.perf_counter() - start)
 
-    cluster.run_chunks(executor, parts, keep_traces, on_chunk)
+    digests = [[repr(bool(keep_traces))] + [job_digest(j) for j in part] for part in parts]
+    task = functools.partial(run_chunk_on_worker, keep_traces=keep_traces)
+    cluster.run_chunks(executor, task, parts, digests, on_chunk)
     return results
+
+
+def run_chunk_on_worker(jobs, keep_traces):
+    """Dask task: run one chunk on this worker with one numba thread; tag each result."""
+    import numba
+
+    from pneumatic_servo_bringup.cluster import worker_address
+    numba.set_num_threads(1)
+    results = run_chunk(jobs, keep_traces)
+    worker = worker_address()
+    for result in results:
+        result.worker = worker
+    return results
+
+
+def _warm(duration):
+    import numba
+
+    from pneumatic_servo_control.schema.controller import preset_values
+    numba.set_num_threads(1)
+    run_chunk([Job(values=preset_values('default'), signal='sine', seed=0, duration=duration)],
+              False)
+    return os.getpid()
+
+
+def warm_up_workers(client, duration=0.05):
+    """
+    Import the project and load the compiled kernels on every Dask worker; return the pids.
+
+    A new worker pays this once (seconds) with its first task; benches call it first so
+    that they time the runs, not the start-up.
+    """
+    return client.run(_warm, duration)
 
 
 def _split(jobs, count):

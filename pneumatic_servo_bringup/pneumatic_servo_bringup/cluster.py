@@ -73,55 +73,23 @@ def worker_count(client):
     return max(1, len(client.scheduler_info(n_workers=-1).get('workers', {})))
 
 
-def run_chunk_task(jobs, keep_traces):
-    """Task body: run one chunk on this worker with one numba thread; tag each result."""
-    import numba
+def chunk_key(index, digests, token):
+    """Task key of chunk ``index`` of one submission ``token``, from its jobs' digests."""
+    digest = hashlib.sha256(''.join(digests).encode()).hexdigest()[:16]
+    return f'run_chunk-{digest}-{token}-{index}'
 
+
+def worker_address():
+    """Address of the Dask worker running the calling task."""
     from distributed import get_worker
-
-    from pneumatic_servo_bringup.batch import run_chunk
-    numba.set_num_threads(1)
-    results = run_chunk(jobs, keep_traces)
-    worker = get_worker().address
-    for result in results:
-        result.worker = worker
-    return results
+    return get_worker().address
 
 
-def chunk_key(index, jobs, keep_traces, token):
-    """Task key of chunk ``index`` of one submission ``token``, with a digest of its jobs."""
-    from pneumatic_servo_bringup.batch import job_digest
-    digest = hashlib.sha256(repr(bool(keep_traces)).encode())
-    for job in jobs:
-        digest.update(job_digest(job).encode())
-    return f'run_chunk-{digest.hexdigest()[:16]}-{token}-{index}'
-
-
-def _warm(duration):
-    import numba
-
-    from pneumatic_servo_bringup.batch import Job, run_chunk
-    from pneumatic_servo_control.schema.controller import preset_values
-    numba.set_num_threads(1)
-    run_chunk([Job(values=preset_values('default'), signal='sine', seed=0, duration=duration)],
-              False)
-    return os.getpid()
-
-
-def warm_up(client, duration=0.05):
+def run_chunks(client, task, parts, digests, on_chunk):
     """
-    Import the project and load the compiled kernels on every worker; return their pids.
+    Run ``task(part)`` for each chunk of ``parts`` as one task on ``client``'s cluster.
 
-    A new worker pays this once (seconds) with its first task; benches call it first so
-    that they time the runs, not the start-up.
-    """
-    return client.run(_warm, duration)
-
-
-def run_chunks(client, parts, keep_traces, on_chunk):
-    """
-    Run each chunk of ``parts`` as one task on ``client``'s cluster.
-
+    ``digests[i]`` lists the digests of the jobs of ``parts[i]`` (the task's key).
     ``on_chunk(i, results)`` is called in this thread once per chunk, as it completes, with
     the chunk's index in ``parts``. A task that raises cancels the rest and the error is
     raised here.
@@ -130,8 +98,7 @@ def run_chunks(client, parts, keep_traces, on_chunk):
     token = uuid.uuid4().hex[:8]
     futures = {}
     for i, part in enumerate(parts):
-        future = client.submit(run_chunk_task, part, keep_traces,
-                               key=chunk_key(i, part, keep_traces, token))
+        future = client.submit(task, part, key=chunk_key(i, digests[i], token))
         futures[future] = i
     try:
         for future in as_completed(list(futures)):

@@ -24,7 +24,7 @@ def client():
 
     from pneumatic_servo_bringup import cluster
     with cluster.local_cluster(2) as local, Client(local) as c:
-        cluster.warm_up(c)
+        batch.warm_up_workers(c)
         yield c
 
 
