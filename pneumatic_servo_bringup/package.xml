@@ -28,6 +28,8 @@
   <exec_depend version_gte="0.11.9">python3-rosbags-pip</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
+  <!-- Studies on a cluster (sweep, and compare with a scheduler) need dask and distributed, and
+       Parquet output pyarrow: none has a rosdep key, pip installs them (README). -->
   <!-- Progress bars on a terminal (plain lines without it). -->
   <exec_depend>python3-tqdm</exec_depend>
 

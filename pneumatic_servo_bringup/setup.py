@@ -34,6 +34,7 @@ setup(
             'compare = pneumatic_servo_bringup.compare:main',
             'tune = pneumatic_servo_bringup.tune:main',
             'identify = pneumatic_servo_bringup.identify:main',
+            'sweep = pneumatic_servo_bringup.sweep:main',
         ],
     },
 )

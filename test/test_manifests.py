@@ -50,7 +50,9 @@ ROS_PACKAGES = frozenset({
 OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driver)",
             # Compressed chunks in bags written by other tools; Parquet export.
             'zstandard': 'pip install zstandard', 'lz4': 'pip install lz4',
-            'pyarrow': 'pip install pyarrow'}
+            'pyarrow': 'pip install pyarrow',
+            # Studies on a cluster (sweep, compare --scheduler): no rosdep keys.
+            'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed'}
 
 SNAPSHOT = pathlib.Path(os.environ.get('ROSDISTRO_SNAPSHOT',
                                        ROOT.parent / 'shared' / 'reference' / 'rosdistro'))
