@@ -400,7 +400,11 @@ def test_processes_mode_records_every_message_of_every_run(tmp_path):
                   if m.msg.fault]
         assert not faults, (i, (run_dir / 'absmc_controller.log').read_text())
         counts = {topic: n for topic, (_, n) in bag.topics().items()}
-        assert {t: counts.get(t) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, 600), i
+        missing = {t: sorted(set(range(600)) - {m.log_time_ns // 10**7
+                                                for m in bag.messages(topics=[t])})
+                   for t in LOOP_TOPICS if counts.get(t) != 600}
+        assert {t: counts.get(t) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, 600), (
+            i, {t: (m[:3], m[-3:]) for t, m in missing.items()})
         sequences = [m.msg.sequence for m in bag.messages(topics=['/measurement'])]
         assert sequences == list(range(600))
         assert bag.metadata['ros_distro'] == 'jazzy'

@@ -185,7 +185,9 @@ class IioRig(DriverRig):
 
     def __init__(self, ros, root, **params):
         self.adc, self.dac = write_fake_tree(root)
-        overrides = {'backend': 'iio', 'iio.root': root, 'command_timeout': 0.05,
+        # A command timeout of 25 periods: the harness publishes from the test's thread, and
+        # a loaded machine stalled it past 5 periods between a command and the check of it.
+        overrides = {'backend': 'iio', 'iio.root': root, 'command_timeout': 0.25,
                      'valve.u_min': 3.0, 'valve.u_max': 7.0, 'diagnostics.period': 0.1}
         overrides.update(params)
         super().__init__(ros, overrides)
