@@ -124,3 +124,42 @@ def test_sigterm_stops_the_composed_rig_with_the_valve_centred(tmp_path):
         assert board.history[-1][1] == pytest.approx(CENTRE)
         assert board.watchdog_trips == 0
     assert output.exists()
+
+
+def test_run_rig_records_the_run_on_the_wall_clock(tmp_path):
+    """``run_rig --record``: the bag is closed, holds every sample, on one wall-time line."""
+    from pneumatic_servo_bringup import analyze
+    from pneumatic_servo_bringup.bag_reader import open_bag
+    board = _board()
+    bag_dir = tmp_path / 'rig_bag'
+    with HilEmulator(board) as emulator:
+        params = rig_parameters(signal_name='sine', duration=2.0, window_start=0.5, driver={
+            'serial.port': emulator.port, 'serial.timeout': 0.1,
+            'serial.board_watchdog': 10.0})
+        ns = _namespace()
+        changed = {}
+
+        def change_gain(nodes):  # a live gain change at sample 100, as a user's
+            from rclpy.parameter import Parameter
+            nodes['absmc_controller'].set_parameters([Parameter('gains.c1', value=50.0)])
+            changed['k'] = nodes['rig_driver'].k
+
+        result = run_rig(params, namespace=ns, domain_id=unique_domain_id(),
+                         timeout=60.0, bag_dir=bag_dir, hooks=[(100, change_gain)])
+    samples = result['stats']['samples']
+    bag = open_bag(bag_dir)
+    assert bag.closed and not bag.problems, bag.problems
+    counts = {topic: n for topic, (_, n) in bag.topics().items()}
+    assert counts.get(f'{ns}/measurement') == samples, counts
+    measured = sorted(m.log_time_ns for m in bag.messages(topics=[f'{ns}/measurement'],
+                                                         decode=False))
+    events = [m.log_time_ns for m in bag.messages(topics=['/parameter_events'],
+                                                  decode=False)]
+    # One timeline: the gain change (stamped by the recorder's wall clock) sits among the
+    # samples (stamped by the driver) at about sample 100, not at t = 0 (57 years before
+    # them, as sim time without a /clock would put it).
+    assert len(events) == 1 and measured[0] < events[0] < measured[-1]
+    assert (events[0] - measured[0]) / 1e9 == pytest.approx(changed['k'] * 0.01, abs=0.5)
+    assert (measured[-1] - measured[0]) / 1e9 == pytest.approx((samples - 1) * 0.01, abs=0.5)
+    summary = analyze.summarize(analyze.RunData(bag_dir), window=(0.5, 2.0))
+    assert summary['duration_s'] < 60.0

@@ -123,7 +123,8 @@ def _scheduling(priority, switch_interval):
 
 def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
             handle_signals=False, hooks=(), timeout=None, on_started=None,
-            switch_interval=DEFAULT_SWITCH_INTERVAL, params_files=(), given=None):
+            switch_interval=DEFAULT_SWITCH_INTERVAL, params_files=(), given=None,
+            bag_dir=None):
     """
     Run the composed rig graph until the driver's run is over or the context shuts down.
 
@@ -136,7 +137,9 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     ``TimeoutError`` raised). ``switch_interval``: the interpreter's thread switch interval
     during the run, s (None: left as it is); restored afterwards. ``params_files``: handed
     to every node's rcl arguments (``params`` wins where ``given``, their resolution,
-    differs).
+    differs). ``bag_dir``: record the run there (a new directory; the recorder taps the
+    nodes' publishers in this process and stamps untimed messages with the wall clock, the
+    rig's time); the bag is closed when the graph is destroyed, also after a fault.
     """
     from pneumatic_servo_bringup.graph_runner import ComposedGraph
     params = tree.merge(params, {})
@@ -148,6 +151,11 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
             executor_kind=executor_kind, handle_signals=handle_signals,
             params_files=params_files, given=given) as run:
         driver, evaluator = run.plant, run.nodes[EVALUATOR.name]
+        if bag_dir is not None:
+            from pneumatic_servo_bringup.recorder import make_recorder
+            extra = {} if namespace is None else {'namespace': namespace}  # the loop's topics
+            recorder = run.add(make_recorder(run.context, bag_dir, use_sim_time=False, **extra))
+            recorder.tap(run.nodes.values())
         try:
             run.start()
             if on_started is not None:
@@ -211,7 +219,13 @@ def main(argv=None):
     parser.add_argument('--domain-id', type=int, default=None,
                         help="ROS_DOMAIN_ID of the run (default: the environment's)")
     parser.add_argument('--output', default=None, help='write the figures here as JSON')
+    parser.add_argument('--record', default=None, metavar='DIR',
+                        help='record the run into this new bag directory (rosbag2 MCAP, wall '
+                        'time; never overwritten)')
     args = parser.parse_args(argv)
+    if args.record is not None and os.path.lexists(args.record):
+        parser.error(f'--record {args.record}: exists already; choose another (a bag is '
+                     'never overwritten)')
     for path in args.params_file or ():
         if not os.path.isfile(path):
             parser.error(f'--params-file {path}: no such file')
@@ -239,7 +253,7 @@ def main(argv=None):
         result = run_rig(params, namespace=args.namespace, domain_id=args.domain_id,
                          priority=args.priority, handle_signals=True,
                          switch_interval=args.switch_interval, params_files=files,
-                         given=given)
+                         given=given, bag_dir=args.record)
     except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
         from pneumatic_servo_bringup.dependencies import describe
         print(f'run_rig: {describe(exc)}', file=sys.stderr)
