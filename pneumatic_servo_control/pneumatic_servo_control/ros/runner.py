@@ -117,6 +117,22 @@ def spin_until_done(executor, future=None, context=None, timeout=None):
     return future.done()
 
 
+def _deliver_last_messages(node, timeout_s=0.5):
+    """
+    Wait (at most ``timeout_s`` per publisher) until every reader acknowledged what was sent.
+
+    A reliable writer that goes away takes the samples its readers have not yet acknowledged
+    with it: a recorder process, slower than the node it records, lost the last tracking
+    errors of a run when the evaluator's process stopped right after publishing them.
+    """
+    from rclpy.duration import Duration
+    for publisher in list(node.publishers):
+        try:
+            publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+        except Exception:  # noqa: B902 - best effort on the way out (a closed context)
+            pass
+
+
 def run_node(node_class, args=None, executor_kind='events'):
     """Own the process: init, spin one node until SIGINT/SIGTERM, then clean up (Jazzy idiom)."""
     rclpy.init(args=args)
@@ -160,6 +176,7 @@ def run_node(node_class, args=None, executor_kind='events'):
                 print(f'{node_class.__name__}: executor shutdown: {exc}', file=sys.stderr)
         if node is not None:
             log_dropped(node)
+            _deliver_last_messages(node)
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
