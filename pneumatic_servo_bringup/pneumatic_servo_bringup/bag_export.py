@@ -16,17 +16,10 @@ import dataclasses
 import pathlib
 
 from pneumatic_servo_bringup.bag_reader import open_bag
+from pneumatic_servo_bringup.graph import LOOP_TOPIC_TYPES
 
 #: The type each loop topic must have to be analysed (by the topic's last name).
-LOOP_TYPES = {
-    'measurement': 'pneumatic_servo_msgs/msg/Measurement',
-    'reference': 'pneumatic_servo_msgs/msg/Reference',
-    'valve_command': 'pneumatic_servo_msgs/msg/ValveCommand',
-    'controller_state': 'pneumatic_servo_msgs/msg/ControllerState',
-    'tracking_error': 'pneumatic_servo_msgs/msg/TrackingError',
-    'plant_state': 'pneumatic_servo_msgs/msg/PlantState',
-    'parameter_events': 'rcl_interfaces/msg/ParameterEvent',
-}
+LOOP_TYPES = dict(LOOP_TOPIC_TYPES, parameter_events='rcl_interfaces/msg/ParameterEvent')
 #: How many elements of a sequence field are written as columns at most.
 MAX_ARRAY = 64
 

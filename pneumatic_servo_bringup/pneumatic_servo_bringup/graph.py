@@ -21,6 +21,18 @@ import importlib
 from typing import NamedTuple
 
 
+#: The loop's topics and their types (relative names resolve in a node's namespace): what
+#: the recorder records by default and what the bag tools analyse.
+LOOP_TOPIC_TYPES = {
+    'measurement': 'pneumatic_servo_msgs/msg/Measurement',
+    'reference': 'pneumatic_servo_msgs/msg/Reference',
+    'valve_command': 'pneumatic_servo_msgs/msg/ValveCommand',
+    'controller_state': 'pneumatic_servo_msgs/msg/ControllerState',
+    'tracking_error': 'pneumatic_servo_msgs/msg/TrackingError',
+    'plant_state': 'pneumatic_servo_msgs/msg/PlantState',
+}
+
+
 class GraphNode(NamedTuple):
     """One node of the graph."""
 

@@ -47,7 +47,7 @@ import struct
 
 from pneumatic_servo_bringup import publisher_tap
 from pneumatic_servo_bringup.bag_writer import BagWriteError, BagWriter
-from pneumatic_servo_bringup.graph import RECORDER
+from pneumatic_servo_bringup.graph import LOOP_TOPIC_TYPES, RECORDER
 from pneumatic_servo_bringup.recorded_topic import offered_qos, RecordedTopic
 from pneumatic_servo_bringup.recorder_ready import ReadyHandshake
 from pneumatic_servo_bringup.typestore import has_header, import_type, project_typestore
@@ -60,12 +60,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 #: The experiment's topics and their types (relative names resolve in the node's namespace).
 EXPERIMENT_TOPICS = {
-    'measurement': 'pneumatic_servo_msgs/msg/Measurement',
-    'reference': 'pneumatic_servo_msgs/msg/Reference',
-    'valve_command': 'pneumatic_servo_msgs/msg/ValveCommand',
-    'controller_state': 'pneumatic_servo_msgs/msg/ControllerState',
-    'tracking_error': 'pneumatic_servo_msgs/msg/TrackingError',
-    'plant_state': 'pneumatic_servo_msgs/msg/PlantState',
+    **LOOP_TOPIC_TYPES,
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
     '/clock': 'rosgraph_msgs/msg/Clock',
 }
