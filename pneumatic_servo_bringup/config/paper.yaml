@@ -55,6 +55,9 @@ absmc_controller:
       sigma_y: 5.0e-05
       lsb: 0.00010986328125
       hgo_epsilon: 0.04
+      disturbance_noise: 0.01
+      eso_bandwidth: 70.0
+      eso_model_assisted: true
     limits:
       u_min: -2.0
       u_max: 2.0

@@ -37,7 +37,8 @@ def test_specs_are_well_formed():
         assert PARAMETERS_BY_NAME[name].read_only
     for name in ('gains.c1', 'gains.lambda', 'adaptation.enabled', 'adaptation.leakage'):
         assert not PARAMETERS_BY_NAME[name].read_only
-    assert PARAMETERS_BY_NAME['estimator.type'].choices == ('hgo', 'kinematic_kf', 'model_kf')
+    assert PARAMETERS_BY_NAME['estimator.type'].choices == (
+        'eso', 'hgo', 'kinematic_kf', 'model_kf', 'model_kf_disturbance')
     assert PARAMETERS_BY_NAME['control.period'].default == 0.01
     assert PARAMETERS_BY_NAME['gains.c3'].unit == 'V s^2/m'
 

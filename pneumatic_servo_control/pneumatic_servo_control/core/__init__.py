@@ -8,6 +8,7 @@ from .absmc import AbsmcGains, AbsmcLaw, q_matrix, theorem1_violations
 from .controller import ControlOutput, OutputFeedbackController
 from .estimators import (HighGainObserver, KinematicKalmanFilter, make_estimator,
                          ModelKalmanFilter, StateEstimator)
+from .estimators_augmented import DisturbanceKalmanFilter, ExtendedStateObserver
 from .law import AdaptationOptions, ControlLaw, GainError, LawOutput
 from .loop import ClosedLoopResult, ControlLoop, LoopStep, run_closed_loop, RunRecord
 from .metrics import rmse, RunningRmse, window_figures, WindowFigures
@@ -21,7 +22,8 @@ from .supervisor import FaultSupervisor
 __all__ = [
     'AbsmcGains', 'AbsmcLaw', 'AdaptationOptions', 'build_controller', 'ClosedLoopResult',
     'CONTROLLER_PARAMETERS', 'ControlLaw', 'ControlLoop', 'ControlOutput',
-    'estimator_from_values', 'FaultSupervisor', 'GainError', 'gains_from_values',
+    'DisturbanceKalmanFilter', 'estimator_from_values', 'ExtendedStateObserver',
+    'FaultSupervisor', 'GainError', 'gains_from_values',
     'HighGainObserver', 'InfeasibleReferenceError', 'KinematicKalmanFilter',
     'law_from_values', 'LawOutput', 'LoopStep', 'make_estimator', 'make_reference',
     'ModelKalmanFilter', 'MultiSineReference', 'options_from_values',

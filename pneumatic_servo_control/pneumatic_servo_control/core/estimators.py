@@ -276,6 +276,7 @@ def _van_loan(a, intensity, dt):
 
 
 #: Estimator classes by ``estimator.type`` (the schema's ESTIMATOR_TYPES; a test checks).
+#: :mod:`.estimators_augmented` adds 'model_kf_disturbance' and 'eso' (core/__init__ imports it).
 ESTIMATORS = {
     ModelKalmanFilter.name: ModelKalmanFilter,
     KinematicKalmanFilter.name: KinematicKalmanFilter,
@@ -285,7 +286,7 @@ ESTIMATORS = {
 
 def make_estimator(name, **options):
     """
-    Build an estimator by name ('model_kf', 'kinematic_kf', 'hgo').
+    Build an estimator by name (a key of :data:`ESTIMATORS`).
 
     Raises:
         ValueError: for an unknown name, naming it and the valid names.

@@ -101,7 +101,7 @@ def validate_controller_parameters(values):
                             f'[adaptation.b_min, adaptation.b_max] = [{bounds[0]!r}, '
                             f'{bounds[1]!r}]')
     if usable('estimator.type', 'estimator.jerk_noise', 'estimator.sigma_y', 'estimator.lsb'):
-        if values['estimator.type'] in ('model_kf', 'kinematic_kf'):
+        if values['estimator.type'] in ('model_kf', 'kinematic_kf', 'model_kf_disturbance'):
             if not values['estimator.jerk_noise'] > 0.0:
                 problems.append(f"estimator.jerk_noise = {values['estimator.jerk_noise']!r} "
                                 'm^2/s^5 must be > 0 for a Kalman filter')
@@ -232,12 +232,19 @@ def estimator_from_values(values):
     kind = values['estimator.type']
     if kind == 'hgo':
         return make_estimator(kind, epsilon=float(values['estimator.hgo_epsilon']))
+    model = {'a1': float(values['model.a1']), 'a2': float(values['model.a2']),
+             'a3': float(values['model.a3']), 'g': float(values['model.g'])}
+    if kind == 'eso':
+        return make_estimator(kind, bandwidth=float(values['estimator.eso_bandwidth']),
+                              model_assisted=bool(values['estimator.eso_model_assisted']),
+                              **model)
     options = {'jerk_noise': float(values['estimator.jerk_noise']),
                'sigma_y': float(values['estimator.sigma_y']),
                'lsb': float(values['estimator.lsb'])}
-    if kind == 'model_kf':
-        options.update(a1=float(values['model.a1']), a2=float(values['model.a2']),
-                       a3=float(values['model.a3']), g=float(values['model.g']))
+    if kind in ('model_kf', 'model_kf_disturbance'):
+        options.update(model)
+    if kind == 'model_kf_disturbance':
+        options['disturbance_noise'] = float(values['estimator.disturbance_noise'])
     return make_estimator(kind, **options)
 
 

@@ -33,7 +33,7 @@ CONTROLLER_TYPES = ('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21
 #: The five baselines, whose parameters are named ``<type>.<name>``.
 BASELINE_TYPES = CONTROLLER_TYPES[1:]
 #: Selectable state estimators (``estimator.type``); the core's registry is keyed by them.
-ESTIMATOR_TYPES = ('model_kf', 'kinematic_kf', 'hgo')
+ESTIMATOR_TYPES = ('model_kf', 'kinematic_kf', 'hgo', 'model_kf_disturbance', 'eso')
 #: The presets, in the order they are built.
 PRESET_NAMES = ('default', 'smooth', 'paper', 'tuned', 'tuned_smooth')
 
@@ -125,7 +125,8 @@ _ABSMC_PARAMETERS = (
     _fixed('model.a3', 'double', '1/s', 'nominal a3 of eq. 2', -1.0e4, 1.0e4),
     _fixed('model.g', 'double', 'm/(V s^3)', 'nominal g = 1/b of eq. 2 (> 0; initial b_hat = '
            '1/g)', 0.0, 1.0e6),
-    _fixed('estimator.type', 'string', '', 'state estimator (model_kf recommended)',
+    _fixed('estimator.type', 'string', '', 'state estimator (model_kf recommended; '
+           'the disturbance-state ones: docs/estimators.md)',
            choices=sorted(ESTIMATOR_TYPES)),
     _fixed('estimator.jerk_noise', 'double', 'm^2/s^5', 'Kalman process noise intensity '
            '(white jerk)', 0.0, 1.0e9),
@@ -134,6 +135,14 @@ _ABSMC_PARAMETERS = (
            0.0, 0.01),
     _fixed('estimator.hgo_epsilon', 'double', 's', 'high-gain observer time constant',
            1.0e-4, 10.0),
+    _fixed('estimator.disturbance_noise', 'double', 'V^2/s', 'model_kf_disturbance: '
+           'intensity of the random walk of the input-disturbance state (0 = a constant '
+           'offset)', 0.0, 1.0e6),
+    _fixed('estimator.eso_bandwidth', 'double', 'rad/s', 'eso: observer bandwidth, every '
+           'pole of the extended-state observer at -eso_bandwidth', 0.1, 1000.0),
+    _fixed('estimator.eso_model_assisted', 'bool', '', 'eso: keep the nominal model '
+           '(model.a1..a3) in the prediction, so that the extended state is only what the '
+           'model misses'),
     _fixed('limits.u_min', 'double', 'V', 'lower command limit relative to the 5 V valve '
            'centre', -5.0, 0.0),
     _fixed('limits.u_max', 'double', 'V', 'upper command limit relative to the 5 V valve '

@@ -36,6 +36,9 @@ values:
   estimator.sigma_y: 5.0e-5
   estimator.lsb: 0.00010986328125  # 0.45 m over 4096 codes
   estimator.hgo_epsilon: 0.04
+  estimator.disturbance_noise: 0.01  # V^2/s; measured in bench/bench_estimators.py
+  estimator.eso_bandwidth: 70.0
+  estimator.eso_model_assisted: true
   limits.u_min: -2.0
   limits.u_max: 2.0
   control.period: 0.01
