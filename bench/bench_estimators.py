@@ -1,17 +1,19 @@
 """
-Closed-loop estimation errors and ABSMC's sine RMSE per estimator (issue 15 item 2).
+Closed-loop estimation errors and ABSMC's sine figures per estimator (issue 15 item 2).
 
     tools/ros_env.sh python bench/bench_estimators.py [--rigs 5] [--presets tuned paper]
 
 For each estimator setting, ABSMC (gains of each preset, unchanged) tracks the sine on the
-nonlinear rig simulator through the offline loop: the nominal rig (seed 0) and ``--rigs``
-randomised rigs (``rig.randomise``, the comparison study's trial seeds 2017, 2018, ...).
-The row 'true state' is a diagnostic, not an estimator: the law gets the simulator's
-true x1, x2, x3 (what the law does when the estimator limits nothing). Per run: rms error of the estimator's
-velocity (mm/s) and acceleration (m/s^2) against the simulator's true state, and the
-tracking RMSE (mm), all over the RMSE window [5, 20) s. Prints a table and one JSON line
-per figure ({"name", "value", "unit", "target"}): medians over the random rigs and the
-nominal rig's value. Figures, not tests: nothing here passes or fails.
+nonlinear rig simulator for 20 s through the offline loop, in three groups of runs:
+``nominal`` (the nominal rig, seed 0), ``protocol`` (the paper's protocol: the nominal rig,
+five noise seeds and start offsets, the comparison's ``trial_conditions``) and ``rigs``
+(``--rigs`` randomised rigs, ``rig.randomise``, the comparison's trial seeds 2017, ...).
+Per run, over the RMSE window [5, 20) s: rms error of the estimator's velocity (mm/s) and
+acceleration (m/s^2) against the simulator's true state, the tracking RMSE (mm), the rms
+step change of the command (V) and the saturated fraction. The row 'true state' is a
+diagnostic, not an estimator: the law gets the simulator's true x1, x2, x3 (what the law
+does when the estimator limits nothing). Prints a table of medians per group and one JSON
+line per figure ({"name", "value", "unit", "target"}). Figures, not tests.
 """
 
 import argparse
@@ -21,8 +23,9 @@ import time
 
 import numpy as np
 
-from pneumatic_servo_bringup.compare import TRIAL_SEED
+from pneumatic_servo_bringup.compare import TRIAL_SEED, trial_conditions
 from pneumatic_servo_bringup.offline import run_closed_loop
+from pneumatic_servo_control.core.metrics import window_figures
 from pneumatic_servo_control.core.parameters import build_controller
 from pneumatic_servo_control.core.references import make_reference
 from pneumatic_servo_control.schema.controller import preset_values
@@ -48,9 +51,12 @@ SETTINGS = (
                         'estimator.eso_bandwidth': 100.0}),
 )
 WINDOW = (5.0, 20.0)
-#: Issue 15's targets for ABSMC's sine (the paper protocol's nominal rig; the robustness
-#: study's median without delay); the estimation errors have none.
-TARGETS = {('nominal', 'sine_rmse'): '<= 1.0', ('rigs_median', 'sine_rmse'): '<= 1.5'}
+FIGURES = (('velocity_rms', 'mm/s'), ('acceleration_rms', 'm/s^2'), ('sine_rmse', 'mm'),
+           ('du_rms', 'V'), ('saturated_fraction', ''))
+#: Issue 15's targets for ABSMC's sine: the paper protocol's average and limits, the
+#: robustness study's median without delay; the estimation errors have none.
+TARGETS = {('protocol', 'sine_rmse'): '<= 1.0', ('protocol', 'du_rms'): '<= 0.5',
+           ('protocol', 'saturated_fraction'): '<= 0.05', ('rigs', 'sine_rmse'): '<= 1.5'}
 
 
 class _TrueState:
@@ -70,17 +76,28 @@ class _TrueState:
         return np.array([sample.position, sample.velocity, sample.acceleration])
 
 
-def run_one(values, seed, randomise, true_state=False):
-    """Return (velocity rms mm/s, acceleration rms m/s^2, RMSE mm, fault) of one sine run."""
+def run_one(values, seed, randomise, true_state=False, offset=0.0):
+    """Return the FIGURES of one sine run (and its fault, '' = none)."""
     plant = make_plant({'model': 'nonlinear', 'seed': seed, 'rig.randomise': randomise})
     controller = build_controller(values)
     if true_state:
         controller.estimator = _TrueState(plant)
-    result = run_closed_loop(controller, plant, make_reference('sine'), 20.0, t_window=WINDOW)
+    reference = make_reference('sine')
+    result = run_closed_loop(controller, plant, reference, 20.0, t_window=WINDOW,
+                             initial_position=reference.evaluate(0.0).position + offset)
     inside = (result.t >= WINDOW[0]) & (result.t < WINDOW[1])
     error = result.x_hat[inside] - result.true_state[inside]
     rms = np.sqrt(np.nanmean(np.square(error), axis=0))
-    return 1e3 * rms[1], rms[2], result.rmse_mm, result.fault
+    figures = window_figures(result.t, result.error, result.u, result.saturated, *WINDOW)
+    return (1e3 * rms[1], rms[2], result.rmse_mm, figures.du_rms,
+            figures.saturated_fraction), result.fault
+
+
+def groups(rigs):
+    """(group name, [(seed, randomise, start offset m)]) of the three groups of runs."""
+    protocol = [(seed, False, offset) for seed, offset in map(trial_conditions, range(1, 6))]
+    return (('nominal', [(0, False, 0.0)]), ('protocol', protocol),
+            ('rigs', [(TRIAL_SEED + i, True, 0.0) for i in range(1, rigs + 1)]))
 
 
 def main(argv=None):
@@ -92,29 +109,30 @@ def main(argv=None):
     args = parser.parse_args(argv)
     lines = []
     for preset in args.presets:
+        print(f'preset {preset}: medians per group (v mm/s, a m/s^2, RMSE mm, du_rms V, '
+              'saturated fraction; RMSE of each run in brackets)')
         for label, overrides in SETTINGS:
             if args.only and label not in args.only:
                 continue
             values = {**preset_values(preset), **overrides, 'controller.type': 'absmc'}
             started = time.perf_counter()
-            oracle = label == 'true state'
-            nominal = run_one(values, 0, False, oracle)
-            rigs = [run_one(values, TRIAL_SEED + i, True, oracle)
-                    for i in range(1, args.rigs + 1)]
-            figures = np.array([r[:3] for r in rigs])
-            faults = sum(1 for r in rigs if r[3]) + bool(nominal[3])
-            median = np.median(figures, axis=0)
-            print(f'{preset:6s} {label:28s} nominal v {nominal[0]:6.2f} mm/s a '
-                  f'{nominal[1]:5.2f} m/s2 rmse {nominal[2]:6.3f} mm | rigs median v '
-                  f'{median[0]:6.2f} a {median[1]:5.2f} rmse {median[2]:6.3f} '
-                  f"[{', '.join(f'{x:.3f}' for x in figures[:, 2])}] faults {faults} "
-                  f'({time.perf_counter() - started:.0f} s)', flush=True)
-            for where, triple in (('nominal', nominal[:3]), ('rigs_median', median)):
-                for what, unit, value in zip(('velocity_rms', 'acceleration_rms', 'sine_rmse'),
-                                             ('mm/s', 'm/s^2', 'mm'), triple):
-                    lines.append({'name': f'estimator.{preset}.{label}.{where}.{what}',
+            cells, faults = [], 0
+            for group, runs in groups(args.rigs):
+                results = [run_one(values, seed, randomise, label == 'true state', offset)
+                           for seed, randomise, offset in runs]
+                faults += sum(1 for _, fault in results if fault)
+                figures = np.array([r for r, _ in results])
+                median = np.median(figures, axis=0)
+                cells.append(f'{group} {median[0]:.1f} {median[1]:.2f} {median[2]:.3f} '
+                             f'{median[3]:.2f} {median[4]:.3f}'
+                             + (f" [{', '.join(f'{x:.2f}' for x in figures[:, 2])}]"
+                                if len(runs) > 1 else ''))
+                for (what, unit), value in zip(FIGURES, median):
+                    lines.append({'name': f'estimator.{preset}.{label}.{group}.{what}',
                                   'value': round(float(value), 4), 'unit': unit,
-                                  'target': TARGETS.get((where, what))})
+                                  'target': TARGETS.get((group, what))})
+            print(f'  {label:34s} ' + ' | '.join(cells)
+                  + f' | faults {faults} ({time.perf_counter() - started:.0f} s)', flush=True)
     for line in lines:
         print(json.dumps(line))
     return 0
