@@ -76,13 +76,13 @@ class _TrueState:
         return np.array([sample.position, sample.velocity, sample.acceleration])
 
 
-def run_one(values, seed, randomise, true_state=False, offset=0.0):
-    """Return the FIGURES of one sine run (and its fault, '' = none)."""
+def run_one(values, seed, randomise, true_state=False, offset=0.0, signal='sine'):
+    """Return the FIGURES of one run (and its fault, '' = none)."""
     plant = make_plant({'model': 'nonlinear', 'seed': seed, 'rig.randomise': randomise})
     controller = build_controller(values)
     if true_state:
         controller.estimator = _TrueState(plant)
-    reference = make_reference('sine')
+    reference = make_reference(signal)
     result = run_closed_loop(controller, plant, reference, 20.0, t_window=WINDOW,
                              initial_position=reference.evaluate(0.0).position + offset)
     inside = (result.t >= WINDOW[0]) & (result.t < WINDOW[1])
@@ -106,6 +106,9 @@ def main(argv=None):
     parser.add_argument('--rigs', type=int, default=5, help='randomised rigs (default 5)')
     parser.add_argument('--presets', nargs='+', default=['tuned', 'paper'])
     parser.add_argument('--only', nargs='*', help='labels of SETTINGS to run (default all)')
+    parser.add_argument('--signal', default='sine', choices=('sine', 's_curve', 'multi_sine'),
+                        help="reference signal (default 'sine'; the figures keep the name "
+                        'sine_rmse)')
     args = parser.parse_args(argv)
     lines = []
     for preset in args.presets:
@@ -118,7 +121,8 @@ def main(argv=None):
             started = time.perf_counter()
             cells, faults = [], 0
             for group, runs in groups(args.rigs):
-                results = [run_one(values, seed, randomise, label == 'true state', offset)
+                results = [run_one(values, seed, randomise, label == 'true state', offset,
+                                   args.signal)
                            for seed, randomise, offset in runs]
                 faults += sum(1 for _, fault in results if fault)
                 figures = np.array([r for r, _ in results])
