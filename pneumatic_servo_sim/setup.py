@@ -12,7 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        (os.path.join('share', package_name, 'config'), glob(os.path.join('config', '*.yaml'))),
+        (os.path.join('share', package_name, 'config'), glob(os.path.join('config', '*.yaml'))
+         + glob(os.path.join('config', '*.csv'))),
         (os.path.join('share', package_name, 'docs'), glob(os.path.join('docs', '*.md'))),
     ],
     install_requires=['setuptools'],

@@ -134,12 +134,14 @@ parameters:
 
   # --- valve: Festo MPYE-5-1/8-HF-010-B -----------------------------------------------------
   nominal_flow:
-    default: 1.16667e-2
+    default: 1.18331e-2
     unit: m^3/s
     range: [1.05e-2, 1.2833e-2]
     distribution: uniform
-    source: 'paper / Festo catalogue [KNOWN]: q_nN = 700 l/min (ANR); range +-10 % (assumed)'
-    description: 'standard nominal flow per path at full opening, 6 -> 5 bar gauge'
+    source: 'Festo catalogue [KNOWN]: q_nN = 700 l/min (ANR); its flow curve reaches 102.9 %
+      of q_nN at full opening, and the fit (spool_overlap comment) gives 1.0143 q_nN = 710
+      l/min; range 630-770 l/min (q_nN +-10 %, assumed)'
+    description: 'flow per path at full opening, 6 -> 5 bar gauge (C_max is derived from it)'
   nominal_flow_upstream:
     default: 7.013e+5
     unit: Pa
@@ -170,19 +172,63 @@ parameters:
       the exponential integrator (etdrk4.py)'
     description: 'above this downstream/upstream ratio the ISO 6358 flow function is replaced
       by a straight line to zero at r = 1'
+  # The opening characteristic (spool_overlap, spool_overlap_asymmetry,
+  # spool_progressive_width, port_restriction_ratio, leakage_fraction and nominal_flow) is
+  # a least-squares fit of the model's static flow at 6 -> 5 bar to Festo's curve of the
+  # MPYE-5 (catalogue MPYE 2006/03 p. 1.5-5, digitised: config/mpye_flow_curve.csv; fit:
+  # python -m pneumatic_servo_sim.valve_curve; docs/simulator.md "Valve opening"). Fit:
+  # RMS residual 0.69 %-points over the 42 points, largest |residual| 1.70 %-points
+  # (3.67 V: -1.70; 8.52 V: +1.21; 0 and 10 V: -1.14), full opening 101.8 % of 700 l/min
+  # against the curve's 102.9 %. Fitted crossings: 10 % of q_nN at 0.68 V below / 0.91 V
+  # above the 5 V centre (curve: 0.69 / 0.86 V, the latter interpolated across the curve's
+  # gap 5.58-7.0 V, so not measured), 50 % at 2.15 / 2.30 V (curve: 2.11 / 2.30 V). The
+  # former default (overlap 0.02 both sides, linear opening, 1 % leakage, 700 l/min) is
+  # 5.60 %-points RMS from the curve.
+  # The ranges hold the fitted valve strictly inside, with margin on both sides.
   spool_overlap:
-    default: 0.02
+    default: 0.09428
     unit: '-'
-    range: [0.0, 0.04]
+    range: [0.06, 0.13]
     distribution: uniform
-    source: 'notes §4.2 [RECON] (0.02 = 0.1 V); identify on the rig'
-    description: 'spool overlap d0 as a fraction of the full spool stroke (dead band)'
+    source: 'fit to the Festo MPYE-5 flow curve (comment above): mean of 0.06940 (below
+      5 V, 0.347 V) and 0.11917 (above, 0.596 V); the former 0.02 was notes §4.2 [RECON]'
+    description: 'mean spool overlap d0 of the two sides as a fraction of the full spool
+      stroke (where the opening would start without the rounded corner)'
+  spool_overlap_asymmetry:
+    default: 0.02488
+    unit: '-'
+    range: [-0.01, 0.04]
+    distribution: uniform
+    source: 'fit to the Festo MPYE-5 flow curve (comment above): the side above 5 V
+      overlaps 0.0498 (0.25 V) more than the side below'
+    description: 'half the difference of the overlaps: d_hi = d0 + this (commands above
+      5 V), d_lo = d0 - this (below)'
+  spool_progressive_width:
+    default: 0.04095
+    unit: '-'
+    range: [0.02, 0.07]
+    distribution: uniform
+    source: 'fit to the Festo MPYE-5 flow curve (comment above): the curve rises over
+      ~0.2-0.5 V past the centre before its steep part; sampling keeps w below each
+      side''s d / (1 - d) so that the centre stays closed'
+    description: 'half-width w of the rounded (quadratic) corner of the opening around each
+      overlap, in units of the opening travel (valve.spool_opening)'
+  port_restriction_ratio:
+    default: 0.8874
+    unit: '-'
+    range: [0.5, 1.3]
+    distribution: uniform
+    source: 'fit to the Festo MPYE-5 flow curve (comment above): the curve is about twice as
+      steep just past the overlap (31 %/V) as near full opening (16 %/V)'
+    description: 'k: full metering conductance over a fixed series (port) conductance;
+      opening o = r sqrt(1 + k^2) / sqrt(1 + k^2 r^2), 0 = proportional'
   leakage_fraction:
-    default: 0.01
+    default: 0.003628
     unit: '-'
     range: [0.002, 0.03]
     distribution: log_uniform
-    source: 'notes §4.2 [RECON]'
+    source: 'fit to the Festo MPYE-5 flow curve (comment above): 0.2-0.4 % of q_nN within
+      0.3 V of the centre; the former 0.01 was notes §4.2 [RECON]'
     description: 'null leakage conductance of every metering edge over C_max'
   spool_natural_frequency:
     default: 565.487
@@ -339,3 +385,15 @@ parameters:
     distribution: uniform
     source: 'notes §4.1 (optional one-sample computation/IO delay)'
     description: '0 = command applied over the interval it was given for, 1 = one step later'
+  io_delay:
+    default: 1.2e-3
+    unit: s
+    range: null
+    distribution: uniform
+    source: 'measured: p50 of the sample-to-command latency (sample requested from the
+      board to the command frame written) of the rig runner (run_rig, composed, SCHED_FIFO)
+      on the HIL emulator, bench/bench_rt.py 30 3 0 on 2026-12-23 on the shared 2-core VM
+      under load: p50 1.19 ms (runs 1.38, 1.01, 1.19), p99 2.54 ms; docs/rig.md §5 (quiet
+      machine): p50 0.88 ms, p99 1.57 ms. The valve''s own spool lag is in the spool model'
+    description: 'fractional I/O delay added to io_delay_steps: each command acts from this
+      long after its sample (0 <= io_delay <= the step dt; etdrk4.advance)'

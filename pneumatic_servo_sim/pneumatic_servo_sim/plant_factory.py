@@ -29,6 +29,8 @@ def make_rig_parameters(values=None):
     overrides = {'position_noise_std': v['sensor.noise_std'],
                  'position_adc_bits': v['sensor.adc_bits'],
                  'io_delay_steps': int(v['rig.io_delay_steps'])}
+    if v['rig.io_delay'] >= 0.0:
+        overrides['io_delay'] = float(v['rig.io_delay'])
     fixed = ()
     if v['rig.moving_mass'] > 0.0:
         # A payload is a configuration of the rig, not an uncertainty: a randomised rig

@@ -16,6 +16,10 @@ def _params(n, seed=3):
 def test_rows_are_bit_identical_to_single_plants():
     params = _params(5)
     params[2] = params[2].replace(friction_model=1, io_delay_steps=1)
+    # Fractional I/O delays, alone and on top of a whole sample, and none.
+    params[0] = params[0].replace(io_delay=0.0)
+    params[1] = params[1].replace(io_delay=0.0043)
+    params[3] = params[3].replace(io_delay_steps=1, io_delay=0.01)
     seeds = [10, 11, 12, 13, 14]
     group = batch.BatchPlant(params, seeds, positions=0.2)
     singles = [pl.NonlinearPlant(p, seed=s) for p, s in zip(params, seeds)]
@@ -58,5 +62,7 @@ def test_shapes_are_checked():
         group.step(np.array([0.0, np.nan]), 0.01)
     with pytest.raises(ValueError, match='seeds'):
         batch.BatchPlant(_params(2), [0])
+    with pytest.raises(ValueError, match='io_delay'):
+        group.step(np.zeros(2), 0.5e-3)  # shorter than the default io_delay
     with pytest.raises(ValueError, match='positions'):
         group.reset([0.1, 0.2, 0.3])

@@ -64,16 +64,36 @@ def _steady_velocity(u, params=None):
     return float(np.mean(velocities[-5:]))
 
 
+FORMER_VALVE = {'spool_overlap': 0.02, 'spool_overlap_asymmetry': 0.0,
+                'spool_progressive_width': 0.0, 'port_restriction_ratio': 0.0,
+                'leakage_fraction': 0.01, 'nominal_flow': 700e-3 / 60}
+
+
 def test_open_loop_velocity_per_volt_is_about_one_metre_per_second():
-    """Notes §4.4: ~1 m/s per V beyond the dead band (measured here after 0.3 s: 0.39 m/s
-    at 0.5 V, 0.90 m/s at 1 V, i.e. 1.04 m/s per V between them)."""
-    v_half = _steady_velocity(0.5)
-    v_one = _steady_velocity(1.0)
+    """Notes §4.4: ~1 m/s per V beyond the dead band, with the former sharp, linear valve
+    (measured here after 0.3 s: 0.39 m/s at 0.5 V, 0.90 m/s at 1 V, 1.04 m/s per V)."""
+    former = rp.default_parameters(**FORMER_VALVE)
+    v_half = _steady_velocity(0.5, former)
+    v_one = _steady_velocity(1.0, former)
     assert 0.3 < v_half < 0.5
     assert 0.8 < v_one < 1.2
     assert 0.8 < (v_one - v_half) / 0.5 < 1.3
-    assert _steady_velocity(-1.0) == pytest.approx(-v_one, rel=1e-9)  # symmetric rig
-    assert abs(_steady_velocity(0.05)) < 1e-3  # inside the 0.1 V dead band
+    assert _steady_velocity(-1.0, former) == pytest.approx(-v_one, rel=1e-9)  # symmetric
+    assert abs(_steady_velocity(0.05, former)) < 1e-3  # inside the 0.1 V dead band
+
+
+def test_open_loop_velocity_of_the_catalogue_valve():
+    """The fitted MPYE-5 (valve_curve.py): a wider dead band, wider above 5 V than below,
+    and a steeper answer past it (measured: 0.00 / -0.06 m/s at +-0.3 V, 0.60 / -0.94 m/s
+    at +-1 V, 1.40 / -1.70 m/s at +-1.5 V: 1.6 and 1.5 m/s per V between 1 and 1.5 V,
+    as the catalogue's 31 %/V past the overlap against the former linear 20 %/V implies)."""
+    assert abs(_steady_velocity(0.3)) < 1e-3  # the side above 5 V: still closed
+    assert -0.15 < _steady_velocity(-0.3) < -0.02  # below 5 V: opening
+    v_one, v_minus = _steady_velocity(1.0), _steady_velocity(-1.0)
+    assert 0.4 < v_one < -v_minus < 1.2
+    for sign, v in ((1.0, v_one), (-1.0, v_minus)):
+        gain = (_steady_velocity(1.5 * sign) - v) / (0.5 * sign)
+        assert 1.2 < gain < 1.9
 
 
 def _jacobian(packed, x, set_point, n=7):
@@ -95,27 +115,33 @@ def test_linearisation_at_mid_stroke_matches_closed_form():
     agreement ~1e-9: a2 = -1274.8 1/s^2, g = 1424.2 m s^-3 V^-1, a3 = -30 1/s for the
     defaults). The spool loop is static in the 3rd-order model: dx_s / du = 1/5 per V.
     """
-    params = rp.default_parameters(spool_overlap=0.0, friction_model=friction.VISCOUS,
-                                   dac_bits=0)
-    packed = pl.pack_parameters(params)
-    x = pl.initial_state(packed, 0.225)
-    jac = _jacobian(packed, x, 0.0)
-    p0 = x[pl.S_PA]
-    area = packed[pl.P_AREA]
-    mass = params.moving_mass
-    vol = params.dead_volume_a + area * 0.225
-    n = params.polytropic_exponent
-    k_q = valve.flow_gain_at_null(packed[pl.P_CMAX], 0.0, p0, packed[pl.P_RHO_T])
-    a2_closed = -2 * n * p0 * area ** 2 / (mass * vol)
-    g_closed = 2 * n * packed[pl.P_RT] * area * k_q / (mass * vol)
-    v, pa, pb, xs = pl.S_V, pl.S_PA, pl.S_PB, pl.S_XS
-    a2_num = jac[v, pa] * jac[pa, v] + jac[v, pb] * jac[pb, v]
-    g_num = (jac[v, pa] * jac[pa, xs] + jac[v, pb] * jac[pb, xs]) / valve.COMMAND_HALF_SPAN
-    assert a2_num == pytest.approx(a2_closed, rel=1e-6)
-    assert g_num == pytest.approx(g_closed, rel=1e-6)
-    assert jac[v, v] == pytest.approx(-params.viscous_friction / mass, rel=1e-9)
-    assert a2_closed == pytest.approx(-1274.8, abs=0.5)
-    assert g_closed == pytest.approx(1424.2, abs=0.5)
+    # The fitted valve's series restriction steepens the null's gain by sqrt(1 + k^2)
+    # (valve.flow_gain_at_null); k = 0 and q_nN = 700 l/min give the pinned notes values.
+    for ratio, flow, g_pinned in ((0.0, 700e-3 / 60, 1424.2), (0.8874, None, None)):
+        params = rp.default_parameters(
+            spool_overlap=0.0, spool_overlap_asymmetry=0.0, spool_progressive_width=0.0,
+            port_restriction_ratio=ratio, friction_model=friction.VISCOUS, dac_bits=0,
+            leakage_fraction=0.01, **({} if flow is None else {'nominal_flow': flow}))
+        packed = pl.pack_parameters(params)
+        x = pl.initial_state(packed, 0.225)
+        jac = _jacobian(packed, x, 0.0)
+        p0 = x[pl.S_PA]
+        area = packed[pl.P_AREA]
+        mass = params.moving_mass
+        vol = params.dead_volume_a + area * 0.225
+        n = params.polytropic_exponent
+        k_q = valve.flow_gain_at_null(packed[pl.P_CMAX], 0.0, p0, packed[pl.P_RHO_T], ratio)
+        a2_closed = -2 * n * p0 * area ** 2 / (mass * vol)
+        g_closed = 2 * n * packed[pl.P_RT] * area * k_q / (mass * vol)
+        v, pa, pb, xs = pl.S_V, pl.S_PA, pl.S_PB, pl.S_XS
+        a2_num = jac[v, pa] * jac[pa, v] + jac[v, pb] * jac[pb, v]
+        g_num = (jac[v, pa] * jac[pa, xs] + jac[v, pb] * jac[pb, xs]) / valve.COMMAND_HALF_SPAN
+        assert a2_num == pytest.approx(a2_closed, rel=1e-6)
+        assert g_num == pytest.approx(g_closed, rel=1e-6)
+        assert jac[v, v] == pytest.approx(-params.viscous_friction / mass, rel=1e-9)
+        assert a2_closed == pytest.approx(-1274.8, abs=0.5)
+        if g_pinned is not None:
+            assert g_closed == pytest.approx(g_pinned, abs=0.5)
     # The full linearised model (spool dynamics, leakage K_c) agrees with the 3rd-order
     # closed form within 3 % in gain up to 5 Hz.
     b_vec = np.zeros(7)
@@ -241,13 +267,61 @@ def test_one_sample_io_delay():
     commands = [0.0] * 5 + [0.8] * 30
     traces = {}
     for delay in (0, 1):
-        plant = pl.NonlinearPlant(rp.default_parameters(io_delay_steps=delay), seed=0)
+        plant = pl.NonlinearPlant(rp.default_parameters(io_delay_steps=delay, io_delay=0.0),
+                                  seed=0)
         trace = []
         for u in commands:
             plant.step(u, 0.01)
             trace.append(plant.true_sample().position)
         traces[delay] = np.array(trace)
     assert np.array_equal(traces[1][1:], traces[0][:-1])
+
+
+def _delay_trace(steps=0, delay=0.0, dt=0.01):
+    commands = [0.0] * 5 + [1.2] * 25 + [-0.6] * 20
+    plant = pl.NonlinearPlant(rp.default_parameters(io_delay_steps=steps, io_delay=delay),
+                              seed=0)
+    trace = []
+    for u in commands:
+        plant.step(u, dt)
+        trace.append(plant.state)
+    return np.array(trace)
+
+
+def test_fractional_io_delay():
+    """The command acts io_delay after its sample: 0 = today's path, dt = one whole step."""
+    none = _delay_trace()
+    one_step = _delay_trace(steps=1)
+    # A delay of exactly one period is the whole-sample delay (the same substeps).
+    full = _delay_trace(delay=0.01)
+    assert np.max(np.abs(full[:, pl.S_Y] - one_step[:, pl.S_Y])) <= 1e-12
+    assert np.max(np.abs(full[:, pl.S_PA] - one_step[:, pl.S_PA])) <= 1e-6
+    # A fraction lies between, strictly while the carriage answers the step.
+    part = _delay_trace(delay=0.004)
+    y0, y1, yf = none[:, pl.S_Y], one_step[:, pl.S_Y], part[:, pl.S_Y]
+    rising = slice(8, 30)
+    assert np.all(y1[rising] < yf[rising]) and np.all(yf[rising] < y0[rising])
+    # ... and about 0.4 of the way (a small delay shifts the answer in time).
+    share = (y0[rising] - yf[rising]) / (y0[rising] - y1[rising])
+    assert np.median(share) == pytest.approx(0.4, abs=0.1)
+    # One whole step plus a fraction: the fraction's trace, one step later.
+    both = _delay_trace(steps=1, delay=0.004)
+    for column in (pl.S_Y, pl.S_V, pl.S_PA, pl.S_PB):
+        assert np.allclose(both[1:, column], part[:-1, column], rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match='io_delay'):
+        pl.NonlinearPlant(rp.default_parameters(io_delay=0.02), seed=0).step(0.0, 0.01)
+    with pytest.raises(ValueError, match='io_delay'):
+        rp.default_parameters(io_delay=-1e-3)
+
+
+def test_zero_io_delay_is_the_undelayed_path():
+    """io_delay = 0 integrates each step in one piece with the command just given."""
+    plant = pl.NonlinearPlant(rp.default_parameters(io_delay=0.0), seed=0)
+    state = plant.state
+    pl.advance(state, plant.packed_parameters, 1.2, 0.01)
+    plant.step(1.2, 0.01)
+    assert np.array_equal(plant.state, state)
+    assert state[pl.S_SET_POINT] == valve.spool_set_point(1.2, 0.0, 12)
 
 
 def test_sensors_measure_the_true_state():

@@ -70,20 +70,48 @@ def test_edge_flow_reverses_with_pressure():
     assert valve.edge_mass_flow(5e5, 5e5, c, B, R_LAM, RHO) == 0.0
 
 
+SHARP = (0.02, 0.02, 0.0, 0.0)  # the former valve: one overlap, sharp, proportional
+
+
 def test_edges_overlap_and_leakage():
-    c_max, c_lk, d0 = 2.75e-8, 2.75e-10, 0.02
+    c_max, c_lk = 2.75e-8, 2.75e-10
     for x_s in (0.0, 0.01, -0.02):
-        assert valve.edge_conductances(x_s, d0, c_max, c_lk) == (c_lk,) * 4
-    c_pa, c_ae, c_pb, c_be = valve.edge_conductances(0.51, d0, c_max, c_lk)
+        assert valve.edge_conductances(x_s, SHARP, c_max, c_lk) == (c_lk,) * 4
+    c_pa, c_ae, c_pb, c_be = valve.edge_conductances(0.51, SHARP, c_max, c_lk)
     assert (c_ae, c_pb) == (c_lk, c_lk)
     assert c_pa == c_be == pytest.approx(c_max * 0.5 + c_lk)
-    c_pa, c_ae, c_pb, c_be = valve.edge_conductances(-1.04, d0, c_max, c_lk)
+    c_pa, c_ae, c_pb, c_be = valve.edge_conductances(-1.04, SHARP, c_max, c_lk)
     assert (c_pa, c_be) == (c_lk, c_lk)
     assert c_ae == c_pb == c_max + c_lk  # overshoot past full opening is clipped
 
 
+def test_opening_per_side_rounded_corner_and_series_restriction():
+    d_lo, d_hi, w, k = 0.07, 0.12, 0.04, 0.9
+    x = np.linspace(-1.0, 1.0, 40001)
+    o = np.array([valve.spool_opening(v, d_lo, d_hi, w, k) for v in x])
+    assert valve.spool_opening(1.0, d_lo, d_hi, w, k) == pytest.approx(1.0, rel=1e-15)
+    assert valve.spool_opening(-1.0, d_lo, d_hi, w, k) == pytest.approx(1.0, rel=1e-15)
+    # Closed up to the start of each corner, d - w (1 - d), then rising on both sides.
+    assert np.all(o[np.abs(x) <= d_lo - w * (1 - d_lo)] == 0.0)
+    assert valve.spool_opening(0.09, d_lo, d_hi, w, k) > 0.0  # below 5 V: open
+    assert valve.spool_opening(0.07, d_lo, d_hi, w, k) == 0.0 < valve.spool_opening(
+        -0.07, d_lo, d_hi, w, k)  # the side above 5 V overlaps more
+    assert np.all(np.diff(o[x >= 0]) >= 0.0) and np.all(np.diff(o[x <= 0]) <= 0.0)
+    # C1 at the corner's ends: no jump in value or slope over a step of 5e-5.
+    assert np.max(np.abs(np.diff(o))) < 2e-4
+    slope = np.diff(o) / np.diff(x)
+    assert np.max(np.abs(np.diff(slope))) < 0.05
+    # Series restriction: steepest just past the corner (sqrt(1 + k^2) / (1 - d)), flatter
+    # at full opening (1 / ((1 + k^2) (1 - d))), the ratio (1 + k^2)^1.5.
+    beyond = x > d_hi + w * (1 - d_hi) + 1e-3
+    assert slope[beyond[:-1]][0] == pytest.approx(math.sqrt(1 + k * k) / (1 - d_hi), rel=0.01)
+    assert slope[-1] == pytest.approx(1 / ((1 + k * k) * (1 - d_hi)), rel=0.01)
+    # With w = k = 0 it is the former sharp overlap.
+    assert valve.spool_opening(0.51, 0.02, 0.02, 0.0, 0.0) == pytest.approx(0.5)
+
+
 def test_positive_spool_fills_a_and_vents_b():
-    args = (P_S, P_ATM, 0.02, 2.75e-8, 2.75e-10, B, R_LAM, RHO)
+    args = (P_S, P_ATM, (0.02, 0.02, 0.01, 0.5), 2.75e-8, 2.75e-10, B, R_LAM, RHO)
     m_a, m_b, m_s = valve.chamber_mass_flows(0.5, 4e5, 4e5, *args)
     assert m_a > 0.0 > m_b
     assert m_s > 0.0
@@ -104,8 +132,8 @@ def test_command_saturation_and_dac():
 
 def test_flow_gain_at_null_is_the_spool_derivative():
     # At the leakage equilibrium both edges of a chamber have the same gain (valve.py).
-    c_max, c_lk = 2.75e-8, 2.75e-10
-    args = (P_S, P_ATM, 0.0, c_max, c_lk, B, R_LAM, RHO)
+    c_max, c_lk, k = 2.75e-8, 2.75e-10, 0.9
+    args = (P_S, P_ATM, (0.0, 0.0, 0.0, k), c_max, c_lk, B, R_LAM, RHO)
 
     def net_a(p):
         return valve.chamber_mass_flows(0.0, p, p, *args)[0]
@@ -118,7 +146,7 @@ def test_flow_gain_at_null_is_the_spool_derivative():
     eps = 1e-6
     gain = (valve.chamber_mass_flows(eps, p0, p0, *args)[0]
             - valve.chamber_mass_flows(-eps, p0, p0, *args)[0]) / (2 * eps) / 5.0
-    assert gain == pytest.approx(valve.flow_gain_at_null(c_max, 0.0, p0, RHO), rel=1e-6)
+    assert gain == pytest.approx(valve.flow_gain_at_null(c_max, 0.0, p0, RHO, k), rel=1e-6)
 
 
 def test_the_simulated_valve_centre_is_the_interface_centre():

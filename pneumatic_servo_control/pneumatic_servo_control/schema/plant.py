@@ -21,6 +21,10 @@ PLANT_PARAMETERS = (
     read_only('rig.io_delay_steps', 'integer', 0, 'sample', 'Nonlinear model: computation/IO '
               'delay; 0 = each command acts over the interval it was given for, 1 = one step '
               'later', 0, 1),
+    read_only('rig.io_delay', 'double', -1.0, 's', 'Nonlinear model: fractional I/O delay on '
+              'top of rig.io_delay_steps, each command acting this long after its sample (at '
+              'most one period); < 0 = the value of rig_parameters.yaml, the latency measured '
+              'on the rig runner', -1.0, 1.0),
     read_only('seed', 'integer', 0, '', "Seed of the plant's random generator (sensor noise); "
               'the same seed gives the same run, bit for bit', 0, 2 ** 31 - 1),
     read_only('initial_position', 'double', 0.225, 'm', 'Carriage position at t = 0', 0.0, 0.45),

@@ -22,7 +22,7 @@ from numba import njit, prange
 import numpy as np
 
 from .etdrk4 import advance
-from .layout import N_STATE, pack_parameters, S_ACC, S_PA, S_PB, S_T, S_V, S_Y
+from .layout import N_STATE, P_TAU, pack_parameters, S_ACC, S_PA, S_PB, S_T, S_V, S_Y
 from .plant import check_step_arguments, initial_state
 from .rig_parameters import RigParameters
 from .sensor import make_sensors
@@ -123,7 +123,7 @@ class BatchPlant:
         if commands.shape != (len(self),):
             raise ValueError(f'commands must have shape ({len(self)},), got {commands.shape}')
         dt = float(dt)
-        check_step_arguments(commands, dt)
+        check_step_arguments(commands, dt, self._packed[:, P_TAU])
         advance_batch(self._states, self._packed, commands, dt)
 
     def true_samples(self):

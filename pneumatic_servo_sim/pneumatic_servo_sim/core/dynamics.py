@@ -15,11 +15,11 @@ from . import kernel_cache  # noqa: F401  (drops stale compiled kernels before a
 from . import valve
 from .cylinder import chamber_pressure_rates, chamber_volumes, end_stop_force
 from .friction import friction_force, LUGRE, lugre_stiff_rate
-from .layout import (N_DYNAMIC, P_AREA, P_B, P_CLK, P_CMAX, P_CSTOP, P_D0, P_FC, P_FLOAD,
+from .layout import (N_DYNAMIC, P_AREA, P_B, P_CLK, P_CMAX, P_CSTOP, P_FC, P_FLOAD,
                      P_FMODEL, P_FS, P_KSTOP, P_MASS, P_N, P_PATM, P_PS, P_RHO_T, P_RLAM, P_RT,
                      P_S0, P_S1, P_S2, P_STROKE, P_TSTICK, P_V0A, P_V0B, P_VS, P_VSTICK, P_WV,
                      P_ZV, S_MA, S_MB, S_MS, S_PA, S_PB, S_SET_POINT, S_V, S_XS, S_XSD, S_Y,
-                     S_Z)
+                     S_Z, valve_shape)
 
 
 @njit(cache=True)
@@ -31,7 +31,7 @@ def derivatives(x, set_point, prm, dx):
     p_b = x[S_PB]
     area = prm[P_AREA]
     m_a, m_b, m_s = valve.chamber_mass_flows(x[S_XS], p_a, p_b, prm[P_PS], prm[P_PATM],
-                                             prm[P_D0], prm[P_CMAX], prm[P_CLK], prm[P_B],
+                                             valve_shape(prm), prm[P_CMAX], prm[P_CLK], prm[P_B],
                                              prm[P_RLAM], prm[P_RHO_T])
     dp_a, dp_b = chamber_pressure_rates(p_a, p_b, y, v, m_a, m_b, area, prm[P_STROKE],
                                         prm[P_V0A], prm[P_V0B], prm[P_N], prm[P_RT])
@@ -65,7 +65,7 @@ def stiff_rates(x, prm):
     if int(prm[P_FMODEL]) == LUGRE:
         a_z = lugre_stiff_rate(x[S_V], prm[P_FC], prm[P_FS], prm[P_VS], prm[P_S0])
     dm_a, dm_b = valve.chamber_flow_self_slopes(x[S_XS], x[S_PA], x[S_PB], prm[P_PS],
-                                                prm[P_PATM], prm[P_D0], prm[P_CMAX],
+                                                prm[P_PATM], valve_shape(prm), prm[P_CMAX],
                                                 prm[P_CLK], prm[P_B], prm[P_RLAM],
                                                 prm[P_RHO_T])
     vol_a, vol_b = chamber_volumes(x[S_Y], prm[P_AREA], prm[P_STROKE], prm[P_V0A], prm[P_V0B])

@@ -32,8 +32,8 @@ import numpy as np
 
 from . import valve
 from .dynamics import derivatives, stiff_rates
-from .layout import (N_DYNAMIC, P_DAC, P_DELAY, P_HMAX, P_UOFF, S_ACC, S_PA, S_PB,
-                     S_SET_POINT, S_T, S_U_HELD, S_V, S_Z)
+from .layout import (N_DYNAMIC, P_DAC, P_DELAY, P_HMAX, P_TAU, P_UOFF, S_ACC, S_PA, S_PB,
+                     S_SET_POINT, S_T, S_U_HELD, S_U_HELD2, S_V, S_Z)
 
 #: Components whose frozen decay rate times the substep is below this are integrated by the
 #: plain RK4 part (well inside its stability bound of 2.8); above it exponentially.
@@ -87,15 +87,39 @@ def advance(state, prm, u, dt):
     """
     Integrate one plant over ``dt`` s with the command ``u`` (V from centre) held.
 
-    Updates ``state`` (length :data:`N_STATE`) in place; see the module docstring.
+    Updates ``state`` (length :data:`N_STATE`) in place; see the module docstring. The
+    I/O delay: ``io_delay_steps`` (``P_DELAY``, 0 or 1) whole samples plus ``io_delay``
+    (``P_TAU``, 0 <= tau <= dt, s): over the first ``tau`` of the interval the command that
+    was due before acts, then the due one (with 0 steps: the previous command, then ``u``;
+    with 1 step: the one before the previous, then the previous). ``tau = 0`` takes exactly
+    the path of a plant without a fractional delay; ``tau = dt`` the path of one more step.
     """
     if prm[P_DELAY] > 0.5:
-        u_applied = state[S_U_HELD]
+        u_before = state[S_U_HELD2]
+        u_due = state[S_U_HELD]
     else:
-        u_applied = u
+        u_before = state[S_U_HELD]
+        u_due = u
+    state[S_U_HELD2] = state[S_U_HELD]
     state[S_U_HELD] = u
-    set_point = valve.spool_set_point(u_applied, prm[P_UOFF], int(prm[P_DAC]))
-    state[S_SET_POINT] = set_point
+    tau = min(prm[P_TAU], dt)
+    if tau > 0.0:
+        set_point = valve.spool_set_point(u_before, prm[P_UOFF], int(prm[P_DAC]))
+        state[S_SET_POINT] = set_point
+        _integrate(state, prm, set_point, tau)
+    if dt - tau > 0.0:
+        set_point = valve.spool_set_point(u_due, prm[P_UOFF], int(prm[P_DAC]))
+        state[S_SET_POINT] = set_point
+        _integrate(state, prm, set_point, dt - tau)
+    k1 = np.empty(N_DYNAMIC)
+    derivatives(state[:N_DYNAMIC], state[S_SET_POINT], prm, k1)
+    state[S_ACC] = k1[S_V]
+    state[S_T] += dt
+
+
+@njit(cache=True)
+def _integrate(state, prm, set_point, dt):
+    """ETDRK4 over ``dt`` s in ``ceil(dt / max_substep)`` equal substeps, set point held."""
     n_sub = max(1, int(math.ceil(dt / prm[P_HMAX] - 1e-9)))
     h = dt / n_sub
     x = state[:N_DYNAMIC]
@@ -145,6 +169,3 @@ def advance(state, prm, u, dt):
             k4[j] += rates[j] * xs[j]
             x[j] = (e_full[j] * x[j] + w1[j] * k1[j] + w23[j] * (k2[j] + k3[j])
                     + w4[j] * k4[j])
-    derivatives(x, set_point, prm, k1)
-    state[S_ACC] = k1[S_V]
-    state[S_T] += dt

@@ -23,11 +23,12 @@ from .dynamics import acceleration_at, derivatives, state_derivative, stiff_rate
 from .etdrk4 import advance, ETD_THRESHOLD
 from .friction import LUGRE, stribeck_curve
 from .layout import (N_DYNAMIC, N_PACKED, N_STATE, P_AREA, P_B, P_CLK, P_CMAX, P_CSTOP, P_D0,
-                     P_DAC, P_DELAY, P_FC, P_FLOAD, P_FMODEL, P_FS, P_HMAX, P_KSTOP, P_MASS,
-                     P_N, P_PATM, P_PS, P_RHO_T, P_RLAM, P_RT, P_S0, P_S1, P_S2, P_STROKE,
-                     P_TSTICK, P_UOFF, P_V0A, P_V0B, P_VS, P_VSTICK, P_WV, P_ZV,
-                     pack_parameters, S_ACC, S_MA, S_MB, S_MS, S_PA, S_PB, S_SET_POINT, S_T,
-                     S_U_HELD, S_V, S_XS, S_XSD, S_Y, S_Z, STATE_NAMES)
+                     P_D0H, P_DAC, P_DELAY, P_FC, P_FLOAD, P_FMODEL, P_FS, P_HMAX, P_KR,
+                     P_KSTOP, P_MASS, P_N, P_PATM, P_PS, P_PW, P_RHO_T, P_RLAM, P_RT, P_S0,
+                     P_S1, P_S2, P_STROKE, P_TAU, P_TSTICK, P_UOFF, P_V0A, P_V0B, P_VS,
+                     P_VSTICK, P_WV, P_ZV, pack_parameters, S_ACC, S_MA, S_MB, S_MS, S_PA,
+                     S_PB, S_SET_POINT, S_T, S_U_HELD, S_U_HELD2, S_V, S_XS, S_XSD, S_Y, S_Z,
+                     STATE_NAMES, valve_shape)
 from .rig_parameters import default_parameters, RigParameters
 from .sensor import make_sensors, PositionSensor, PressureSensor
 
@@ -36,12 +37,12 @@ __all__ = [
     'derivatives', 'ETD_THRESHOLD', 'initial_state', 'make_sensors', 'N_DYNAMIC',
     'N_PACKED', 'N_STATE', 'NonlinearPlant', 'null_equilibrium_pressures',
     'pack_parameters', 'PositionSensor', 'PressureSensor', 'STATE_NAMES', 'state_derivative',
-    'stiff_rates', 'P_AREA', 'P_B', 'P_CLK', 'P_CMAX', 'P_CSTOP', 'P_D0', 'P_DAC', 'P_DELAY',
-    'P_FC', 'P_FLOAD', 'P_FMODEL', 'P_FS', 'P_HMAX', 'P_KSTOP', 'P_MASS', 'P_N', 'P_PATM',
-    'P_PS', 'P_RHO_T', 'P_RLAM', 'P_RT', 'P_S0', 'P_S1', 'P_S2', 'P_STROKE', 'P_TSTICK',
-    'P_UOFF', 'P_V0A', 'P_V0B', 'P_VS', 'P_VSTICK', 'P_WV', 'P_ZV', 'S_ACC', 'S_MA', 'S_MB',
-    'S_MS', 'S_PA', 'S_PB', 'S_SET_POINT', 'S_T', 'S_U_HELD', 'S_V', 'S_XS', 'S_XSD', 'S_Y',
-    'S_Z']
+    'stiff_rates', 'P_AREA', 'P_B', 'P_CLK', 'P_CMAX', 'P_CSTOP', 'P_D0', 'P_D0H', 'P_DAC',
+    'P_DELAY', 'P_FC', 'P_FLOAD', 'P_FMODEL', 'P_FS', 'P_HMAX', 'P_KR', 'P_KSTOP', 'P_MASS',
+    'P_N', 'P_PATM', 'P_PS', 'P_PW', 'P_RHO_T', 'P_RLAM', 'P_RT', 'P_S0', 'P_S1', 'P_S2',
+    'P_STROKE', 'P_TAU', 'P_TSTICK', 'P_UOFF', 'P_V0A', 'P_V0B', 'P_VS', 'P_VSTICK', 'P_WV',
+    'P_ZV', 'S_ACC', 'S_MA', 'S_MB', 'S_MS', 'S_PA', 'S_PB', 'S_SET_POINT', 'S_T', 'S_U_HELD',
+    'S_U_HELD2', 'S_V', 'S_XS', 'S_XSD', 'S_Y', 'S_Z', 'valve_shape']
 
 
 def chamber_equilibrium_pressure(packed, spool_position, chamber):
@@ -55,7 +56,7 @@ def chamber_equilibrium_pressure(packed, spool_position, chamber):
 
     def net_flow(p):
         flows = valve.chamber_mass_flows(spool_position, p, p, packed[P_PS], packed[P_PATM],
-                                         packed[P_D0], packed[P_CMAX], packed[P_CLK],
+                                         valve_shape(packed), packed[P_CMAX], packed[P_CLK],
                                          packed[P_B], packed[P_RLAM], packed[P_RHO_T])
         return flows[index]
 
@@ -110,10 +111,13 @@ def initial_state(packed, position, velocity=0.0, pressure_a=None, pressure_b=No
     return state
 
 
-def check_step_arguments(u, dt):
-    """Raise ``ValueError`` for a non-finite command or a non-positive step."""
+def check_step_arguments(u, dt, io_delay=0.0):
+    """Raise ``ValueError`` for a non-finite command, a non-positive step or one < io_delay."""
     if not math.isfinite(dt) or dt <= 0.0:
         raise ValueError(f'dt must be a finite number of seconds > 0, got {dt!r}')
+    if np.any(io_delay > dt):
+        raise ValueError(f'dt = {dt!r} s is shorter than the rig\'s io_delay '
+                         f'{np.max(io_delay)!r} s (a fractional delay of at most one step)')
     finite = math.isfinite(u) if isinstance(u, float) else bool(np.all(np.isfinite(u)))
     if not finite:
         raise ValueError(f'u must be finite volts, got {u!r}')
@@ -181,7 +185,7 @@ class NonlinearPlant(Plant):
         """Integrate ``dt`` s with ``u`` (V from centre) held; see :func:`advance`."""
         u = float(u)
         dt = float(dt)
-        check_step_arguments(u, dt)
+        check_step_arguments(u, dt, self._packed[P_TAU])
         advance(self._state, self._packed, u, dt)
 
     def true_sample(self):

@@ -326,8 +326,7 @@ def _check_physics(v):
     if ratio >= r_lin:
         raise ValueError('the q_nN rating pressures fall inside the laminar segment; '
                          'lower laminar_pressure_ratio')
-    if not 0.0 <= v['spool_overlap'] < 1.0:
-        raise ValueError(f'spool_overlap must be in [0, 1), got {v["spool_overlap"]!r}')
+    _check_valve_opening(v)
     if v['static_friction'] < v['coulomb_friction']:
         raise ValueError(f'static_friction {v["static_friction"]!r} N must be >= '
                          f'coulomb_friction {v["coulomb_friction"]!r} N')
@@ -339,9 +338,37 @@ def _check_physics(v):
                          f'got {v["friction_model"]!r}')
     if v['io_delay_steps'] not in (0, 1):
         raise ValueError(f'io_delay_steps must be 0 or 1, got {v["io_delay_steps"]!r}')
+    if v['io_delay'] < 0.0:
+        raise ValueError(f'io_delay must be >= 0 s, got {v["io_delay"]!r}')
     for name in ('dac_bits', 'position_adc_bits', 'pressure_adc_bits'):
         if v[name] > 32:
             raise ValueError(f'{name} must be <= 32, got {v[name]!r}')
+
+
+def side_overlaps(v):
+    """``(d_lo, d_hi)``: the overlaps below and above the 5 V centre of values ``v``."""
+    return (v['spool_overlap'] - v['spool_overlap_asymmetry'],
+            v['spool_overlap'] + v['spool_overlap_asymmetry'])
+
+
+def max_progressive_width(v):
+    """Largest ``spool_progressive_width`` that keeps the centre closed (valve.spool_opening)."""
+    return min(d / (1.0 - d) for d in side_overlaps(v))
+
+
+def _check_valve_opening(v):
+    for side, d in zip(('below', 'above'), side_overlaps(v)):
+        if not 0.0 <= d < 1.0:
+            raise ValueError(f'the overlap {side} the centre, spool_overlap -+ '
+                             f'spool_overlap_asymmetry = {d!r}, must be in [0, 1)')
+    width = v['spool_progressive_width']
+    if not 0.0 <= width <= max_progressive_width(v) * (1.0 + 1e-12):
+        raise ValueError(f'spool_progressive_width {width!r} must be in [0, d / (1 - d)] of '
+                         f'the smaller overlap d (else the centre opens), here '
+                         f'[0, {max_progressive_width(v)!r}]')
+    if v['port_restriction_ratio'] < 0.0:
+        raise ValueError(f'port_restriction_ratio must be >= 0, got '
+                         f'{v["port_restriction_ratio"]!r}')
 
 
 def default_parameters(**overrides):
@@ -367,8 +394,10 @@ def sample_parameters(rng, base=None, fixed=()):
     Parameters are drawn in the YAML order, one variate each, so the same generator state
     gives the same rig. Two draws depend on earlier ones so that the model stays physical,
     still inside the stated ranges: ``static_friction`` is drawn from
-    ``[max(low, coulomb_friction), high]`` and ``bristle_damping`` is capped at 0.9 of the
-    critical value ``2 sqrt(bristle_stiffness * moving_mass)`` (notes §4.2).
+    ``[max(low, coulomb_friction), high]``, ``bristle_damping`` is capped at 0.9 of the
+    critical value ``2 sqrt(bristle_stiffness * moving_mass)`` (notes §4.2), and
+    ``spool_progressive_width`` at the widest corner that keeps the centre closed
+    (:func:`max_progressive_width`).
 
     Args:
         rng: ``numpy.random.Generator`` (or a seed for ``numpy.random.default_rng``).
@@ -395,6 +424,9 @@ def sample_parameters(rng, base=None, fixed=()):
             _draw(rng, spec)
         elif name == 'static_friction':
             values[name] = _draw(rng, spec, low=max(spec.range[0], values['coulomb_friction']))
+        elif name == 'spool_progressive_width':
+            high = min(spec.range[1], max_progressive_width(values))
+            values[name] = _draw(rng, spec, high=max(high, spec.range[0]))
         elif name == 'bristle_damping':
             critical = 2.0 * math.sqrt(values['bristle_stiffness'] * values['moving_mass'])
             high = min(spec.range[1], 0.9 * critical)

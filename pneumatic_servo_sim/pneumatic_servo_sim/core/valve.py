@@ -13,11 +13,22 @@ Spool (the valve's internal position loop, second order)::
 
     x_s'' = omega_v^2 (s - x_s) - 2 zeta_v omega_v x_s'
 
-Four metering edges with overlap d0 and critical-centre leakage C_lk on every edge::
+Four metering edges with an overlap per side (d_lo for commands below 5 V, d_hi above),
+a progressive opening of half-width w around the overlap, a series port restriction
+(ratio k of the metering edge's full conductance to the port's) and critical-centre
+leakage C_lk on every edge::
 
-    o(x_s) = min(1, max(0, (|x_s| - d0) / (1 - d0)))
+    z      = (|x_s| - d) / (1 - d)                      d = d_hi (x_s >= 0) or d_lo
+    r(z)   = 0 (z <= -w),  (z + w)^2 / (4 w) (|z| < w),  min(z, 1) (z >= w)
+    o(x_s) = r sqrt(1 + k^2) / sqrt(1 + k^2 r^2)        (o(1) = 1)
     x_s > 0:  C_PA = C_BE = C_max o + C_lk,  C_AE = C_PB = C_lk
     x_s < 0:  C_PB = C_AE = C_max o + C_lk,  C_PA = C_BE = C_lk
+
+``r`` is the ramp of a plain overlap with its corner rounded over ``|z| < w`` (C1); ``o``
+is the conductance of two restrictions in series, ``1 / C^2 = 1 / (r C_m)^2 + 1 / C_p^2``
+normalised to full opening, which makes the curve steep just past the overlap and flatter
+towards full opening. The five numbers were fitted to Festo's static flow curve of the
+MPYE-5 (config/mpye_flow_curve.csv, fit in valve_curve.py; docs/simulator.md).
 
 Mass flow through one edge, ISO 6358 form (Locateli, De Negri, De Pieri, DSCC 2011;
 ISO 6358-1 without the subsonic exponent and cracking term)::
@@ -142,32 +153,55 @@ def spool_acceleration(x_s, x_s_dot, set_point, omega, zeta):
 
 
 @njit(cache=True)
-def spool_opening(x_s, overlap):
-    """Fraction of the full metering area opened at spool position ``x_s`` (overlap d0)."""
-    o = (abs(x_s) - overlap) / (1.0 - overlap)
-    return min(max(o, 0.0), 1.0)
+def spool_opening(x_s, overlap_low, overlap_high, width, ratio):
+    """
+    Fraction of the full metering conductance opened at spool position ``x_s``.
+
+    Args:
+        x_s: normalised spool position (>= 0: commands above 5 V).
+        overlap_low: overlap d_lo of the side below 5 V, fraction of the spool stroke.
+        overlap_high: overlap d_hi of the side above 5 V.
+        width: half-width w of the rounded corner (0: a sharp overlap).
+        ratio: series restriction ratio k (0: opening proportional to the spool travel).
+
+    """
+    d = overlap_high if x_s >= 0.0 else overlap_low
+    z = (abs(x_s) - d) / (1.0 - d)
+    if z <= -width:
+        return 0.0
+    if z < width:
+        r = (z + width) * (z + width) / (4.0 * width)
+    else:
+        r = min(z, 1.0)
+    k2 = ratio * ratio
+    return r * math.sqrt((1.0 + k2) / (1.0 + k2 * r * r))
 
 
 @njit(cache=True)
-def edge_conductances(x_s, overlap, c_max, c_leak):
-    """Sonic conductances ``(C_PA, C_AE, C_PB, C_BE)`` in m^3/(s Pa) at spool ``x_s``."""
-    c_open = c_max * spool_opening(x_s, overlap) + c_leak
+def edge_conductances(x_s, shape, c_max, c_leak):
+    """
+    Sonic conductances ``(C_PA, C_AE, C_PB, C_BE)`` in m^3/(s Pa) at spool ``x_s``.
+
+    ``shape`` is the opening characteristic ``(d_lo, d_hi, w, k)`` of :func:`spool_opening`.
+    """
+    c_open = c_max * spool_opening(x_s, shape[0], shape[1], shape[2], shape[3]) + c_leak
     if x_s >= 0.0:
         return c_open, c_leak, c_leak, c_open
     return c_leak, c_open, c_open, c_leak
 
 
 @njit(cache=True)
-def chamber_mass_flows(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, b, r_lam, rho_t):
+def chamber_mass_flows(x_s, p_a, p_b, p_s, p_atm, shape, c_max, c_leak, b, r_lam, rho_t):
     """
     Net mass flows into chambers A and B and out of the supply, kg/s.
 
     Returns:
         ``(m_a, m_b, m_supply)``: flow into A, into B, and drawn from the supply (the last
-        for air-consumption bookkeeping).
+        for air-consumption bookkeeping). ``shape``: ``(d_lo, d_hi, w, k)``, see
+        :func:`spool_opening`.
 
     """
-    c_pa, c_ae, c_pb, c_be = edge_conductances(x_s, overlap, c_max, c_leak)
+    c_pa, c_ae, c_pb, c_be = edge_conductances(x_s, shape, c_max, c_leak)
     in_a = edge_mass_flow(p_s, p_a, c_pa, b, r_lam, rho_t)
     out_a = edge_mass_flow(p_a, p_atm, c_ae, b, r_lam, rho_t)
     in_b = edge_mass_flow(p_s, p_b, c_pb, b, r_lam, rho_t)
@@ -176,7 +210,7 @@ def chamber_mass_flows(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, b, r_l
 
 
 @njit(cache=True)
-def chamber_flow_self_slopes(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, b, r_lam,
+def chamber_flow_self_slopes(x_s, p_a, p_b, p_s, p_atm, shape, c_max, c_leak, b, r_lam,
                              rho_t):
     """
     ``(d m_a / d p_a, d m_b / d p_b)`` in kg/(s Pa), both <= 0.
@@ -185,7 +219,7 @@ def chamber_flow_self_slopes(x_s, p_a, p_b, p_s, p_atm, overlap, c_max, c_leak, 
     r = 1 a small chamber's pressure relaxes at up to ~2e4 1/s). Kept apart from
     :func:`chamber_mass_flows` because it is needed once per substep, the flows four times.
     """
-    c_pa, c_ae, c_pb, c_be = edge_conductances(x_s, overlap, c_max, c_leak)
+    c_pa, c_ae, c_pb, c_be = edge_conductances(x_s, shape, c_max, c_leak)
     d_in_a = edge_flow_and_slopes(p_s, p_a, c_pa, b, r_lam, rho_t)[2]
     d_out_a = edge_flow_and_slopes(p_a, p_atm, c_ae, b, r_lam, rho_t)[1]
     d_in_b = edge_flow_and_slopes(p_s, p_b, c_pb, b, r_lam, rho_t)[2]
@@ -211,13 +245,16 @@ def sonic_conductance(nominal_flow, p_1, p_2, b, r_lam=0.999999):
     return nominal_flow / (p_1 * psi)
 
 
-def flow_gain_at_null(c_max, overlap, pressure, rho_t):
+def flow_gain_at_null(c_max, overlap, pressure, rho_t, ratio=0.0):
     """
     Closed-form mass-flow gain K_q (kg/s per V) of one chamber at the null, beyond d0.
 
     At the leakage equilibrium both edges of a chamber give the same gain (the supply edge
     ``rho_t C_max p_s psi(p0/p_s)`` equals the choked exhaust edge ``rho_t C_max p0`` by the
-    flow balance), so ``K_q = rho_t C_max p0 / (5 V (1 - d0))`` when the exhaust is choked
-    (``p_atm / p0 <= b``). Used as the independent oracle for the linearisation test.
+    flow balance), so ``K_q = rho_t C_max p0 sqrt(1 + k^2) / (5 V (1 - d0))`` when the
+    exhaust is choked (``p_atm / p0 <= b``) and the corner is sharp (w = 0); ``sqrt(1 + k^2)``
+    is the slope of :func:`spool_opening` at the start of its travel. Used as the
+    independent oracle for the linearisation test.
     """
-    return rho_t * c_max * pressure / (COMMAND_HALF_SPAN * (1.0 - overlap))
+    return (rho_t * c_max * pressure * math.sqrt(1.0 + ratio * ratio)
+            / (COMMAND_HALF_SPAN * (1.0 - overlap)))
