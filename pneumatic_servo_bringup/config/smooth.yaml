@@ -121,6 +121,7 @@ plant_simulator:
       randomise: false
       moving_mass: 0.0
       io_delay_steps: 0
+      valve: catalogue
       io_delay: -1.0
     seed: 0
     initial_position: 0.225

@@ -32,11 +32,17 @@ def make_rig_parameters(values=None):
     if v['rig.io_delay'] >= 0.0:
         overrides['io_delay'] = float(v['rig.io_delay'])
     fixed = ()
+    if v['rig.valve'] == 'former':
+        from pneumatic_servo_sim.core.rig_parameters import FORMER_VALVE
+        overrides.update(FORMER_VALVE)
+        fixed = tuple(FORMER_VALVE)
+    elif v['rig.valve'] != 'catalogue':
+        raise ValueError(f"rig.valve {v['rig.valve']!r} is unknown; valid: catalogue, former")
     if v['rig.moving_mass'] > 0.0:
         # A payload is a configuration of the rig, not an uncertainty: a randomised rig
         # keeps it (rig_parameters.yaml, the note above its parameters).
         overrides['moving_mass'] = v['rig.moving_mass']
-        fixed = ('moving_mass',)
+        fixed += ('moving_mass',)
     rig = default_parameters(**overrides)
     if v['rig.randomise']:
         # A separate stream from the sensor's, so randomising does not shift the noise.

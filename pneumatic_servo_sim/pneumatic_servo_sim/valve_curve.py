@@ -20,8 +20,9 @@ import os
 import numpy as np
 
 from pneumatic_servo_sim.core import valve
+from pneumatic_servo_sim.core.dynamics import valve_shape
 from pneumatic_servo_sim.core.layout import (P_B, P_CLK, P_CMAX, P_DAC, P_RHO_T, P_RLAM,
-                                             P_UOFF, pack_parameters, valve_shape)
+                                             P_UOFF, pack_parameters)
 from pneumatic_servo_sim.core.rig_parameters import default_parameters, find_parameter_file
 
 CURVE_NAME = 'mpye_flow_curve.csv'
@@ -48,7 +49,7 @@ def load_curve(path=None):
 
 def static_flow_percent(params, volts):
     """
-    The model's static flow at the q_nN rating pressures (6 -> 5 bar), % of 700 l/min.
+    Return the model's static flow at the q_nN pressures (6 -> 5 bar), % of 700 l/min.
 
     Args:
         params: :class:`RigParameters` of the valve.

@@ -99,17 +99,20 @@ def test_mass_bookkeeping_matches_flow_integral():
 
 
 def test_pressures_stay_within_atmosphere_and_supply():
-    """Random +-1 V staircases on random rigs, through the end stops.
+    """Random +-0.8 V staircases on random rigs, through the end stops.
 
     Larger commands (2-5 V) slam the carriage into a stop at > 2 m/s; then the closed-off
     chamber is compressed above p_s (up to ~20 % measured) before the valve relieves it.
-    That is physics, not an integration error, so this bound is asserted for |u| <= 1 V.
+    That is physics, not an integration error, so this bound is asserted for gentle
+    impacts: |u| <= 0.8 V (at most 0.95 m/s measured on these rigs). With the catalogue
+    valve's steeper opening, +-1 V took one random rig (k = 1.23) into the stop at 1.25 m/s
+    and 1.5 % above p_s; on the former linear valve +-1 V stayed at about 1 m/s.
     """
     rng = np.random.default_rng(11)
     for trial in range(6):
         params = rp.sample_parameters(rng) if trial else rp.default_parameters()
         plant = pl.NonlinearPlant(params, seed=trial)
-        for u in np.repeat(rng.uniform(-1.0, 1.0, 30), 10):
+        for u in np.repeat(rng.uniform(-0.8, 0.8, 30), 10):
             plant.step(u, 0.01)
             s = plant.true_sample()
             for p in (s.pressure_a, s.pressure_b):

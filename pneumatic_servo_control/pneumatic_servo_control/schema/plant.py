@@ -21,6 +21,10 @@ PLANT_PARAMETERS = (
     read_only('rig.io_delay_steps', 'integer', 0, 'sample', 'Nonlinear model: computation/IO '
               'delay; 0 = each command acts over the interval it was given for, 1 = one step '
               'later', 0, 1),
+    read_only('rig.valve', 'string', 'catalogue', '', "Nonlinear model: 'catalogue' = the "
+              "valve fitted to Festo's MPYE-5 flow curve (rig_parameters.yaml), 'former' = the "
+              'earlier sharp 0.1 V overlap, linear valve the controller presets were tuned on '
+              '(kept when the rig is randomised)', choices=('catalogue', 'former')),
     read_only('rig.io_delay', 'double', -1.0, 's', 'Nonlinear model: fractional I/O delay on '
               'top of rig.io_delay_steps, each command acting this long after its sample (at '
               'most one period); < 0 = the value of rig_parameters.yaml, the latency measured '

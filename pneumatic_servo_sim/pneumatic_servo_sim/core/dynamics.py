@@ -15,11 +15,17 @@ from . import kernel_cache  # noqa: F401  (drops stale compiled kernels before a
 from . import valve
 from .cylinder import chamber_pressure_rates, chamber_volumes, end_stop_force
 from .friction import friction_force, LUGRE, lugre_stiff_rate
-from .layout import (N_DYNAMIC, P_AREA, P_B, P_CLK, P_CMAX, P_CSTOP, P_FC, P_FLOAD,
-                     P_FMODEL, P_FS, P_KSTOP, P_MASS, P_N, P_PATM, P_PS, P_RHO_T, P_RLAM, P_RT,
-                     P_S0, P_S1, P_S2, P_STROKE, P_TSTICK, P_V0A, P_V0B, P_VS, P_VSTICK, P_WV,
-                     P_ZV, S_MA, S_MB, S_MS, S_PA, S_PB, S_SET_POINT, S_V, S_XS, S_XSD, S_Y,
-                     S_Z, valve_shape)
+from .layout import (N_DYNAMIC, P_AREA, P_B, P_CLK, P_CMAX, P_CSTOP, P_D0, P_D0H, P_FC,
+                     P_FLOAD, P_FMODEL, P_FS, P_KR, P_KSTOP, P_MASS, P_N, P_PATM, P_PS, P_PW,
+                     P_RHO_T, P_RLAM, P_RT, P_S0, P_S1, P_S2, P_STROKE, P_TSTICK, P_V0A, P_V0B,
+                     P_VS, P_VSTICK, P_WV, P_ZV, S_MA, S_MB, S_MS, S_PA, S_PB, S_SET_POINT, S_V,
+                     S_XS, S_XSD, S_Y, S_Z)
+
+
+@njit(cache=True)
+def valve_shape(prm):
+    """Return the opening characteristic ``(d_lo, d_hi, w, k)`` (valve.spool_opening)."""
+    return (prm[P_D0], prm[P_D0H], prm[P_PW], prm[P_KR])
 
 
 @njit(cache=True)

@@ -20,7 +20,6 @@ The first :data:`N_DYNAMIC` entries are integrated; the rest are set by ``advanc
 
 import math
 
-from numba import njit
 import numpy as np
 
 from . import valve
@@ -95,9 +94,3 @@ def pack_parameters(params):
     p[P_DELAY] = params.io_delay_steps
     p[P_TAU] = params.io_delay
     return p
-
-
-@njit(cache=True)
-def valve_shape(packed):
-    """The opening characteristic ``(d_lo, d_hi, w, k)`` (valve.spool_opening) of ``packed``."""
-    return (packed[P_D0], packed[P_D0H], packed[P_PW], packed[P_KR])

@@ -19,7 +19,8 @@ import scipy.optimize
 
 from . import valve
 from .base import Plant, PlantSample
-from .dynamics import acceleration_at, derivatives, state_derivative, stiff_rates
+from .dynamics import (acceleration_at, derivatives, state_derivative, stiff_rates,
+                       valve_shape)
 from .etdrk4 import advance, ETD_THRESHOLD
 from .friction import LUGRE, stribeck_curve
 from .layout import (N_DYNAMIC, N_PACKED, N_STATE, P_AREA, P_B, P_CLK, P_CMAX, P_CSTOP, P_D0,
@@ -28,7 +29,7 @@ from .layout import (N_DYNAMIC, N_PACKED, N_STATE, P_AREA, P_B, P_CLK, P_CMAX, P
                      P_S1, P_S2, P_STROKE, P_TAU, P_TSTICK, P_UOFF, P_V0A, P_V0B, P_VS,
                      P_VSTICK, P_WV, P_ZV, pack_parameters, S_ACC, S_MA, S_MB, S_MS, S_PA,
                      S_PB, S_SET_POINT, S_T, S_U_HELD, S_U_HELD2, S_V, S_XS, S_XSD, S_Y, S_Z,
-                     STATE_NAMES, valve_shape)
+                     STATE_NAMES)
 from .rig_parameters import default_parameters, RigParameters
 from .sensor import make_sensors, PositionSensor, PressureSensor
 
@@ -116,7 +117,7 @@ def check_step_arguments(u, dt, io_delay=0.0):
     if not math.isfinite(dt) or dt <= 0.0:
         raise ValueError(f'dt must be a finite number of seconds > 0, got {dt!r}')
     if np.any(io_delay > dt):
-        raise ValueError(f'dt = {dt!r} s is shorter than the rig\'s io_delay '
+        raise ValueError(f"dt = {dt!r} s is shorter than the rig's io_delay "
                          f'{np.max(io_delay)!r} s (a fractional delay of at most one step)')
     finite = math.isfinite(u) if isinstance(u, float) else bool(np.all(np.isfinite(u)))
     if not finite:

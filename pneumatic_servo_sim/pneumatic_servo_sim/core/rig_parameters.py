@@ -22,6 +22,13 @@ import sys
 import numpy as np
 
 CONFIG_ENV = 'PNEUMATIC_SERVO_SIM_CONFIG'
+#: The valve of the defaults before the fit to Festo's curve (one overlap of 0.02 = 0.1 V,
+#: a sharp corner, opening proportional to the spool travel, 1 % leakage, 700 l/min): the
+#: rig on which the controller presets were tuned (``rig.valve: former``). It is 5.6
+#: %-points RMS from the catalogue curve (valve_curve.py); the YAML holds the fitted valve.
+FORMER_VALVE = {'spool_overlap': 0.02, 'spool_overlap_asymmetry': 0.0,
+                'spool_progressive_width': 0.0, 'port_restriction_ratio': 0.0,
+                'leakage_fraction': 0.01, 'nominal_flow': 1.16667e-2}
 CONFIG_NAME = 'rig_parameters.yaml'
 PACKAGE_NAME = 'pneumatic_servo_sim'
 
