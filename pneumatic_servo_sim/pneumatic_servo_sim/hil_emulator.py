@@ -302,7 +302,11 @@ class HilEmulator:
 def make_board(seed=0, initial_position=0.225, model='nonlinear', pot_offset=0.0,
                pot_gain=10.0 / 0.45, pot_direction=1):
     """Return a board emulator in front of a freshly built plant (``plant_factory`` parameters)."""
-    plant = make_plant({'model': model, 'seed': seed, 'initial_position': initial_position})
+    # No modelled I/O delay (rig.io_delay 0): the emulated board runs on the wall clock, so
+    # the loop's own latency delays each command, and the plant is integrated in chunks of
+    # whatever length the line leaves idle, not one sample at a time.
+    plant = make_plant({'model': model, 'seed': seed, 'initial_position': initial_position,
+                        'rig.io_delay': 0.0})
     plant.step(0.0, 1e-4)  # load or compile the compiled kernels now, not at the first frame
     board = BoardEmulator(plant, pot_offset=pot_offset, pot_gain=pot_gain,
                           pot_direction=pot_direction)

@@ -69,6 +69,10 @@ class PlantSimulator(Node):
         self.period_ns = int(round(self.period * 1e9))
         duration = values['duration']
         self.total_steps = int(round(duration / self.period)) if duration > 0 else None
+        if self.mode != 'lockstep' and plant_values['rig.io_delay'] < 0.0:
+            # On the wall clock the loop's own latency delays each command already (the
+            # measured default of rig_parameters.yaml stands in for it in lockstep runs).
+            plant_values['rig.io_delay'] = 0.0
         self.plant = make_plant(plant_values)
         self.model = plant_values['model']
         self.done_future = Future() if values['exit_when_done'] else None

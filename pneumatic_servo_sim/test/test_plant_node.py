@@ -53,7 +53,7 @@ def test_lockstep_waits_for_each_command_and_owns_clock(rig):
         assert ros.spin_until(lambda: any(m.sequence == k for m in got['meas']))
         meas = [m for m in got['meas'] if m.sequence == k][-1]
         assert stamp_to_ns(meas.header.stamp) == k * 10_000_000
-        _answer(pub, meas)
+        _answer(pub, meas, voltage=6.0)  # past the valve's dead band (0.6 V above 5 V)
         assert ros.spin_until(lambda: plant.k == k + 1 or plant.done)
     assert plant.done and plant.k == 5
     assert ros.spin_until(lambda: len(got['clock']) >= 5)
@@ -62,8 +62,8 @@ def test_lockstep_waits_for_each_command_and_owns_clock(rig):
     truth = got['truth'][-1]
     assert truth.model == plant.model
     if plant.model == 'linear':
-        assert truth.velocity > 0.0  # 0.3 V of command pushes towards +y
-    else:  # the chambers: A fills, B empties under +0.3 V, within supply and atmosphere
+        assert truth.velocity > 0.0  # 1 V of command pushes towards +y
+    else:  # the chambers: A fills, B empties under +1 V, within supply and atmosphere
         first = got['truth'][0]
         assert truth.pressure_a > first.pressure_a and truth.pressure_b < first.pressure_b
         assert 1.0e5 < truth.pressure_b < truth.pressure_a < 7.1e5
