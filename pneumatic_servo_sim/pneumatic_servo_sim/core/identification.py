@@ -290,9 +290,11 @@ def run_identification_experiment(plant, duration=30.0, dt=0.01, gain=10.0, cent
     The loop is ``u_k = sat(gain (r_k - y_k) + d_k)``: a P controller (V/m) on the measured
     position tracking ``r = centre + amplitude/3 (sin(2 pi 0.13 t) + sin(2 pi 0.31 t +
     1) + sin(2 pi 0.71 t + 2))`` plus a random binary dither ``d = +-dither`` V held for
-    ``dither_hold`` samples. The dither is larger than the valve's dead band (0.1 V) so the
-    flow responds to it, and its spectrum reaches the pneumatic resonance; the reference
-    keeps the carriage away from the stops.
+    ``dither_hold`` samples. The dither is larger than the former valve's dead band (0.1 V)
+    so the flow responds to it, and its spectrum reaches the pneumatic resonance; the
+    reference keeps the carriage away from the stops. It is not larger than the catalogue
+    valve's (0.35 / 0.6 V), on which this experiment finds no usable model
+    (docs/simulator.md).
 
     Args:
         plant: any :class:`base.Plant` (reset here to ``centre``).
