@@ -176,7 +176,7 @@ rig_driver:
       scale: 0.045
       direction: 1
       stroke: 0.45
-      drive: 0.3
+      drive: 0.8
       still_band: 0.01
       still_time: 0.3
       phase_timeout: 10.0

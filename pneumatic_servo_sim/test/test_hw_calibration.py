@@ -54,10 +54,11 @@ def _run_routine(board, clock, routine, max_time=30.0, period=0.01):
                                                      (9.6, 19.0, -1)])
 def test_routine_finds_the_potentiometer_range_on_the_emulated_rig(offset, gain, direction):
     clock = _SimTime()
-    plant = make_plant({'model': 'nonlinear', 'seed': 4, 'initial_position': 0.3})
+    plant = make_plant({'model': 'nonlinear', 'seed': 4, 'initial_position': 0.3,
+                        'rig.io_delay': 0.0})  # wall-clock board: no modelled delay
     board = BoardEmulator(plant, pot_offset=offset, pot_gain=gain, pot_direction=direction,
                           clock=clock)
-    routine = CalibrationRoutine(centre=5.0, stroke=0.45, drive=0.3)
+    routine = CalibrationRoutine(centre=5.0, stroke=0.45, drive=0.8)
     valves = _run_routine(board, clock, routine)
     assert routine.done, f'not done after {clock.t:.1f} s, phase {routine.phase}'
     result = routine.result
@@ -69,7 +70,7 @@ def test_routine_finds_the_potentiometer_range_on_the_emulated_rig(offset, gain,
     assert cal.direction == direction
     assert cal.scale == pytest.approx(1.0 / gain, rel=2e-3)
     assert cal.to_metres(board.position_volts()) == pytest.approx(0.45, abs=1e-3)
-    assert valves[-1] == 5.0 and set(valves) == {4.7, 5.3, 5.0}  # slow drive, then centre
+    assert valves[-1] == 5.0 and set(valves) == {4.2, 5.8, 5.0}  # slow drive, then centre
 
 
 def test_routine_fails_when_the_carriage_does_not_move():

@@ -45,9 +45,9 @@ def test_commands_reach_the_valve_and_the_carriage_moves(make_rig):
     rig = make_rig()
     start = rig.meas[-1].position
     assert start == pytest.approx(0.225, abs=1e-3)
-    rig.command(5.5, seconds=0.3)
-    assert rig.board.valve_volts == pytest.approx(5.5)
-    assert rig.meas[-1].position > start + 0.01  # +0.5 V moves it towards the B-end
+    rig.command(6.0, seconds=0.3)
+    assert rig.board.valve_volts == pytest.approx(6.0)
+    assert rig.meas[-1].position > start + 0.01  # +1 V (past the dead band): towards B
     assert rig.loop.supervisor.comm_errors == 0 and rig.loop.timing.latency_ns
 
 
@@ -169,7 +169,7 @@ def test_the_board_watchdog_cannot_be_off_while_active(make_rig):
 def test_calibrate_action_finds_the_range_on_the_emulated_rig(make_rig):
     board = make_board(seed=3, initial_position=0.05, pot_offset=0.5, pot_gain=20.0)
     # Soft limits beyond the B-end stop: the carriage rests there after the calibration.
-    rig = make_rig(board=board, **{'calibration.drive': 0.5, 'safety.position_max': 0.46,
+    rig = make_rig(board=board, **{'calibration.drive': 0.8, 'safety.position_max': 0.46,
                                    'limits.position_max': 0.46})
     rig.command(5.2, seconds=0.05)
     accepted, _, _, _ = rig.calibrate()
@@ -197,7 +197,7 @@ def test_calibrate_action_finds_the_range_on_the_emulated_rig(make_rig):
 
 
 def test_cancelled_calibration_centres_the_valve(make_rig):
-    rig = make_rig(**{'calibration.drive': 0.5})
+    rig = make_rig(**{'calibration.drive': 0.8})
     assert rig.transition('deactivate')
     accepted, feedback, result, status = rig.calibrate(
         cancel_when=lambda fb: len(fb) >= 3 and rig.board.valve_volts != 5.0)

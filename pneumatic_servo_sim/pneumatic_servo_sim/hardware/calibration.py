@@ -90,7 +90,7 @@ class CalibrationRoutine:
 
     PHASES = ('to_a_end', 'to_b_end', 'done')
 
-    def __init__(self, centre=5.0, stroke=0.45, drive=0.6, still_band=0.01, still_time=0.3,
+    def __init__(self, centre=5.0, stroke=0.45, drive=0.8, still_band=0.01, still_time=0.3,
                  min_phase_time=0.5, phase_timeout=10.0, min_span=0.5):
         if drive <= 0.0 or stroke <= 0.0 or still_time <= 0.0:
             raise ValueError('drive, stroke and still_time must be > 0')
