@@ -8,10 +8,15 @@ and, to show where the time goes, measured side by side in the same session:
 - lockstep_rtf_composed_own_clock_subscriptions: each node with its own /clock subscription
   (rclpy's default) instead of one shared by the composed nodes;
 - lockstep_rtf_composed_no_sim_time: without /clock subscriptions in the three other nodes;
-- core_step_us: the same closed loop with no ROS at all (offline loop), per 10 ms step.
+- core_step_us: the same closed loop with no ROS at all (offline loop), per 10 ms step;
+- lockstep_floor_ratio: lockstep_rtf_composed over the real-time factor of the graph's
+  messaging floor (``lockstep_floor.py``: four nodes on one EventsExecutor exchanging the
+  same messages per step, raw CDR, one shared /clock subscription, no computation),
+  the two measured interleaved, run for run; ``lockstep_rtf_floor`` is the floor's median.
 """
 
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -24,6 +29,9 @@ from pneumatic_servo_control.core.parameters import build_controller, preset_val
 from pneumatic_servo_control.core.references import make_reference
 from pneumatic_servo_control.ros.testing import unique_domain_id
 from pneumatic_servo_sim.plant_factory import make_plant
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from lockstep_floor import run_floor  # noqa: E402
 
 NO_SIM_TIME = {node: {'ros__parameters': {'use_sim_time': False}}
                for node in ('reference_generator', 'absmc_controller', 'rmse_evaluator')}
@@ -66,11 +74,28 @@ def core_step_us(runs):
     return statistics.median(values), values
 
 
+def floor_ratio(runs):
+    """Composed and floor graphs run alternately; return (ratios, composed, floor)."""
+    composed, floor = [], []
+    for _ in range(runs):
+        composed.append(rtf(1)[0])
+        floor.append(run_floor(domain_id=unique_domain_id()))
+    return [c / f for c, f in zip(composed, floor)], composed, floor
+
+
 def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
     rtf(1)  # warm-up: imports, the plant's compiled kernels, DDS start-up
-    median, values = rtf(runs)
-    emit('lockstep_rtf_composed', median, 'x real time', 50, values)
+    run_floor(domain_id=unique_domain_id())
+    ratios, composed, floor = floor_ratio(runs)
+    emit('lockstep_rtf_composed', statistics.median(composed), 'x real time', 50, composed)
+    emit('lockstep_rtf_floor', statistics.median(floor), 'x real time', None, floor)
+    line = {'name': 'lockstep_floor_ratio', 'value': round(statistics.median(ratios), 3),
+            'unit': 'composed / floor', 'target': '>= 0.4',
+            'runs': [round(r, 3) for r in ratios]}
+    print(json.dumps(line), flush=True)
+    if os.environ.get('BENCH_LOCKSTEP_QUICK'):
+        return
     median, values = rtf(max(3, runs // 2), mode='processes')
     emit('lockstep_rtf_processes', median, 'x real time', None, values)
     median, values = rtf(max(3, runs // 2), executor_kind='single')
