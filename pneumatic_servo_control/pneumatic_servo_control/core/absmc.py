@@ -3,12 +3,11 @@
 import dataclasses
 import hashlib
 import math
-from typing import NamedTuple
-
 import numpy as np
 
+from . import kernels
 from .law import (AdaptationOptions, ControlLaw, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError,
-                  LawConfig, LawOutput, Rates)
+                  LawConfig, LawOutput)
 
 __all__ = ['AbsmcGains', 'AbsmcLaw', 'AdaptationOptions', 'DEFAULT_U_MAX', 'DEFAULT_U_MIN',
            'GainError', 'LawConfig', 'LawOutput', 'q_matrix', 'theorem1_violations']
@@ -111,21 +110,6 @@ def theorem1_violations(gains):
     return problems
 
 
-class AbsmcEvaluation(NamedTuple):
-    """Eqs. 3-16 at one step; ``w`` is the regressor of b_hat in eqs. 16-17."""
-
-    z1: float
-    z2: float
-    z3: float
-    s: float
-    alpha1: float
-    alpha1_dot: float
-    alpha2: float
-    alpha2_dot: float
-    w: float
-    u_unsat: float
-
-
 class AbsmcLaw(ControlLaw):
     """
     Adaptive backstepping sliding-mode controller (paper §3, eqs. 3-17).
@@ -167,7 +151,9 @@ class AbsmcLaw(ControlLaw):
 
     Initial estimates: the paper gives none; they come from a nominal (identified) model,
     ``b_hat0 = 1/g`` and ``tau_hat0 = b_hat0 * (a1, a2, a3)``. In the step template of
-    :class:`~.law.ControlLaw` the law's ``theta`` is tau_hat and its ``rho`` is b_hat.
+    :class:`~.law.ControlLaw` the law's ``theta`` is tau_hat and its ``rho`` is b_hat. The
+    equations above are computed by the ABSMC branch of :func:`.kernels.evaluate` (eqs.
+    3-16) and of the kernel's rates (eq. 17), in this order.
 
     Args:
         gains: an :class:`AbsmcGains` satisfying Theorem 1.
@@ -180,6 +166,9 @@ class AbsmcLaw(ControlLaw):
     """
 
     name = 'absmc'
+    kind = kernels.ABSMC
+    #: The gains in the kernel's order.
+    GAINS = ('c1', 'c2', 'c3', 'c4', 'k1', 'k2', 'beta1', 'beta2', 'beta3', 'lam')
 
     def _checked(self, gains):
         violations = theorem1_violations(gains)
@@ -198,47 +187,5 @@ class AbsmcLaw(ControlLaw):
             raise ValueError(f'initial b_hat = 1/g = {b_hat0:.6g} V s^3/m is outside the '
                              f'projection bounds [{options.b_min:.6g}, {options.b_max:.6g}]')
 
-    def _b_report(self, rho):
-        return rho
-
-    def _project(self, theta, rho, options):
-        """b_hat into [b_min, b_max] (with projection), tau_hat into [tau_min, tau_max]."""
-        if options.projection:
-            rho = min(max(rho, options.b_min), options.b_max)
-        lower, upper = options.tau_min, options.tau_max
-        out = list(theta)
-        for i in range(3):
-            if lower is not None:
-                out[i] = max(out[i], lower[i])
-            if upper is not None:
-                out[i] = min(out[i], upper[i])
-        return out, rho
-
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        """Eqs. 3-16 for one gain set (no side effects); ``theta`` = tau_hat, ``rho`` = b_hat."""
-        c1, c2, c3, c4 = gains.c1, gains.c2, gains.c3, gains.c4
-        k1, k2 = gains.k1, gains.k2
-        x1, x2, x3 = x
-        ym, dym, ddym, dddym = r
-        tau1, tau2, tau3 = theta
-        b_hat = rho
-        z1 = x1 - ym
-        alpha1 = dym - c1 * z1
-        z2 = x2 - alpha1
-        alpha1_dot = ddym - c1 * (x2 - dym)
-        alpha2 = alpha1_dot - c2 * z2 - z1
-        z3 = x3 - alpha2
-        alpha2_dot = dddym - c1 * (x3 - ddym) - c2 * (x3 - alpha1_dot) - (x2 - dym)
-        s = k1 * z1 + k2 * z2 + z3
-        sgn_s = (s > 0.0) - (s < 0.0)
-        # Regressor of b in eq. 16/17: u = -b_hat * w - tau_hat . x - c3 s - c4 sgn(s).
-        w = k1 * (x2 - dym) + k2 * (x3 - alpha1_dot) - alpha2_dot
-        u_unsat = -b_hat * w - tau1 * x1 - tau2 * x2 - tau3 * x3 - c3 * s - c4 * sgn_s
-        return AbsmcEvaluation(z1, z2, z3, s, alpha1, alpha1_dot, alpha2, alpha2_dot, w,
-                               u_unsat)
-
-    def _rates(self, gains, x, r, theta, rho, evaluation, u):
-        """Eq. 17: tau_hat_i' = s x_i / beta_i, b_hat' = w s / lambda."""
-        s, w = evaluation.s, evaluation.w
-        return Rates((s * x[0] / gains.beta1, s * x[1] / gains.beta2, s * x[2] / gains.beta3),
-                     w * s / gains.lam)
+    def _gain_vector(self, gains):
+        return [float(getattr(gains, name)) for name in self.GAINS]

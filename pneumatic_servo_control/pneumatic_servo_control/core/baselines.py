@@ -20,16 +20,17 @@ docstring gives its law and says which parts are reconstructed. Shared rules:
 - A law's estimates are reported as ``tau_hat`` (three numbers) and ``b_hat`` of
   :class:`LawOutput`; their meaning per law is listed in :data:`ESTIMATE_MEANINGS`.
 - Every law runs on the one step template of :class:`~.law.ControlLaw` (checks, snapshot,
-  bumpless transfer, clipping, freezing, leakage, the Euler update), as ABSMC does; a law
-  supplies its evaluation and its rates as named tuples.
+  bumpless transfer, clipping, freezing, leakage, the Euler update), as ABSMC does; each
+  law's equations, as its docstring gives them, are its branch of :mod:`.kernels`
+  (evaluation, rates, projection of its input-gain estimate), compiled.
 """
 
 import dataclasses
 import hashlib
 import math
-from typing import NamedTuple
 
-from .law import ControlLaw, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError, Rates
+from . import kernels
+from .law import ControlLaw, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError
 
 _NAN = math.nan
 
@@ -69,9 +70,9 @@ class BaselineLaw(ControlLaw):
     """
     A baseline on the template of :class:`~.law.ControlLaw`, with named gains.
 
-    Subclasses define ``name``, ``GAINS`` (gain names in order), ``_evaluate()`` (a named
-    tuple) and, if they adapt, ``_initial()``, ``_rates()`` and ``_project_rho()``. Structural
-    keyword arguments (the law's model numbers and switches) are kept in ``structure``.
+    Subclasses define ``name``, ``kind`` (their branch of :mod:`.kernels`), ``GAINS`` (gain
+    names in the kernel's order) and, if they adapt, ``_initial()``; structural keyword
+    arguments (the law's model numbers and switches) are kept in ``structure``.
     """
 
     GAINS = ()
@@ -100,62 +101,8 @@ class BaselineLaw(ControlLaw):
             raise GainError(f'{self.name} gains rejected: ' + '; '.join(problems))
         return gains
 
-    def _project(self, theta, rho, options):
-        # The tau bounds of AdaptationOptions are ABSMC's; a baseline projects rho only.
-        return theta, self._project_rho(rho, options)
-
-    def _project_rho(self, rho, options):
-        return rho
-
-
-class BacksteppingEvaluation(NamedTuple):
-    """Refs. [11], [12] at one step; ``abar`` is the certainty-equivalence control."""
-
-    u_unsat: float
-    z1: float
-    z2: float
-    z3: float
-    s: float
-    abar: float
-
-
-class SurfaceEvaluation(NamedTuple):
-    """A sliding-surface law at one step: e, e', e'' reported as z1, z2, z3."""
-
-    u_unsat: float
-    z1: float
-    z2: float
-    z3: float
-    s: float
-
-
-class PidEvaluation(NamedTuple):
-    """Ref. [21] at one step: z1 = e = ym - y, z2 = xi (its integral), z3 = e'."""
-
-    u_unsat: float
-    z1: float
-    z2: float
-    z3: float
-    s: float
-
-
-def _backstepping(c1, c2, c3, x, r):
-    """
-    Errors and virtual controls of the three-step backstepping of refs. [11], [12].
-
-    Returns (z1, z2, z3, alpha2_dot) for the chain x1' = x2, x2' = x3 (notes §3.2).
-    """
-    x1, x2, x3 = x
-    ym, dym, ddym, dddym = r
-    z1 = x1 - ym
-    alpha1 = dym - c1 * z1
-    z2 = x2 - alpha1
-    alpha1_dot = ddym - c1 * (x2 - dym)
-    alpha2 = -z1 - c2 * z2 + alpha1_dot
-    z3 = x3 - alpha2
-    alpha1_ddot = dddym - c1 * (x3 - ddym)
-    alpha2_dot = -(x2 - dym) - c2 * (x3 - alpha1_dot) + alpha1_ddot
-    return z1, z2, z3, alpha2_dot
+    def _gain_vector(self, gains):
+        return [float(getattr(gains, name)) for name in self.GAINS]
 
 
 class Ren11Law(BaselineLaw):
@@ -182,31 +129,12 @@ class Ren11Law(BaselineLaw):
     """
 
     name = 'ren11'
+    kind = kernels.REN11
     GAINS = ('c1', 'c2', 'c3', 'gamma', 'lambda')
 
     def _initial(self):
         n = self.nominal
         return (n['a1'], n['a2'], n['a3']), 1.0 / n['g']
-
-    def _b_report(self, rho):
-        return rho
-
-    def _project_rho(self, rho, options):
-        if options.projection:
-            return min(max(rho, options.b_min), options.b_max)
-        return rho
-
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        z1, z2, z3, alpha2_dot = _backstepping(gains.c1, gains.c2, gains.c3, x, r)
-        abar = (-z2 - gains.c3 * z3 - theta[0] * x[0] - theta[1] * x[1] - theta[2] * x[2]
-                + alpha2_dot)
-        return BacksteppingEvaluation(rho * abar, z1, z2, z3, z3, abar)
-
-    def _rates(self, gains, x, r, theta, rho, evaluation, u):
-        z3, abar = evaluation.z3, evaluation.abar
-        gamma = gains.gamma
-        return Rates((gamma * x[0] * z3, gamma * x[1] * z3, gamma * x[2] * z3),
-                     -getattr(gains, 'lambda') * abar * z3)
 
 
 class Ren12Law(BaselineLaw):
@@ -229,31 +157,12 @@ class Ren12Law(BaselineLaw):
     """
 
     name = 'ren12'
+    kind = kernels.REN12
     GAINS = ('c1', 'c2', 'c3', 'beta0', 'beta1', 'beta2', 'lambda')
 
     def _initial(self):
         n = self.nominal
         return (n['a1'], n['a2'], n['a3']), n['g']
-
-    def _b_report(self, rho):
-        return 1.0 / rho
-
-    def _project_rho(self, rho, options):
-        if options.projection:
-            return min(max(rho, 1.0 / options.b_max), 1.0 / options.b_min)
-        # Without projection g_hat must still keep its known sign to be divided by.
-        return max(rho, 1e-9)
-
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        z1, z2, z3, alpha2_dot = _backstepping(gains.c1, gains.c2, gains.c3, x, r)
-        abar = (-z2 - gains.c3 * z3 - theta[0] * x[0] - theta[1] * x[1] - theta[2] * x[2]
-                + alpha2_dot)
-        return BacksteppingEvaluation(abar / rho, z1, z2, z3, z3, abar)
-
-    def _rates(self, gains, x, r, theta, rho, evaluation, u):
-        z3 = evaluation.z3
-        return Rates((gains.beta0 * x[0] * z3, gains.beta1 * x[1] * z3,
-                      gains.beta2 * x[2] * z3), getattr(gains, 'lambda') * z3 * u)
 
 
 class Nguyen14Law(BaselineLaw):
@@ -279,6 +188,7 @@ class Nguyen14Law(BaselineLaw):
     """
 
     name = 'nguyen14'
+    kind = kernels.NGUYEN14
     GAINS = ('omega', 'xi', 'ks2', 'delta')
 
     def __init__(self, gains, options=None, *, acceleration_source='pressure', mass=2.0,
@@ -296,21 +206,9 @@ class Nguyen14Law(BaselineLaw):
                          mass=float(mass), piston_area=float(piston_area),
                          viscous=float(viscous), **kwargs)
 
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        if pressures is not None and self.uses_pressures:
-            st = self.structure
-            acc = (st['piston_area'] * (pressures[0] - pressures[1])
-                   - st['viscous'] * x[1]) / st['mass']
-        else:
-            acc = x[2]
-        e, de, dde = x[0] - r[0], x[1] - r[1], acc - r[2]
-        w = gains.omega
-        s = dde + 2.0 * gains.xi * w * de + w * w * e
-        if abs(s) <= gains.delta:
-            u = 0.0
-        else:
-            u = -gains.ks2 if s > 0.0 else gains.ks2
-        return SurfaceEvaluation(u, e, de, dde, s)
+    def _structure(self):
+        st = self.structure
+        return (st['mass'], st['piston_area'], st['viscous'])
 
 
 class Bone16Law(BaselineLaw):
@@ -334,6 +232,7 @@ class Bone16Law(BaselineLaw):
     """
 
     name = 'bone16'
+    kind = kernels.BONE16
     GAINS = ('lambda', 'ks1', 'phi')
 
     def __init__(self, gains, options=None, *, n2=29.5, n1=218.43, n0=0.0, m0=5531.3,
@@ -346,25 +245,15 @@ class Bone16Law(BaselineLaw):
         super().__init__(gains, options, n2=float(n2), n1=float(n1), n0=float(n0),
                          m0=float(m0), normalised_surface=bool(normalised_surface), **kwargs)
 
+    def _structure(self):
+        st = self.structure
+        return (st['n2'], st['n1'], st['n0'], st['m0'], float(st['normalised_surface']))
+
     def _checked(self, gains):
         gains = super()._checked(gains)
         if not gains.phi > 0.0:
             raise GainError(f'bone16 gains rejected: phi = {gains.phi!r} must be > 0')
         return gains
-
-    def _b_report(self, rho):
-        return 1.0 / self.structure['m0']
-
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        st = self.structure
-        lam = getattr(gains, 'lambda')
-        e, de, dde = x[0] - r[0], x[1] - r[1], x[2] - r[2]
-        s = dde + 2.0 * lam * de + lam * lam * e
-        s_layer = s / (lam * lam) if st['normalised_surface'] and lam > 0.0 else s
-        sat = min(max(s_layer / gains.phi, -1.0), 1.0)
-        u = (st['n2'] * x[2] + st['n1'] * x[1] + st['n0'] * x[0] + r[3] - 2.0 * lam * dde
-             - lam * lam * de - gains.ks1 * sat) / st['m0']
-        return SurfaceEvaluation(u, e, de, dde, s)
 
 
 class Boubakir21Law(BaselineLaw):
@@ -396,39 +285,12 @@ class Boubakir21Law(BaselineLaw):
     """
 
     name = 'boubakir21'
+    kind = kernels.BOUBAKIR21
     GAINS = ('beta1', 'beta2', 'beta3', 'k0', 'k', 'eta0', 'sigma')
     option_leakage = False  # sigma is the law's own leakage (towards 0)
 
     def _initial(self):
         return (0.0, 0.0, 0.0), _NAN
-
-    def reset_estimates(self):
-        """Return theta_hat to 0 and the error integral to 0."""
-        super().reset_estimates()
-        self._xi = 0.0
-
-    def _b_report(self, rho):
-        return 1.0 / self.nominal['g']
-
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        e, de, dde = r[0] - x[0], r[1] - x[1], r[2] - x[2]
-        xi = self._xi
-        k0 = gains.k0
-        s = (dde + gains.beta3 * k0 * de + gains.beta2 * k0 * k0 * e
-             + gains.beta1 * k0 ** 3 * xi)
-        u = (theta[0] * e + theta[1] * xi + theta[2] * de + gains.k * s) / self.nominal['g']
-        return PidEvaluation(u, e, xi, de, s)
-
-    def _rates(self, gains, x, r, theta, rho, evaluation, u):
-        e, xi, de, s = evaluation.z1, evaluation.z2, evaluation.z3, evaluation.s
-        eta, sigma = gains.eta0, gains.sigma
-        return Rates((eta * (s * e - sigma * theta[0]), eta * (s * xi - sigma * theta[1]),
-                      eta * (s * de - sigma * theta[2])), 0.0)
-
-    def _advance(self, x, r, dt, saturated, options):
-        """Advance the error integral after the command (held while frozen and saturated)."""
-        if not (options.freeze_on_saturation and saturated):
-            self._xi += dt * (r[0] - x[0])
 
 
 #: Baseline law classes by controller type name.

@@ -11,6 +11,12 @@ Every estimator has the same call sequence: ``reset(position)`` before a run, th
 sample ``update(y_k, u_{k-1}, dt)`` where ``u_{k-1}`` is the command applied (held) over the
 interval that just ended and ``dt`` its length. The first update after a reset only
 corrects (the reset state is taken as the prior at the first sample's time).
+
+The three estimators here step through :func:`.kernels.estimator_update` (compiled): each
+keeps its state in :attr:`kernel_state` and, per dt, its discretised matrices in a
+parameter array (:meth:`kernel_parameters`), the layout the batch runner steps as rows. An
+estimator without these (any other ``StateEstimator``) still works everywhere; the batch
+runner then steps its runs in Python.
 """
 
 import abc
@@ -19,10 +25,11 @@ import math
 import numpy as np
 import scipy.linalg
 
+from . import kernels as kn
+
 #: Default noise figures of the rig's position channel (reference notes §4.2).
 DEFAULT_SIGMA_Y = 0.05e-3
 DEFAULT_LSB = 0.45 / 4096
-_EYE3 = np.eye(3)
 
 
 class StateEstimator(abc.ABC):
@@ -44,7 +51,46 @@ class StateEstimator(abc.ABC):
         return np.array(self._x)
 
 
-class _KalmanBase(StateEstimator):
+class _CompiledEstimator(StateEstimator):
+    """An estimator whose update is :func:`.kernels.estimator_update` on its arrays."""
+
+    def _init_kernel(self):
+        self.kernel_state = np.zeros(kn.N_EST_STATE)
+        self._cache = {}
+        self._last = (None, None)
+        self.reset(0.0)
+        # Load (or compile) the kernel now, on copies: never on a first step in a timed loop.
+        kn.estimator_update(self.kernel_parameters(0.01), self.kernel_state.copy(), 0.0, 0.0)
+
+    @abc.abstractmethod
+    def _pack(self, dt):
+        """Return the parameter array (kernels.E_*) for step ``dt``."""
+
+    def kernel_parameters(self, dt):
+        """Return the parameter array of step ``dt`` (cached per dt; only ever read)."""
+        key = float(dt)
+        last_key, packed = self._last
+        if key == last_key:
+            return packed
+        packed = self._cache.get(key)
+        if packed is None:
+            packed = self._cache[key] = self._pack(key)
+        self._last = (key, packed)
+        return packed
+
+    @property
+    def _x(self):
+        return self.kernel_state[kn.X_X:kn.X_X + 3].copy()
+
+    def update(self, y_measured, u_applied_previous, dt):
+        """Take the sample ``y_measured`` (m); return the state estimate, shape (3,)."""
+        state = self.kernel_state
+        kn.estimator_update(self.kernel_parameters(dt), state, float(y_measured),
+                            float(u_applied_previous))
+        return state[kn.X_X:kn.X_X + 3].copy()
+
+
+class _KalmanBase(_CompiledEstimator):
     """Linear Kalman filter x_k = F x_{k-1} + G u_{k-1} + w, y_k = x1_k + v."""
 
     def __init__(self, jerk_noise, sigma_y, lsb, initial_std):
@@ -63,43 +109,48 @@ class _KalmanBase(StateEstimator):
         self.sigma_y = float(sigma_y)
         self.lsb = float(lsb)
         self.initial_std = tuple(float(v) for v in initial_std)
-        self._cache = {}
-        self.reset(0.0)
+        self._matrix_cache = {}
+        self._init_kernel()
 
     @abc.abstractmethod
     def _discretise(self, dt):
         """Return (F, G, Qd) for step ``dt``."""
 
     def _matrices(self, dt):
+        """Return (F, G, Qd) for step ``dt``, cached per dt."""
         key = float(dt)
-        matrices = self._cache.get(key)
+        matrices = self._matrix_cache.get(key)
         if matrices is None:
-            matrices = self._discretise(key)
-            self._cache[key] = matrices
+            matrices = self._matrix_cache[key] = self._discretise(key)
         return matrices
+
+    def _pack(self, dt):
+        f, g, qd = self._matrices(dt)
+        ep = np.zeros(kn.N_EST_PARAMS)
+        ep[kn.E_KIND], ep[kn.E_R], ep[kn.E_DT] = kn.KALMAN, self.measurement_variance, dt
+        ep[kn.E_F:kn.E_F + 9] = np.asarray(f).ravel()
+        ep[kn.E_G:kn.E_G + 3] = g
+        ep[kn.E_Q:kn.E_Q + 9] = np.asarray(qd).ravel()
+        return ep
+
+    @property
+    def _p(self):
+        return self.kernel_state[kn.X_P:kn.X_P + 9].reshape(3, 3).copy()
 
     def reset(self, position):
         """Start from rest at ``position`` with covariance diag(initial_std)^2."""
-        self._x = np.array([float(position), 0.0, 0.0])
-        self._p = np.diag(np.square(self.initial_std))
-        self._fresh = True
+        kn.estimator_reset(self.kernel_state, float(position))
+        self.kernel_state[kn.X_P:kn.X_P + 9] = np.diag(np.square(self.initial_std)).ravel()
 
     def update(self, y_measured, u_applied_previous, dt):
-        """Predict over ``dt`` with the held command, then correct with ``y_measured``."""
-        if not self._fresh:
-            f, g, qd = self._matrices(dt)
-            self._x = f @ self._x + g * float(u_applied_previous)
-            self._p = f @ self._p @ f.T + qd
-        self._fresh = False
-        p = self._p
-        gain = p[:, 0] / (p[0, 0] + self.measurement_variance)
-        self._x = self._x + gain * (float(y_measured) - self._x[0])
-        # Joseph form keeps P symmetric and positive with SI-scaled (badly conditioned) P.
-        i_kh = _EYE3.copy()
-        i_kh[:, 0] -= gain
-        self._p = (i_kh @ p @ i_kh.T
-                   + self.measurement_variance * (gain[:, None] * gain[None, :]))
-        return self._x.copy()
+        """
+        Predict over ``dt`` with the held command, then correct with ``y_measured``.
+
+        ``x = F x + G u``, ``P = F P F^T + Qd``; gain ``K = P[:, 0] / (P[0, 0] + R)``,
+        ``x += K (y - x1)``; Joseph form ``P = (I - K H) P (I - K H)^T + R K K^T``, which keeps
+        P symmetric and positive with SI-scaled (badly conditioned) P.
+        """
+        return super().update(y_measured, u_applied_previous, dt)
 
 
 # (model, jerk noise, dt) -> (F, G, Qd); the arrays are only ever read.
@@ -189,7 +240,7 @@ class KinematicKalmanFilter(_KalmanBase):
         return f, np.zeros(3), qd
 
 
-class HighGainObserver(StateEstimator):
+class HighGainObserver(_CompiledEstimator):
     """
     Linear high-gain observer with binomial gains, discretised exactly.
 
@@ -223,41 +274,34 @@ class HighGainObserver(StateEstimator):
         self.gain = np.array([3.0 / e, 3.0 / e ** 2, 1.0 / e ** 3])
         self.closed_matrix = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
         self.closed_matrix[:, 0] -= self.gain
-        self._cache = {}
-        self.reset(0.0)
+        self._init_kernel()
 
-    def _matrices(self, dt):
-        key = float(dt)
-        matrices = self._cache.get(key)
-        if matrices is None:
-            # Augmented state [x_hat, y, y'] with y' constant over the interval.
-            augmented = np.zeros((5, 5))
-            augmented[:3, :3] = self.closed_matrix
-            augmented[:3, 3] = self.gain
-            augmented[3, 4] = 1.0
-            phi = scipy.linalg.expm(augmented * key)
-            matrices = (phi[:3, :3].copy(), phi[:3, 3].copy(), phi[:3, 4].copy() / key)
-            self._cache[key] = matrices
-        return matrices
+    def _pack(self, dt):
+        # Augmented state [x_hat, y, y'] with y' constant over the interval.
+        augmented = np.zeros((5, 5))
+        augmented[:3, :3] = self.closed_matrix
+        augmented[:3, 3] = self.gain
+        augmented[3, 4] = 1.0
+        phi = scipy.linalg.expm(augmented * dt)
+        ep = np.zeros(kn.N_EST_PARAMS)
+        ep[kn.E_KIND], ep[kn.E_FOH], ep[kn.E_DT] = kn.HGO, self.hold == 'foh', dt
+        ep[kn.E_F:kn.E_F + 9] = phi[:3, :3].ravel()
+        ep[kn.E_G:kn.E_G + 3] = phi[:3, 3]  # h0, the weight of y_{k-1}
+        ep[kn.E_Q:kn.E_Q + 3] = phi[:3, 4].copy() / dt  # h1, of the slope y_k - y_{k-1}
+        return ep
 
     def reset(self, position):
         """Start from rest at ``position``."""
-        self._x = np.array([float(position), 0.0, 0.0])
-        self._y_previous = float(position)
-        self._fresh = True
+        kn.estimator_reset(self.kernel_state, float(position))
 
     def update(self, y_measured, u_applied_previous, dt):
-        """Propagate over ``dt`` to the sample ``y_measured``; the command is not used."""
-        y = float(y_measured)
-        if self._fresh:
-            self._fresh = False
-            self._x = np.array([y, 0.0, 0.0])
-        else:
-            f, h0, h1 = self._matrices(dt)
-            slope = (y - self._y_previous) if self.hold == 'foh' else 0.0
-            self._x = f @ self._x + h0 * self._y_previous + h1 * slope
-        self._y_previous = y
-        return self._x.copy()
+        """
+        Propagate over ``dt`` to the sample ``y_measured``; the command is not used.
+
+        ``x = F x + h0 y_{k-1} + h1 (y_k - y_{k-1})`` (the slope term 0 with ``'zoh'``); the
+        first sample after a reset sets ``x = (y, 0, 0)``.
+        """
+        return super().update(y_measured, u_applied_previous, dt)
 
 
 def _van_loan(a, intensity, dt):

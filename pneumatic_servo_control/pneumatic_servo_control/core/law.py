@@ -10,25 +10,38 @@ ABSMC (:mod:`.absmc`) and the five baselines (:mod:`.baselines`) are written as
         evaluate the previous snapshot from the same estimates (the start of the blend)
         project the estimates into the new bounds
     evaluate the law                                     (_evaluate -> a named tuple)
-    refuse a non-finite command; clip it to [u_min, u_max]; blend it (BumplessTransfer)
+    refuse a non-finite command; clip it to [u_min, u_max]; blend it (bumpless transfer)
     unless adaptation is off or frozen while saturated:
-        rates = _rates(...)                              (a Rates tuple, or None: fixed law)
+        the law's adaptive rates (none: a fixed law)
         add leakage towards the initial estimates; one explicit Euler step over dt; project
+    a law's own state (the error integral of ref. [21]) after the command
+
+The bumpless transfer: after a change the applied command starts from what the previous
+snapshot would have commanded at that step (from the same estimates, clipped) and joins the
+new law's clipped command linearly over ``blend_steps`` steps, adding at most
+(u_max - u_min) / N V to any step's change.
 
 A law supplies its gains check (``_checked``), its initial estimates (``_initial``), its
-evaluation (``_evaluate``: a named tuple with at least ``u_unsat``, ``z1``, ``z2``, ``z3``,
-``s``; ``alpha1``, ``alpha1_dot``, ``alpha2``, ``alpha2_dot`` are reported when present), its
-adaptive rates (``_rates``), its projection (``_project``) and, for a state of its own (an
-error integral), its update after the command (``_advance``). Every law keeps three
+options check (``_check_options``), and for the kernel its ``kind``, its gains in order
+(``_gain_vector``) and its structure numbers (``_structure``); its evaluation (z1, z2, z3,
+s and, for ABSMC, alpha1, alpha1_dot, alpha2, alpha2_dot), adaptive rates and projection
+are branches of :mod:`.kernels`, documented in its class docstring. Every law keeps three
 estimates ``theta`` and one input-gain estimate ``rho`` (NaN for a law without it); what they
 mean per law is listed in :data:`pneumatic_servo_control.core.baselines.ESTIMATE_MEANINGS`.
+
+The step itself is compiled: :func:`.kernels.law_step` runs the template above on the law's
+numbers in flat arrays (its parameters packed per snapshot by :meth:`ControlLaw.packed`, its
+estimates and blend in :attr:`ControlLaw.kernel_state`), the same function the batch runner
+calls for its rows. A law class declares its ``kind`` (the kernel's branch), the order of
+its gains and its structure numbers, and documents its equations; the checks of gains and
+options stay here in Python.
 """
 
 import dataclasses
 import math
-from typing import NamedTuple
-
 import numpy as np
+
+from . import kernels as kn
 
 #: Valve command range about the 5 V centre that a law may use by default, V. The paper
 #: saturates the output to save air; 2 V is about 2.4 m/s of steady velocity on this valve
@@ -133,13 +146,6 @@ class LawOutput:
     adapted: bool
 
 
-class Rates(NamedTuple):
-    """Time derivatives of a law's estimates at one step (before leakage)."""
-
-    theta: tuple  # of the three estimates theta
-    rho: float    # of the input-gain estimate rho (0.0 for a law without it)
-
-
 @dataclasses.dataclass(frozen=True)
 class LawConfig:
     """
@@ -162,66 +168,25 @@ class LawConfig:
     blend_steps: int = 0
 
 
-class BumplessTransfer:
-    """
-    The blend from one parameter snapshot to the next.
-
-    A step asks :meth:`replaced` whether the snapshot changed since the last step; if so it
-    evaluates the previous snapshot from the same estimates and hands that command to
-    :meth:`command_from`; :meth:`settle` then blends its own clipped command: the applied
-    command starts from the previous snapshot's and joins the new one linearly over
-    ``blend_steps`` steps, adding at most (u_max - u_min) / N V to any step's change.
-    """
-
-    def __init__(self, clip):
-        self._clip = clip
-        self.stepped = None  # the snapshot the last step ran with
-        self._offset = 0.0   # applied minus new-law command, V, decaying to 0
-        self.left = 0        # steps of the blend still to go
-        self._n = 0
-
-    def replaced(self, config):
-        """Return the snapshot the last step ran with if ``config`` replaces it, else None."""
-        previous = self.stepped
-        return previous if previous is not None and config is not previous else None
-
-    def _remaining(self):
-        if self.left <= 0:
-            return 0.0
-        return self._offset * self.left / self._n
-
-    def command_from(self, u_old):
-        """Return what the previous snapshot would apply now, given its unclipped command, V."""
-        return self._clip(self._clip(u_old) + self._remaining())
-
-    def settle(self, config, changed, u_from, u_law):
-        """
-        Record this step's snapshot; return the applied command for ``u_law``, V.
-
-        ``u_from`` is :meth:`command_from` of the previous snapshot (None: no blend).
-        """
-        if changed:
-            self.stepped = config
-            if u_from is not None:
-                self._offset = u_from - u_law
-                self.left = self._n = config.blend_steps
-            else:
-                self._offset, self.left = 0.0, 0
-        elif self.stepped is None:
-            self.stepped = config
-        if self.left > 0:
-            u = self._clip(u_law + self._remaining())
-            self.left -= 1
-            return u
-        return u_law
+def step_error(name, status, x, r, dt, pressures, u_unsat, theta, rho):
+    """Return the ValueError message of a step that :func:`.kernels.law_step` refused."""
+    if status == kn.BAD_INPUT:
+        return f'non-finite input to the {name} law: x = {x!r}, ref = {r!r}'
+    if status == kn.BAD_DT:
+        return f'dt = {dt!r} s must be finite and > 0'
+    if status == kn.NO_PRESSURES:
+        return (f'the {name} law needs the two measured chamber pressures (Pa absolute, '
+                f'> 0), got {pressures!r}')
+    return (f'{name} law output u = {u_unsat!r} V is not finite: the estimates have '
+            f'diverged (theta = {theta!r}, rho = {rho!r})')
 
 
 class ControlLaw:
     """
     The step template of every law: checks, snapshot, blend, clipping, adaptation.
 
-    Subclasses set ``name`` and implement ``_checked``, ``_initial`` and ``_evaluate``;
-    adaptive ones also ``_rates``. See the module docstring for the order of one step.
+    Subclasses set ``name`` and ``kind`` and implement ``_checked``, ``_initial`` and
+    ``_gain_vector``. See the module docstring for the order of one step.
 
     Args:
         gains: the law's gains (checked by ``_checked``).
@@ -234,6 +199,8 @@ class ControlLaw:
     """
 
     name = ''
+    #: The kernel's branch (:mod:`.kernels`: ABSMC, REN11, ...).
+    kind = -1
     #: True when the law needs the measured chamber pressures at every step.
     uses_pressures = False
     #: Whether AdaptationOptions.leakage applies (False for a law with its own leakage).
@@ -253,15 +220,20 @@ class ControlLaw:
         self.u_min = float(u_min)
         self.u_max = float(u_max)
         self.nominal = {'a1': float(a1), 'a2': float(a2), 'a3': float(a3), 'g': float(g)}
-        self._transfer = BumplessTransfer(self._clip)
         gains = self._checked(gains)
         options = options if options is not None else AdaptationOptions()
         self._theta0, self._rho0 = self._initial()
         self._check_options(options)
+        #: The estimates theta (3), rho, the error integral and the blend (kernels.S_*).
+        self.kernel_state = np.zeros(kn.N_LAW_STATE)
+        self._out = np.zeros(kn.N_OUT)
         # Every step reads this one reference once, so a step never mixes two parameter
         # sets, whichever thread swaps it (see configure()).
         self._config = LawConfig(gains, options)
+        self._packed_config, self._packed = None, None
+        self._stepped = None  # (snapshot, its packed numbers) the last step ran with
         self.reset_estimates()
+        self._warm_up()
 
     # -- the law's hooks -------------------------------------------------------------------
     def _checked(self, gains):
@@ -275,21 +247,52 @@ class ControlLaw:
     def _check_options(self, options):
         """Raise ValueError when ``options`` cannot hold the initial estimates."""
 
-    def _evaluate(self, gains, x, r, theta, rho, pressures):
-        """Return the law for one gain set and one set of estimates, as a named tuple; pure."""
+    def _gain_vector(self, gains):
+        """Return the gains in the kernel's order (at most 10 floats)."""
         raise NotImplementedError
 
-    def _rates(self, gains, x, r, theta, rho, evaluation, u):
-        """Return the adaptive laws as :class:`Rates`, or None when the law does not adapt."""
-        return None
+    def _structure(self):
+        """Return the law's structure numbers in the kernel's order (at most 5 floats)."""
+        return ()
 
-    def _project(self, theta, rho, options):
-        """Return the estimates moved into the bounds of ``options``; returns (theta, rho)."""
-        return theta, rho
+    # -- the packed snapshot ---------------------------------------------------------------
+    def packed(self, config=None):
+        """Return the numbers of a snapshot (default: the current) as :mod:`.kernels` lays out."""
+        config = self._config if config is None else config
+        opts = config.options
+        lp = np.zeros(kn.N_LAW_PARAMS)
+        lp[kn.L_KIND] = self.kind
+        lp[kn.L_UMIN], lp[kn.L_UMAX], lp[kn.L_G] = self.u_min, self.u_max, self.nominal['g']
+        lp[kn.L_THETA0:kn.L_THETA0 + 3] = self._theta0
+        lp[kn.L_RHO0] = self._rho0
+        lp[kn.L_ENABLED], lp[kn.L_PROJECTION] = opts.enabled, opts.projection
+        lp[kn.L_BMIN], lp[kn.L_BMAX] = opts.b_min, opts.b_max
+        lp[kn.L_FREEZE], lp[kn.L_LEAKAGE] = opts.freeze_on_saturation, opts.leakage
+        lp[kn.L_OPTION_LEAKAGE] = self.option_leakage
+        for flag, at, bound in ((kn.L_HAS_TMIN, kn.L_TMIN, opts.tau_min),
+                                (kn.L_HAS_TMAX, kn.L_TMAX, opts.tau_max)):
+            if bound is not None:
+                lp[flag] = 1.0
+                lp[at:at + 3] = bound
+        lp[kn.L_PRESSURES] = self.uses_pressures
+        lp[kn.L_BLEND] = config.blend_steps
+        structure = self._structure()
+        lp[kn.L_STRUCT:kn.L_STRUCT + len(structure)] = structure
+        gains = self._gain_vector(config.gains)
+        lp[kn.L_GAIN:kn.L_GAIN + len(gains)] = gains
+        return lp
 
-    def _b_report(self, rho):
-        """Return the input-gain estimate reported as b_hat (V s^3/m) for ``rho``."""
-        return _NAN
+    def _current_packed(self):
+        config = self._config
+        if config is not self._packed_config:
+            self._packed, self._packed_config = self.packed(config), config
+        return config, self._packed
+
+    def _warm_up(self):
+        """Load (or compile) the kernel now, on copies: never on a first step in a timed loop."""
+        lp = self.packed()
+        kn.law_step(lp, lp, False, self.kernel_state.copy(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    0.0, 1e5, 1e5, 0.01, np.zeros(kn.N_OUT))
 
     # -- snapshot and estimates ------------------------------------------------------------
     @property
@@ -310,22 +313,39 @@ class ControlLaw:
     @property
     def blending(self):
         """Return the steps left of a bumpless transfer in progress (0 = none)."""
-        return self._transfer.left
+        return int(self.kernel_state[kn.S_LEFT])
+
+    @property
+    def _theta(self):
+        return self.kernel_state[kn.S_THETA:kn.S_THETA + 3].tolist()
+
+    @_theta.setter
+    def _theta(self, values):
+        self.kernel_state[kn.S_THETA:kn.S_THETA + 3] = values
+
+    @property
+    def _rho(self):
+        return float(self.kernel_state[kn.S_RHO])
+
+    @_rho.setter
+    def _rho(self, value):
+        self.kernel_state[kn.S_RHO] = value
 
     @property
     def tau_hat(self):
         """Return the law's three reported estimates, as an array."""
-        return np.array(self._theta)
+        return self.kernel_state[kn.S_THETA:kn.S_THETA + 3].copy()
 
     @property
     def b_hat(self):
         """Return the law's input-gain estimate, reported as b, V s^3/m."""
-        return self._b_report(self._rho)
+        return float(kn.b_report(self._current_packed()[1], self._rho))
 
     def reset_estimates(self):
-        """Return the estimates to their initial values."""
-        self._theta = list(self._theta0)
+        """Return the estimates (and an error integral) to their initial values."""
+        self._theta = self._theta0
         self._rho = self._rho0
+        self.kernel_state[kn.S_XI] = 0.0
 
     def configure(self, gains, options, blend_steps=0):
         """
@@ -355,10 +375,7 @@ class ControlLaw:
         """Apply new adaptation options (the estimates are kept, then projected)."""
         config = self._config
         self.configure(config.gains, options, config.blend_steps)
-        self._theta, self._rho = self._project(self._theta, self._rho, options)
-
-    def _clip(self, u):
-        return min(max(u, self.u_min), self.u_max)
+        kn.project(self._current_packed()[1], self.kernel_state)
 
     # -- one step --------------------------------------------------------------------------
     def step(self, x, ref, dt, pressures=None):
@@ -385,61 +402,25 @@ class ControlLaw:
         x = (float(x[0]), float(x[1]), float(x[2]))
         r = (float(ref.position), float(ref.velocity), float(ref.acceleration),
              float(ref.jerk))
-        # One sum is finite only if every term is (an overflow is re-checked one by one).
-        if not math.isfinite(sum(x) + sum(r)) and not all(math.isfinite(v) for v in x + r):
-            raise ValueError(f'non-finite input to the {self.name} law: x = {x!r}, '
-                             f'ref = {r!r}')
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'dt = {dt!r} s must be finite and > 0')
-        if self.uses_pressures:
-            if pressures is None or not all(math.isfinite(p) and p > 0.0 for p in pressures):
-                raise ValueError(f'the {self.name} law needs the two measured chamber '
-                                 f'pressures (Pa absolute, > 0), got {pressures!r}')
-            pressures = (float(pressures[0]), float(pressures[1]))
-        config = self._config  # read once: this whole step runs on one snapshot
-        gains, opts = config.gains, config.options
-        previous = self._transfer.replaced(config)
-        changed = previous is not None
-        u_from = None
-        if changed and config.blend_steps > 0:
-            # What the previous snapshot would have applied now, from the same estimates.
-            old = self._evaluate(previous.gains, x, r, self._theta, self._rho, pressures)
-            if math.isfinite(old.u_unsat):
-                u_from = self._transfer.command_from(old.u_unsat)
-        if changed:
-            self._theta, self._rho = self._project(self._theta, self._rho, opts)
+        pa = pb = _NAN
+        if self.uses_pressures and pressures is not None:
+            pa, pb = float(pressures[0]), float(pressures[1])
+        config, lp = self._current_packed()  # read once: this whole step runs on one snapshot
+        stepped = self._stepped
+        changed = stepped is not None and config is not stepped[0]
+        state, out = self.kernel_state, self._out
         theta, rho = tuple(self._theta), self._rho
-        ev = self._evaluate(gains, x, r, theta, rho, pressures)
-        u_unsat = ev.u_unsat
-        if not math.isfinite(u_unsat):
-            raise ValueError(f'{self.name} law output u = {u_unsat!r} V is not finite: the '
-                             f'estimates have diverged (theta = {theta!r}, rho = {rho!r})')
-        u_law = self._clip(u_unsat)
-        saturated = u_law != u_unsat
-        u = self._transfer.settle(config, changed, u_from, u_law)
-
-        adapted = False
-        if opts.enabled and not (opts.freeze_on_saturation and saturated):
-            rates = self._rates(gains, x, r, theta, rho, ev, u_law)
-            if rates is not None:
-                adapted = True
-                theta_rates, rho_rate = rates
-                if opts.leakage > 0.0 and self.option_leakage:
-                    theta_rates = [d - opts.leakage * (t - t0)
-                                   for d, t, t0 in zip(theta_rates, theta, self._theta0)]
-                    if math.isfinite(self._rho0):
-                        rho_rate -= opts.leakage * (rho - self._rho0)
-                new_theta = [t + dt * d for t, d in zip(theta, theta_rates)]
-                # A law without an input-gain estimate (rho NaN) keeps none.
-                new_rho = rho + dt * rho_rate if math.isfinite(rho) else rho
-                self._theta, self._rho = self._project(new_theta, new_rho, opts)
-        self._advance(x, r, dt, saturated, opts)
-        return LawOutput(u=u, u_unsat=u_unsat, saturated=saturated, z1=ev.z1, z2=ev.z2,
-                         z3=ev.z3, s=ev.s, alpha1=getattr(ev, 'alpha1', _NAN),
-                         alpha1_dot=getattr(ev, 'alpha1_dot', _NAN),
-                         alpha2=getattr(ev, 'alpha2', _NAN),
-                         alpha2_dot=getattr(ev, 'alpha2_dot', _NAN),
-                         tau_hat=np.array(theta), b_hat=self._b_report(rho), adapted=adapted)
-
-    def _advance(self, x, r, dt, saturated, options):
-        """Advance a law's own states (an error integral) after the command; none here."""
+        status = kn.law_step(lp, stepped[1] if changed else lp, changed, state, x[0], x[1],
+                             x[2], r[0], r[1], r[2], r[3], pa, pb, float(dt), out)
+        if status != kn.OK:
+            if status == kn.DIVERGED:
+                theta, rho = tuple(self._theta), self._rho
+            raise ValueError(step_error(self.name, status, x, r, dt, pressures,
+                                        float(out[kn.O_UUNSAT]), theta, rho))
+        self._stepped = (config, lp)
+        v = out.tolist()
+        return LawOutput(u=v[kn.O_U], u_unsat=v[kn.O_UUNSAT], saturated=v[kn.O_SAT] > 0.5,
+                         z1=v[kn.O_Z1], z2=v[kn.O_Z2], z3=v[kn.O_Z3], s=v[kn.O_S],
+                         alpha1=v[kn.O_A1], alpha1_dot=v[kn.O_A1D], alpha2=v[kn.O_A2],
+                         alpha2_dot=v[kn.O_A2D], tau_hat=out[kn.O_TAU:kn.O_TAU + 3].copy(),
+                         b_hat=v[kn.O_BHAT], adapted=v[kn.O_ADAPTED] > 0.5)
