@@ -30,6 +30,9 @@ build: $(BUILD_STAMP)
 $(BUILD_STAMP): $(SETUP_STAMP) $(SOURCES)
 	$(ENV) colcon --log-base log build --base-paths $(PACKAGES) \
 		--event-handlers console_cohesion- status- 2>&1 | tail -n 5
+	@# Compile the control kernels into numba's cache now (about 15 s of CPU when cold), not
+	@# in the first run, where a controller node would be late for the graph's start.
+	$(ENV) python -m pneumatic_servo_control.core.kernels
 	@touch $@
 
 demo: build

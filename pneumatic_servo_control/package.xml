@@ -14,6 +14,7 @@
   <exec_depend>pneumatic_servo_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- ros.cdr: the message classes' field types (builtin_interfaces/Time) and their IDL. -->
   <exec_depend>builtin_interfaces</exec_depend>

@@ -138,10 +138,10 @@ def test_every_import_is_declared_with_its_rosdep_key():
 
 
 def test_the_check_finds_a_gap(tmp_path, monkeypatch):
-    """An import the manifest lacks (numba in the control package) is reported."""
+    """An import the manifest lacks (serial in the control package) is reported."""
     fake = tmp_path / 'fake.py'
-    fake.write_text('import numba\nfrom rosbags.typesys import Stores\nimport os\n')
-    assert imports_of(fake) == {'numba', 'rosbags'}
+    fake.write_text('import serial\nfrom rosbags.typesys import Stores\nimport os\n')
+    assert imports_of(fake) == {'serial', 'rosbags'}
     real_files = _files
 
     def with_fake(package):
@@ -151,7 +151,7 @@ def test_the_check_finds_a_gap(tmp_path, monkeypatch):
 
     monkeypatch.setattr(sys.modules[__name__], '_files', with_fake)
     found = {(name, key) for path, name, key, _ in gaps() if path == fake}
-    assert found == {('numba', 'python3-numba'), ('rosbags', 'python3-rosbags-pip')}
+    assert found == {('serial', 'python3-serial'), ('rosbags', 'python3-rosbags-pip')}
 
 
 def _rosdep_keys():

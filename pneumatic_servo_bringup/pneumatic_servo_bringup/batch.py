@@ -5,9 +5,13 @@ Each run is a :class:`Job`: a complete controller parameter set (built with
 ``build_controller``, as the controller node does), a reference signal, and a nonlinear
 rig described exactly as the plant node's parameters describe it (``seed``,
 ``rig.randomise``, ``initial_position``; ``make_plant``'s rules). The rigs of a chunk of
-jobs are rows of one :class:`BatchPlant`, stepped by one compiled call per sample; the
-controllers are stepped one by one in Python. The step order per run is that of
-:func:`offline.run_closed_loop` (and of the lockstep graph), and each batch row is
+jobs are rows of one :class:`BatchPlant`, stepped by one compiled call per sample; their
+controllers are rows of one :class:`~pneumatic_servo_control.core.rows.ControlRows`, also
+one compiled call per sample (the same law and estimator kernels the controller node and
+the offline loop call; only the sensors' draws are made per run in Python). A controller
+whose estimator has no kernel layout is stepped in Python instead, with the same numbers.
+The step order per run is that of :func:`offline.run_closed_loop` (and of the lockstep
+graph), and each batch row is
 bit-identical to a ``NonlinearPlant``, so a run here gives the same numbers, bit for bit,
 as ``run_closed_loop`` or the ROS graph with the same parameters (test_compare.py checks
 both).
@@ -134,6 +138,7 @@ def run_chunk(jobs, keep_traces=True):
     """Run ``jobs`` in this process on one :class:`BatchPlant`; return RunResults in order."""
     from pneumatic_servo_control.core.loop import ControlLoop, period_ns, RunRecord, sample_time
     from pneumatic_servo_control.core.parameters import build_controller
+    from pneumatic_servo_control.core.rows import supported
     from pneumatic_servo_sim.core.batch import BatchPlant
     from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
     from pneumatic_servo_sim.core.valve import COMMAND_CENTRE
@@ -164,23 +169,27 @@ def run_chunk(jobs, keep_traces=True):
     position_sensors = batch.position_sensors
     commands = np.zeros(len(jobs))
     states = batch._states  # read in place: positions and pressures of every row
-    for k, t_k in enumerate(times):
-        for i, (loop, row_samples, record, uses_pressures, m) in enumerate(rows):
-            if k >= m:
-                commands[i] = 0.0
-                continue
-            y = position_sensors[i].measure(states[i, S_Y])
-            p = None
-            if uses_pressures:
-                pa, pb = pressure_sensors[i]
-                p = (pa.measure(states[i, S_PA]), pb.measure(states[i, S_PB]))
-            r = row_samples[k]
-            step = loop.step(y, r, p)
-            record.add(k, t_k, y, r, step)
-            commands[i] = step.command
-        batch.step(commands, DT)
+    if all(supported(loop) for loop in loops):
+        records = _run_rows(loops, rows, times, batch, commands)
+    else:  # a loop without kernel layouts: every run stepped in Python
+        for k, t_k in enumerate(times):
+            for i, (loop, row_samples, record, uses_pressures, m) in enumerate(rows):
+                if k >= m:
+                    commands[i] = 0.0
+                    continue
+                y = position_sensors[i].measure(states[i, S_Y])
+                p = None
+                if uses_pressures:
+                    pa, pb = pressure_sensors[i]
+                    p = (pa.measure(states[i, S_PA]), pb.measure(states[i, S_PB]))
+                r = row_samples[k]
+                step = loop.step(y, r, p)
+                record.add(k, t_k, y, r, step)
+                commands[i] = step.command
+            batch.step(commands, DT)
+        records = [row[2] for row in rows]
     results = []
-    for job, (_, _, record, _, _) in zip(jobs, rows):
+    for job, record in zip(jobs, records):
         figures = record.figures(rmse_window(job.duration))
         result = RunResult(key=job.key, rmse_mm=1e3 * figures.rmse,
                            max_error_mm=1e3 * figures.max_error,
@@ -191,6 +200,30 @@ def run_chunk(jobs, keep_traces=True):
             result.measured, result.u, result.s = record.measured, record.command, record.s
         results.append(result)
     return results
+
+
+def _run_rows(loops, rows, times, batch, commands):
+    """Step every run as a row of one compiled control call per step; return the records."""
+    from pneumatic_servo_control.core.rows import ControlRows
+    from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
+
+    steps = [row[4] for row in rows]
+    control = ControlRows(loops, [row[1] for row in rows], steps)
+    n = len(loops)
+    ys, pas, pbs = np.zeros(n), np.full(n, math.nan), np.full(n, math.nan)
+    states = batch._states
+    sensors = list(zip(batch.position_sensors, batch.pressure_sensors, control.uses_pressures,
+                       steps))
+    for k in range(len(times)):
+        for i, (position, (pa, pb), uses_pressures, m) in enumerate(sensors):
+            if k < m:  # the same draws, in the same order, as a ControlLoop per run
+                ys[i] = position.measure(states[i, S_Y])
+                if uses_pressures:
+                    pas[i] = pa.measure(states[i, S_PA])
+                    pbs[i] = pb.measure(states[i, S_PB])
+        control.step(k, ys, pas, pbs, commands)
+        batch.step(commands, DT)
+    return [control.run_record(i, times) for i in range(n)]
 
 
 def job_digest(job):

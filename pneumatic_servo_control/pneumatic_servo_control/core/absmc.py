@@ -3,9 +3,10 @@
 import dataclasses
 import hashlib
 import math
-import numpy as np
 
-from . import kernels
+import numpy as np
+import pneumatic_servo_control.core.kernels as kernels
+
 from .law import (AdaptationOptions, ControlLaw, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError,
                   LawConfig, LawOutput)
 

@@ -29,7 +29,8 @@ import dataclasses
 import hashlib
 import math
 
-from . import kernels
+import pneumatic_servo_control.core.kernels as kernels
+
 from .law import ControlLaw, DEFAULT_U_MAX, DEFAULT_U_MIN, GainError
 
 _NAN = math.nan

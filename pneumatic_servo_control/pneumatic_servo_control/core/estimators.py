@@ -23,9 +23,8 @@ import abc
 import math
 
 import numpy as np
+import pneumatic_servo_control.core.kernels as kn
 import scipy.linalg
-
-from . import kernels as kn
 
 #: Default noise figures of the rig's position channel (reference notes §4.2).
 DEFAULT_SIGMA_Y = 0.05e-3

@@ -362,14 +362,15 @@ N_RECORD = N_OUT + 5
 
 @njit(cache=True)
 def step_rows(k, steps, dt, centre, y_low, y_high, ys, pas, pbs, refs, ep, es, lp, ls,
-              u_previous, status, fault_data, record, commands):
+              u_previous, status, fault_step, fault_data, record, commands):
     """
     One control period of many independent rows: ``loop.ControlLoop.step`` for each.
 
     Row i (not yet at its ``steps[i]``, else its command is 0): a measurement ``ys[i]`` that
     is not finite or outside [y_low, y_high] latches BAD_MEASUREMENT; unless a fault is
     latched, :func:`estimator_update` then :func:`law_step` on the row's arrays (a failing
-    step latches its status, ``fault_data`` keeps what its message names); the command is
+    step latches its status; ``fault_step`` keeps the step k of a latch, ``fault_data`` what
+    its message names); the command is
     (centre + u) - centre with u = 0 under a fault, as on the wire. ``refs[i, k]``: the
     row's reference (position, velocity, acceleration, jerk) at step k. ``record[i, k]``: the
     row's law output, x_hat, u and command (NaN where no step ran).
@@ -381,6 +382,7 @@ def step_rows(k, steps, dt, centre, y_low, y_high, ys, pas, pbs, refs, ep, es, l
         y = ys[i]
         if status[i] == OK and not (math.isfinite(y) and y_low <= y <= y_high):
             status[i] = BAD_MEASUREMENT
+            fault_step[i] = k
         out = record[i, k]
         u = 0.0
         if status[i] == OK:
@@ -395,6 +397,7 @@ def step_rows(k, steps, dt, centre, y_low, y_high, ys, pas, pbs, refs, ep, es, l
                 out[R_X], out[R_X + 1], out[R_X + 2] = x0, x1, x2
             else:
                 status[i] = done
+                fault_step[i] = k
                 data = fault_data[i]
                 data[0], data[1], data[2] = x0, x1, x2
                 data[3], data[4], data[5], data[6] = r[0], r[1], r[2], r[3]
@@ -410,3 +413,32 @@ def step_rows(k, steps, dt, centre, y_low, y_high, ys, pas, pbs, refs, ep, es, l
         command = (centre + u) - centre
         out[R_COMMAND] = command
         commands[i] = command
+
+
+def warm_up():
+    """Compile every kernel (or load it from numba's cache) with the types the steps use."""
+    lp, ls = np.zeros(N_LAW_PARAMS), np.zeros(N_LAW_STATE)
+    lp[L_UMIN], lp[L_UMAX], lp[L_G] = -1.0, 1.0, 1.0
+    ep, es = np.zeros(N_EST_PARAMS), np.zeros(N_EST_STATE)
+    estimator_reset(es, 0.0)
+    estimator_update(ep, es, 0.0, 0.0)
+    law_step(lp, lp, False, ls, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e5, 1e5, 0.01,
+             np.zeros(N_OUT))
+    project(lp, ls)
+    b_report(lp, 1.0)
+    one = np.zeros(1)
+    step_rows(0, np.ones(1, dtype=np.int64), 0.01, 5.0, -1.0, 1.0, one, one, one,
+              np.zeros((1, 1, 4)), ep[None, :].copy(), es[None, :].copy(), lp[None, :].copy(),
+              ls[None, :].copy(), np.zeros(1), np.zeros(1, dtype=np.int64),
+              np.zeros(1, dtype=np.int64), np.zeros((1, N_FAULT_DATA)),
+              np.zeros((1, 1, N_RECORD)), np.zeros(1))
+
+
+if __name__ == '__main__':  # make build runs this once, so that no first run compiles
+    import time
+
+    import pneumatic_servo_control.core.kernels as installed  # cached under its own name
+    start = time.perf_counter()
+    installed.warm_up()
+    print(f'control kernels {"compiled or loaded" if COMPILED else "interpreted"} in '
+          f'{time.perf_counter() - start:.1f} s')

@@ -39,9 +39,9 @@ options stay here in Python.
 
 import dataclasses
 import math
-import numpy as np
 
-from . import kernels as kn
+import numpy as np
+import pneumatic_servo_control.core.kernels as kn
 
 #: Valve command range about the 5 V centre that a law may use by default, V. The paper
 #: saturates the output to save air; 2 V is about 2.4 m/s of steady velocity on this valve

@@ -24,6 +24,16 @@ from .references import STROKE_MAX, STROKE_MIN
 
 #: Beyond the stroke's ends by more than this, a measurement is refused, m.
 STROKE_MARGIN = 0.01
+#: The range of measurements taken, m (the stroke with its margin).
+MEASUREMENT_LOW = STROKE_MIN - STROKE_MARGIN
+MEASUREMENT_HIGH = STROKE_MAX + STROKE_MARGIN
+
+
+def measurement_fault(y):
+    """Return the reason a measurement ``y`` (m) latches ('' when it is taken)."""
+    if math.isfinite(y) and MEASUREMENT_LOW <= y <= MEASUREMENT_HIGH:
+        return ''
+    return f'measurement {y!r} m is not finite or outside the stroke'
 
 
 class FaultSupervisor:
@@ -60,9 +70,10 @@ class FaultSupervisor:
 
     def check_measurement(self, y):
         """Latch a fault for a measurement ``y`` (m) that is not finite or out of stroke."""
-        if not self.reason and not (math.isfinite(y) and STROKE_MIN - STROKE_MARGIN <= y
-                                    <= STROKE_MAX + STROKE_MARGIN):
-            self.latch(f'measurement {y!r} m is not finite or outside the stroke')
+        if not self.reason:
+            reason = measurement_fault(y)
+            if reason:
+                self.latch(reason)
 
     def take_restart(self):
         """Return True once after a reset: the controller must restart from this measurement."""
