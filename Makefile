@@ -32,7 +32,7 @@ $(BUILD_STAMP): $(SETUP_STAMP) $(SOURCES)
 		--event-handlers console_cohesion- status- 2>&1 | tail -n 5
 	@# Compile the control kernels into numba's cache now (about 15 s of CPU when cold), not
 	@# in the first run, where a controller node would be late for the graph's start.
-	$(ENV) python -m pneumatic_servo_control.core.kernels
+	$(ENV) python -c 'import pneumatic_servo_control.core.kernels as k; k.main()'
 	@touch $@
 
 demo: build

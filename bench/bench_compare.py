@@ -3,7 +3,7 @@
 One JSON line per figure:
 - compare_wall_s: median over 3 repetitions of ``compare.run_study`` (90 closed-loop runs
   on the nonlinear rig, both cores, time series kept as ``make compare`` keeps them for its
-  plots), after one warm-up repetition that loads the numba kernels; target <= 10 s;
+  plots), after one warm-up repetition that loads the numba kernels; target <= 3 s;
 - compare_runs_per_s: 90 / compare_wall_s.
 
 Run: ``python bench/bench_compare.py`` (``make bench`` runs every bench).
@@ -28,7 +28,7 @@ def main():
         assert len(results) == 90
     wall = statistics.median(walls)
     print(json.dumps({'name': 'compare_wall_s', 'value': round(wall, 2), 'unit': 's',
-                      'target': 10.0, 'runs': [round(w, 2) for w in walls]}), flush=True)
+                      'target': 3.0, 'runs': [round(w, 2) for w in walls]}), flush=True)
     print(json.dumps({'name': 'compare_runs_per_s', 'value': round(90 / wall, 1),
                       'unit': 'runs/s', 'target': None}), flush=True)
 

@@ -434,11 +434,10 @@ def warm_up():
               np.zeros((1, 1, N_RECORD)), np.zeros(1))
 
 
-if __name__ == '__main__':  # make build runs this once, so that no first run compiles
+def main():
+    """Warm the kernels and say how long it took (``make build`` runs this once)."""
     import time
-
-    import pneumatic_servo_control.core.kernels as installed  # cached under its own name
     start = time.perf_counter()
-    installed.warm_up()
+    warm_up()
     print(f'control kernels {"compiled or loaded" if COMPILED else "interpreted"} in '
           f'{time.perf_counter() - start:.1f} s')

@@ -408,15 +408,13 @@ class ControlLaw:
         config, lp = self._current_packed()  # read once: this whole step runs on one snapshot
         stepped = self._stepped
         changed = stepped is not None and config is not stepped[0]
-        state, out = self.kernel_state, self._out
-        theta, rho = tuple(self._theta), self._rho
-        status = kn.law_step(lp, stepped[1] if changed else lp, changed, state, x[0], x[1],
-                             x[2], r[0], r[1], r[2], r[3], pa, pb, float(dt), out)
-        if status != kn.OK:
-            if status == kn.DIVERGED:
-                theta, rho = tuple(self._theta), self._rho
+        out = self._out
+        status = kn.law_step(lp, stepped[1] if changed else lp, changed, self.kernel_state,
+                             x[0], x[1], x[2], r[0], r[1], r[2], r[3], pa, pb, float(dt), out)
+        if status != kn.OK:  # theta, rho: the estimates the law was evaluated with
             raise ValueError(step_error(self.name, status, x, r, dt, pressures,
-                                        float(out[kn.O_UUNSAT]), theta, rho))
+                                        float(out[kn.O_UUNSAT]), tuple(self._theta),
+                                        self._rho))
         self._stepped = (config, lp)
         v = out.tolist()
         return LawOutput(u=v[kn.O_U], u_unsat=v[kn.O_UUNSAT], saturated=v[kn.O_SAT] > 0.5,

@@ -84,9 +84,13 @@ class ReferenceSignal(abc.ABC):
     def evaluate(self, t):
         """Evaluate at ``t`` (s): float in, floats out; array in, arrays out."""
         t_array = np.asarray(t, dtype=np.float64)
-        y, v, a, j = self._derivatives(t_array)
         if t_array.ndim == 0:
-            return ReferenceSample(float(t_array), float(y), float(v), float(a), float(j))
+            # A numpy scalar, not a 0-d array: the same ufuncs and numbers, at a third of the
+            # cost (the reference node evaluates one sample per lockstep step).
+            t_scalar = t_array[()]
+            y, v, a, j = self._derivatives(t_scalar)
+            return ReferenceSample(float(t_scalar), float(y), float(v), float(a), float(j))
+        y, v, a, j = self._derivatives(t_array)
         return ReferenceSample(t_array, y, v, a, j)
 
     def check_feasible(self, duration, stroke_min=STROKE_MIN, stroke_max=STROKE_MAX,
