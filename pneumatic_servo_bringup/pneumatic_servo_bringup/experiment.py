@@ -50,7 +50,7 @@ def _with_lockstep(params, **values):
 def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
                  share_clock=True, bag_dir=None, hooks=(), recorder_kwargs=None,
                  return_recorder=False, tap=True, params_files=(), given=None,
-                 handle_signals=False, progress=None):
+                 handle_signals=False, progress=None, foxglove=None, realtime=False):
     """
     Run the simulated graph on one executor in this process; return the run's figures.
 
@@ -68,7 +68,9 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
     it to change gains mid-run). With ``return_recorder`` the result is (figures, recorder).
     ``handle_signals`` (main thread only): SIGINT/SIGTERM stop the run cleanly, the nodes are
     destroyed and KeyboardInterrupt raised. ``progress``: a ``progress.Progress`` over the
-    plant's steps.
+    plant's steps. ``foxglove``: serve the run to the Foxglove app, {'port', 'host'}
+    (``foxglove_live.attach``; None: no server). ``realtime``: the plant in ``realtime`` mode
+    and every node on the wall clock (``params`` must say so: ``realtime_overrides``).
     """
     from pneumatic_servo_bringup.graph_runner import ComposedGraph
     from pneumatic_servo_bringup.recorder import make_recorder
@@ -76,15 +78,19 @@ def run_composed(params, domain_id=None, timeout=600.0, executor_kind='events',
     if bag_dir is not None and (topics is None or any(
             t.strip('/') == 'measurement' for t in topics)):
         params = _with_lockstep(params)
-    with ComposedGraph(SIMULATED, params, domain_id=domain_id, executor_kind=executor_kind,
+    graph = SIMULATED._replace(sim_time=False) if realtime else SIMULATED
+    with ComposedGraph(graph, params, domain_id=domain_id, executor_kind=executor_kind,
                        share_clock=share_clock, params_files=params_files,
                        given=given, handle_signals=handle_signals) as run:
         recorder = None
         if bag_dir is not None:
-            kwargs = dict({'use_sim_time': True}, **(recorder_kwargs or {}))
+            kwargs = dict({'use_sim_time': not realtime}, **(recorder_kwargs or {}))
             recorder = run.add(make_recorder(run.context, bag_dir, **kwargs))
             if tap:
                 recorder.tap(run.nodes.values())
+        if foxglove is not None:
+            from pneumatic_servo_bringup.foxglove_live import attach
+            attach(run, **foxglove)
         plant, evaluator = run.plant, run.nodes[EVALUATOR.name]
         done = run.spin(hooks=hooks, timeout=timeout,
                         on_progress=None if progress is None else progress.update_to)
@@ -136,6 +142,19 @@ def gate_on_recorder(params):
     return _with_lockstep(params, wait_for_recorder=True)
 
 
+def realtime_overrides():
+    """
+    Return the overrides of a real-time run: the plant paced by the wall clock, every node on it.
+
+    The plant's ``realtime`` mode samples on a steady-clock timer and applies the latest
+    command (``plant_node``); the controller, reference and evaluator are unchanged, on the
+    wall clock as on the rig. Node-keyed, for ``run_config.experiment_parameters``.
+    """
+    out = {node.name: {'ros__parameters': {'use_sim_time': False}} for node in SIMULATED.nodes}
+    out[SIMULATOR.name]['ros__parameters']['mode'] = 'realtime'
+    return out
+
+
 def _config_files(config_file):
     """Return the user's parameter files as a list (None, one path or several)."""
     if config_file is None:
@@ -147,7 +166,7 @@ def _config_files(config_file):
 
 def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode='composed',
                run_dir, config_file=None, domain_id=None, overrides=None, record=False,
-               progress=False, handle_signals=False):
+               progress=False, handle_signals=False, foxglove=None, realtime=False):
     """
     Run one signal; write params.yaml (and the evaluator's result) into run_dir.
 
@@ -160,7 +179,9 @@ def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode=
     params.yaml: composed, by a recorder node tapping the nodes' publishers; as processes,
     by a recorder process the plant waits for before step 0. ``progress``: show the run's
     progress on stderr. ``handle_signals``: SIGINT/SIGTERM stop the run cleanly and raise
-    KeyboardInterrupt (main thread only).
+    KeyboardInterrupt (main thread only). ``foxglove``: serve the run to the Foxglove app
+    ({'port', 'host'}; composed only). ``realtime``: paced by the wall clock
+    (``realtime_overrides``; composed only).
     """
     from pneumatic_servo_bringup.graph_runner import file_parameters
     from pneumatic_servo_bringup.progress import Progress
@@ -175,6 +196,10 @@ def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode=
     run_dir.mkdir(parents=True, exist_ok=True)
     result_file = run_dir / 'evaluator_result.json'
     stats_file = run_dir / 'plant_stats.json'
+    if mode != 'composed' and (foxglove is not None or realtime):
+        raise ValueError('--foxglove and --realtime need --mode composed')
+    if realtime:
+        overrides = tree.merge(overrides or {}, realtime_overrides())
     params = run_config.experiment_parameters(
         signal_name, preset=preset, seed=seed, duration=duration, given=given,
         overrides=overrides, result_file=str(result_file.resolve()),
@@ -193,13 +218,21 @@ def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode=
             bag_dir = run_dir / 'bag' if record else None
             result = run_composed(params, domain_id=domain_id, bag_dir=bag_dir,
                                   params_files=files, given=given,
-                                  handle_signals=handle_signals, progress=bar)
+                                  handle_signals=handle_signals, progress=bar,
+                                  foxglove=foxglove, realtime=realtime,
+                                  timeout=max(600.0, 2.0 * float(duration) + 60.0)
+                                  if realtime else 600.0)
         else:
             result = run_processes(params_file, result_file, stats_file, domain_id=domain_id,
                                    log_dir=run_dir, bag_dir=run_dir / 'bag' if record else None,
                                    on_progress=lambda ns: bar.update_to(ns * 1e-9 / period))
     result['params_file'] = str(params_file)
     return result
+
+
+def _foxglove_options(args):
+    from pneumatic_servo_bringup.foxglove_live import options
+    return options(args)
 
 
 def _report(name, result):
@@ -251,6 +284,11 @@ def parse_args(argv=None):
                         'tenth of a run otherwise)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help="ROS_DOMAIN_ID for the run (default: the environment's)")
+    parser.add_argument('--realtime', action='store_true',
+                        help='pace the simulator by the wall clock (every node on it), to '
+                        'watch and tune the run live; default: lockstep sim time')
+    from pneumatic_servo_bringup.foxglove_live import add_arguments
+    add_arguments(parser)
     args = parser.parse_args(argv)
     for path in args.config or ():
         if not pathlib.Path(path).is_file():
@@ -281,13 +319,14 @@ def main(argv=None):
                'seed': args.seed if args.seed is not None or args.config else 0,
                'duration_s': args.duration if args.duration is not None or args.config
                else 20.0,
-               'mode': args.mode, 'timing': 'lockstep sim time', 'signals': {}}
+               'mode': args.mode, 'signals': {},
+               'timing': 'real time (wall clock)' if args.realtime else 'lockstep sim time'}
     seed = args.seed if args.seed is not None else "--config's or 0" if args.config else 0
     duration = (f'{args.duration:g}' if args.duration is not None
                 else "--config's or 20" if args.config else '20')
     print(f"run {run_id}: controller {args.controller or '(from the parameters)'}, preset "
           f'{args.preset!r}, seed {seed}, {duration} s per signal, {args.mode}, '
-          'lockstep sim time', flush=True)
+          f"{summary['timing']}", flush=True)
     failed = interrupted = False
     for name in args.signals:
         try:
@@ -296,7 +335,8 @@ def main(argv=None):
                                 run_dir=run_root / name, config_file=args.config,
                                 domain_id=args.domain_id, record=args.record,
                                 overrides=overrides, progress=args.progress,
-                                handle_signals=True)
+                                handle_signals=True, foxglove=_foxglove_options(args),
+                                realtime=args.realtime)
         except KeyboardInterrupt:  # Ctrl-C / SIGTERM: the nodes are stopped; keep what ran
             print(f'  {name:<11} interrupted', file=sys.stderr)
             summary['signals'][name] = {'error': 'interrupted'}

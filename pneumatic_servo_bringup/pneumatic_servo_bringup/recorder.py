@@ -135,7 +135,7 @@ class BagRecorder(ReadyHandshake, Node):
         self._topics = {}  # resolved name -> RecordedTopic
         self._pending = {}  # resolved topic -> type name, waiting for discovery
         self._subs = {}
-        self._taps = []  # publishers with the tap installed
+        self._taps = []  # (publisher, tap) of each tap installed
         for topic, type_name in topics.items():
             resolved = self.resolve_topic_name(topic)
             if type_name is None:
@@ -281,8 +281,8 @@ class BagRecorder(ReadyHandshake, Node):
             append = self._buffer.append
             if rec.type_name == CLOCK_TYPE:
                 append = self._clock_append(append)
-            publisher_tap.install(pub, append, rec.channel, None if rec.timed else now)
-            self._taps.append(pub)
+            self._taps.append((pub, publisher_tap.install(
+                pub, append, rec.channel, None if rec.timed else now)))
         for topic in tapped:
             sub = self._subs.pop(topic, None)
             if sub is not None:
@@ -292,8 +292,8 @@ class BagRecorder(ReadyHandshake, Node):
         return tapped
 
     def _untap(self):
-        for pub in self._taps:
-            publisher_tap.remove(pub)
+        for pub, tap in self._taps:
+            publisher_tap.remove(pub, tap)
         self._taps = []
 
     # -- file ---------------------------------------------------------------------------------

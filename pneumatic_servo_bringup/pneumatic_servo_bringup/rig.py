@@ -124,7 +124,7 @@ def _scheduling(priority, switch_interval):
 def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', priority=0,
             handle_signals=False, hooks=(), timeout=None, on_started=None,
             switch_interval=DEFAULT_SWITCH_INTERVAL, params_files=(), given=None,
-            bag_dir=None):
+            bag_dir=None, foxglove=None):
     """
     Run the composed rig graph until the driver's run is over or the context shuts down.
 
@@ -140,6 +140,8 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
     differs). ``bag_dir``: record the run there (a new directory; the recorder taps the
     nodes' publishers in this process and stamps untimed messages with the wall clock, the
     rig's time); the bag is closed when the graph is destroyed, also after a fault.
+    ``foxglove``: serve the run to the Foxglove app, {'port', 'host'} (``foxglove_live``:
+    topics, wall time, the controller's and the driver's parameters, reset services).
     """
     from pneumatic_servo_bringup.graph_runner import ComposedGraph
     params = tree.merge(params, {})
@@ -156,6 +158,9 @@ def run_rig(params, *, namespace=None, domain_id=None, executor_kind='events', p
             extra = {} if namespace is None else {'namespace': namespace}  # the loop's topics
             recorder = run.add(make_recorder(run.context, bag_dir, use_sim_time=False, **extra))
             recorder.tap(run.nodes.values())
+        if foxglove is not None:
+            from pneumatic_servo_bringup.foxglove_live import attach
+            attach(run, **foxglove)
         try:
             run.start()
             if on_started is not None:
@@ -222,6 +227,8 @@ def main(argv=None):
     parser.add_argument('--record', default=None, metavar='DIR',
                         help='record the run into this new bag directory (rosbag2 MCAP, wall '
                         'time; never overwritten)')
+    from pneumatic_servo_bringup import foxglove_live
+    foxglove_live.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.record is not None and os.path.lexists(args.record):
         parser.error(f'--record {args.record}: exists already; choose another (a bag is '
@@ -253,7 +260,8 @@ def main(argv=None):
         result = run_rig(params, namespace=args.namespace, domain_id=args.domain_id,
                          priority=args.priority, handle_signals=True,
                          switch_interval=args.switch_interval, params_files=files,
-                         given=given, bag_dir=args.record)
+                         given=given, bag_dir=args.record,
+                         foxglove=foxglove_live.options(args))
     except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
         from pneumatic_servo_bringup.dependencies import describe
         print(f'run_rig: {describe(exc)}', file=sys.stderr)
