@@ -12,6 +12,8 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>pneumatic_servo_msgs</exec_depend>
   <exec_depend>pneumatic_servo_control</exec_depend>
   <exec_depend>pneumatic_servo_sim</exec_depend>
@@ -30,6 +32,8 @@
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <!-- Studies on a cluster (sweep, and compare with a scheduler) need dask and distributed, and
        Parquet output pyarrow: none has a rosdep key, pip installs them (README). -->
+  <!-- The runners' Foxglove server (watching and tuning a run from the Foxglove app) needs
+       foxglove-sdk (pip install foxglove-sdk==0.30.3): no rosdep key; optional. -->
   <!-- Progress bars on a terminal (plain lines without it). -->
   <exec_depend>python3-tqdm</exec_depend>
 

@@ -52,7 +52,9 @@ OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driv
             'zstandard': 'pip install zstandard', 'lz4': 'pip install lz4',
             'pyarrow': 'pip install pyarrow',
             # Studies on a cluster (sweep, compare --scheduler): no rosdep keys.
-            'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed'}
+            'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed',
+            # The runners' --foxglove server (live view and tuning): no rosdep key.
+            'foxglove': 'pip install foxglove-sdk==0.30.3'}
 
 SNAPSHOT = pathlib.Path(os.environ.get('ROSDISTRO_SNAPSHOT',
                                        ROOT.parent / 'shared' / 'reference' / 'rosdistro'))
