@@ -12,12 +12,12 @@ SETUP_STAMP := .venv/.setup-done
 BUILD_STAMP := install/.build-stamp
 PYTEST_ARGS ?=
 
-.PHONY: all setup build demo test lint bench compare sweep tune clean help
+.PHONY: all setup build demo live test lint bench compare sweep tune clean help
 
 all: build
 
 help:
-	@echo "make demo | make test | make lint | make bench | make compare | make sweep | make tune | make build | make setup | make clean"
+	@echo "make demo | make live | make test | make lint | make bench | make compare | make sweep | make tune | make build | make setup | make clean"
 
 setup: $(SETUP_STAMP)
 
@@ -34,6 +34,11 @@ $(BUILD_STAMP): $(SETUP_STAMP) $(SOURCES)
 
 demo: build
 	$(ENV) python -m pneumatic_servo_bringup.experiment --signals sine s_curve multi_sine
+
+# Watch and tune the loop live: 60 s of the sine in real time, served to the Foxglove app on
+# ws://127.0.0.1:8765 (README, "Watch and tune live"); needs foxglove-sdk.
+live: build
+	$(ENV) python -m pneumatic_servo_bringup.experiment --signals sine --duration 60 --realtime --foxglove
 
 test: build
 	$(ENV) python -m pytest $(PYTEST_ARGS)

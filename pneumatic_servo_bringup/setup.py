@@ -14,6 +14,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         (os.path.join('share', package_name, 'launch'), glob(os.path.join('launch', '*.py'))),
         (os.path.join('share', package_name, 'config'), glob(os.path.join('config', '*.yaml'))),
+        (os.path.join('share', package_name, 'config'),
+         glob(os.path.join('config', '*_layout.*'))),
         (os.path.join('share', package_name, 'config', 'sros2'),
          glob(os.path.join('config', 'sros2', '*.xml'))),
     ],
