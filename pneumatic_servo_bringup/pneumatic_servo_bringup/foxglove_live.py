@@ -15,7 +15,11 @@ Built on Foxglove's Python SDK (``foxglove-sdk``, pip; optional). What the serve
   queues them per client and sends them from its own threads. A client that reads too
   slowly loses the oldest data messages (``backlog`` per client), never the loop's time.
   Each message's log time is its header stamp: sim time in lockstep, the wall clock in real
-  time.
+  time. In real time every message goes out. In lockstep, where sim time runs 40-60 times
+  faster than anyone can watch, each channel is thinned to at most ``lockstep_rate_hz``
+  messages per second of wall time (default 30: a smooth plot; 0: every message), which
+  keeps the server's and the client's work, on the cores the loop shares, bounded whatever
+  the real-time factor; the bag (``--record``) keeps every message.
 - **Time**: the server's time, broadcast 20 times a second: the newest stamp seen on sim
   time (lockstep), the wall clock otherwise.
 - **Parameters**: the tuned nodes' parameters (the controller's, and the rig driver's on the
@@ -58,6 +62,8 @@ TUNED = (CONTROLLER.name, RIG_DRIVER.name)
 RESET_SERVICES = ('reset_fault', 'reset_estimates')
 #: s: longest wait for a node's service answering a client's request.
 SERVICE_TIMEOUT_S = 2.0
+#: On sim time, most messages per channel per second of wall time (see the module).
+LOCKSTEP_RATE_HZ = 30.0
 #: s: longest wait for the server to stop when the run ends.
 STOP_TIMEOUT_S = 1.0
 #: s between two broadcasts of the server's time.
@@ -95,10 +101,12 @@ def options(args):
     return {'port': args.foxglove, 'host': args.foxglove_host}
 
 
-def attach(run, port=DEFAULT_PORT, host=DEFAULT_HOST, backlog=1024):
+def attach(run, port=DEFAULT_PORT, host=DEFAULT_HOST, backlog=1024,
+           lockstep_rate_hz=LOCKSTEP_RATE_HZ):
     """Start a server for a composed run (``graph_runner.ComposedGraph``); return its node."""
     live = FoxgloveLive(run.context, list(run.nodes.values()), sim_time=run.graph.sim_time,
-                        port=port, host=host, backlog=backlog, namespace=run.namespace)
+                        port=port, host=host, backlog=backlog, namespace=run.namespace,
+                        lockstep_rate_hz=lockstep_rate_hz)
     print(f'Foxglove: ws://{host}:{live.port} (Foxglove app: Open connection, Foxglove '
           'WebSocket, this URL; layouts in pneumatic_servo_bringup/config/)', flush=True)
     return run.add(live)
@@ -115,15 +123,18 @@ class FoxgloveLive(Node):
         port: TCP port (0: any free one; ``port`` then tells which).
         host: address to bind (default: localhost only).
         backlog: messages queued per client before the oldest data message is dropped.
+        lockstep_rate_hz: on sim time, most messages per channel per second of wall time
+            (0: all).
     """
 
     def __init__(self, context, nodes, *, sim_time, port=DEFAULT_PORT, host=DEFAULT_HOST,
-                 backlog=1024, namespace=None):
+                 backlog=1024, namespace=None, lockstep_rate_hz=LOCKSTEP_RATE_HZ):
         fox = import_foxglove()
         super().__init__('foxglove_live', context=context, namespace=namespace,
                          start_parameter_services=False, enable_rosout=False)
         self._fox = fox
         self._sim_time = sim_time
+        self._min_gap_ns = int(1e9 / lockstep_rate_hz) if sim_time and lockstep_rate_hz else 0
         self._latest_ns = [0]  # newest header stamp seen (sim time)
         self._outbox = collections.deque()  # (method name, args) for the worker thread
         self._lock = threading.Lock()  # one client request at a time
@@ -170,7 +181,7 @@ class FoxgloveLive(Node):
                 channel = fox.Channel(topic, schema=schema, message_encoding='cdr',
                                       context=self._fox_context)
                 self._channels[topic] = channel
-                sink = _sink(channel.base.log, self._latest_ns)
+                sink = _sink(channel.base.log, self._latest_ns, self._min_gap_ns)
                 self._taps.append((pub, publisher_tap.install(pub, sink, topic)))
 
     @property
@@ -336,9 +347,16 @@ class FoxgloveLive(Node):
         return super().destroy_node()
 
 
-def _sink(log, latest):
-    """Return a tap's append: hand a message's CDR to its channel, logged at its stamp."""
+def _sink(log, latest, min_gap_ns=0):
+    """
+    Return a tap's append: hand a message's CDR to its channel, logged at its stamp.
+
+    With ``min_gap_ns``, a message comes less than that (steady clock) after the last one
+    sent is not sent.
+    """
     unpack = _STAMP.unpack_from
+    clock = time.monotonic_ns
+    due = [0]
 
     def append(item):
         try:
@@ -346,6 +364,11 @@ def _sink(log, latest):
             sec, nanosec = unpack(cdr, 4)
             stamp = sec * 1_000_000_000 + nanosec
             latest[0] = stamp
+            if min_gap_ns:
+                now = clock()
+                if now < due[0]:
+                    return
+                due[0] = now + min_gap_ns
             log(cdr, stamp)
         except Exception:  # noqa: B902 - never the loop's failure
             pass

@@ -1,6 +1,5 @@
 """The run's Foxglove server: parameter conversions, and clients that misbehave never hurt the loop."""
 
-import base64
 import math
 import os
 import socket
@@ -15,6 +14,8 @@ fox = pytest.importorskip('foxglove', reason='foxglove-sdk is not installed (pip
                           'foxglove-sdk==0.30.3)')
 
 from pneumatic_servo_bringup import foxglove_params  # noqa: E402
+from pneumatic_servo_bringup.foxglove_probe import connect, receive, send  # noqa: E402
+from pneumatic_servo_bringup.foxglove_probe import subscribe_all  # noqa: E402
 from pneumatic_servo_bringup.config import experiment_parameters  # noqa: E402
 from pneumatic_servo_bringup.experiment import run_composed  # noqa: E402
 from pneumatic_servo_control.ros.testing import unique_domain_id  # noqa: E402
@@ -59,64 +60,25 @@ def test_a_value_of_the_wrong_type_is_refused_naming_the_parameter(value, kind, 
     assert '/absmc_controller.gains.c1' in str(info.value)
 
 
-# -- a minimal WebSocket client (RFC 6455), to misbehave as the npm client cannot --------------
-def ws_connect(port, protocol='foxglove.sdk.v1'):
-    sock = socket.create_connection(('127.0.0.1', port), timeout=5.0)
-    key = base64.b64encode(os.urandom(16)).decode()
-    sock.sendall(f'GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n'
-                 f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
-                 f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {protocol}\r\n\r\n'
-                 .encode())
-    head = b''
-    while b'\r\n\r\n' not in head:  # byte by byte: the frames after it stay in the socket
-        byte = sock.recv(1)
-        assert byte, f'closed during the handshake: {head!r}'
-        head += byte
-    assert b' 101 ' in head.split(b'\r\n')[0], head
-    return sock
+def test_lockstep_thinning_sends_at_most_one_message_per_gap(monkeypatch):
+    from pneumatic_servo_bringup import foxglove_live
+    clock = iter([0, 10, 40, 99, 100, 150, 250])
+    monkeypatch.setattr(foxglove_live.time, 'monotonic_ns', lambda: next(clock))
+    sent, latest = [], [0]
+    append = foxglove_live._sink(lambda cdr, t: sent.append(t), latest, min_gap_ns=100)
+    for k in range(7):  # CDR header, then header.stamp = (k s, 5 ns)
+        append(('topic', bytes(4) + struct.pack('<iI', k, 5) + bytes(8), None))
+    assert sent == [5, 4_000_000_005, 6_000_000_005]  # at 0, 100 and 250 ns
+    assert latest == [6_000_000_005]  # the server's time follows every message
+    every = []
+    append = foxglove_live._sink(lambda cdr, t: every.append(t), [0])
+    for k in range(3):
+        append(('topic', bytes(4) + struct.pack('<iI', k, 0) + bytes(8), None))
+    assert len(every) == 3
+    append(('topic', b'short', None))  # a payload too short for a stamp: dropped, no raise
 
 
-def ws_send(sock, payload, opcode=1):
-    if isinstance(payload, str):
-        payload = payload.encode()
-    mask, n = os.urandom(4), len(payload)
-    size = bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack('>H', n)
-    masked = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
-    sock.sendall(bytes([0x80 | opcode]) + size + mask + masked)
-
-
-def ws_recv(sock):
-    def exact(n):
-        data = b''
-        while len(data) < n:
-            chunk = sock.recv(n - len(data))
-            if not chunk:
-                raise ConnectionError('closed')
-            data += chunk
-        return data
-    b0, b1 = exact(2)
-    n = b1 & 0x7F
-    if n == 126:
-        n = struct.unpack('>H', exact(2))[0]
-    elif n == 127:
-        n = struct.unpack('>Q', exact(8))[0]
-    return b0 & 0x0F, exact(n)
-
-
-def subscribe_all(sock):
-    """Read until the server advertises its channels; subscribe to each; return how many."""
-    import json
-    while True:
-        opcode, data = ws_recv(sock)
-        if opcode == 1:
-            message = json.loads(data)
-            if message.get('op') == 'advertise':
-                ids = [ch['id'] for ch in message['channels']]
-                ws_send(sock, json.dumps({'op': 'subscribe', 'subscriptions': [
-                    {'id': i, 'channelId': c} for i, c in enumerate(ids)]}))
-                return len(ids)
-
-
+# -- clients that misbehave ---------------------------------------------------------------------
 GARBAGE_TEXT = [
     '{not json',
     '{"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 999999}]}',
@@ -134,22 +96,22 @@ def misbehave(port, slow_sockets, log):
     raw.sendall(b'\x00\xffgarbage\r\n\r\n' + os.urandom(256))
     raw.close()
     log.append('raw')
-    sock = ws_connect(port)
+    sock = connect(port)
     for text in GARBAGE_TEXT:
-        ws_send(sock, text)
-    ws_send(sock, os.urandom(300), opcode=2)  # binary of no known op
-    ws_send(sock, b'\x02' + struct.pack('<III', 12345, 1, 3) + b'cdr' + os.urandom(40), 2)
-    ws_send(sock, os.urandom(20), opcode=3)  # a reserved opcode: a protocol error
+        send(sock, text)
+    send(sock, os.urandom(300), opcode=2)  # binary of no known op
+    send(sock, b'\x02' + struct.pack('<III', 12345, 1, 3) + b'cdr' + os.urandom(40), 2)
+    send(sock, os.urandom(20), opcode=3)  # a reserved opcode: a protocol error
     sock.close()
     log.append('garbage')
-    slow = ws_connect(port)
+    slow = connect(port)
     slow.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     log.append(f'slow subscribed to {subscribe_all(slow)}')
     slow_sockets.append(slow)  # never read again until the run is over
-    lost = ws_connect(port)
+    lost = connect(port)
     subscribe_all(lost)
-    for _ in range(50):
-        ws_recv(lost)
+    for _ in range(5):
+        receive(lost)
     lost.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack('ii', 1, 0))
     lost.close()  # a reset, as when a laptop's Wi-Fi goes
     log.append('lost')
@@ -182,8 +144,8 @@ def test_clients_that_misbehave_never_stall_or_change_the_loop():
     steps = 3000
     try:
         served = run_composed(params, domain_id=unique_domain_id(),
-                              foxglove={'port': port}, hooks=[(1, start),
-                                                              (steps - 1, at_end)])
+                              foxglove={'port': port, 'lockstep_rate_hz': 0},  # all
+                              hooks=[(1, start), (steps - 1, at_end)])
     finally:
         for thread in threads:
             thread.join(10.0)
