@@ -46,7 +46,7 @@ import time
 
 from pneumatic_servo_bringup import foxglove_params, publisher_tap
 from pneumatic_servo_bringup.graph import CONTROLLER, LOOP_TOPIC_TYPES, RIG_DRIVER
-from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.msg import ParameterEvent, ParameterType as RosType
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParametersAtomically
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
@@ -60,6 +60,8 @@ DEFAULT_HOST = '127.0.0.1'
 #: Nodes whose parameters and reset services are offered, when the run has them.
 TUNED = (CONTROLLER.name, RIG_DRIVER.name)
 RESET_SERVICES = ('reset_fault', 'reset_estimates')
+#: Topics the nodes publish only when someone listens (``get_subscription_count``).
+BUILT_FOR_LISTENERS = ('controller_state', 'tracking_error', 'plant_state')
 #: s: longest wait for a node's service answering a client's request.
 SERVICE_TIMEOUT_S = 2.0
 #: On sim time, most messages per channel per second of wall time (see the module).
@@ -152,11 +154,17 @@ class FoxgloveLive(Node):
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
                                  qos_profile_parameter_events)
         ws = fox.websocket
-        self.server = fox.start_server(
-            name='pneumatic_servo', host=host, port=int(port), context=self._fox_context,
-            capabilities=[ws.Capability.Time, ws.Capability.Parameters, ws.Capability.Services],
-            server_listener=_Listener(self), supported_encodings=['cdr'], services=services,
-            message_backlog_size=int(backlog))
+        try:
+            self.server = fox.start_server(
+                name='pneumatic_servo', host=host, port=int(port), context=self._fox_context,
+                capabilities=[ws.Capability.Time, ws.Capability.Parameters,
+                              ws.Capability.Services],
+                server_listener=_Listener(self), supported_encodings=['cdr'],
+                services=services, message_backlog_size=int(backlog))
+        except Exception as exc:  # noqa: B902 - the SDK's error for a port in use, ...
+            self._untap()
+            super().destroy_node()
+            raise RuntimeError(f'--foxglove: cannot serve on {host}:{port}: {exc}') from None
         self.port = self.server.port
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='foxglove_live', daemon=True)
@@ -181,8 +189,15 @@ class FoxgloveLive(Node):
                 channel = fox.Channel(topic, schema=schema, message_encoding='cdr',
                                       context=self._fox_context)
                 self._channels[topic] = channel
-                sink = _sink(channel.base.log, self._latest_ns, self._min_gap_ns)
-                self._taps.append((pub, publisher_tap.install(pub, sink, topic)))
+                sink = _Sink(channel.base, self._latest_ns, self._min_gap_ns)
+                # The nodes build these only for a listener: asked for only while a client
+                # is subscribed and the channel's next message is due. The others are
+                # published anyway (and must not look like one more subscriber to the
+                # plant's start gate).
+                wanted = sink.wanted if topic.rsplit('/', 1)[-1] in BUILT_FOR_LISTENERS \
+                    else _never
+                self._taps.append((pub, publisher_tap.install(pub, sink, topic,
+                                                              wanted=wanted)))
 
     @property
     def topics(self):
@@ -281,7 +296,7 @@ class FoxgloveLive(Node):
                 if param.name not in self._types:
                     self.get_parameters([param.name])
                 kind = self._types.get(param.name)
-                if kind is None:
+                if kind in (None, RosType.PARAMETER_NOT_SET):
                     raise ValueError(f'{param.name}: no such parameter')
                 msg = foxglove_params.from_foxglove(param.name, param.get_value(), kind)
             except ValueError as exc:
@@ -316,18 +331,23 @@ class FoxgloveLive(Node):
     def _work(self):
         while not self._stop.wait(TIME_PERIOD_S):
             try:
-                self.server.broadcast_time(self.now_ns())
+                now = self.now_ns()
+                if now:  # on sim time: once the first message has come
+                    self.server.broadcast_time(now)
                 while self._outbox:
                     method, args = self._outbox.popleft()
                     getattr(self.server, method)(*args)
             except Exception as exc:  # noqa: B902 - a client's trouble never ends the run
                 self.get_logger().warning(f'Foxglove server: {exc}', throttle_duration_sec=5.0)
 
-    def close(self):
-        """Untap the publishers, stop the server and its thread (idempotent)."""
+    def _untap(self):
         for pub, tap in self._taps:
             publisher_tap.remove(pub, tap)
         self._taps = []
+
+    def close(self):
+        """Untap the publishers, stop the server and its thread (idempotent)."""
+        self._untap()
         if not self._stop.is_set():
             self._stop.set()
             self._worker.join(1.0)
@@ -347,32 +367,44 @@ class FoxgloveLive(Node):
         return super().destroy_node()
 
 
-def _sink(log, latest, min_gap_ns=0):
-    """
-    Return a tap's append: hand a message's CDR to its channel, logged at its stamp.
+def _never():
+    return False
 
-    With ``min_gap_ns``, a message comes less than that (steady clock) after the last one
-    sent is not sent.
-    """
-    unpack = _STAMP.unpack_from
-    clock = time.monotonic_ns
-    due = [0]
 
-    def append(item):
+class _Sink:
+    """
+    A tap's append: hand a message's CDR to its channel, logged at its header stamp.
+
+    With ``min_gap_ns``, a message that comes less than that (steady clock) after the last
+    one sent is not sent. ``wanted()``: a client is subscribed and the next message is due.
+    """
+
+    __slots__ = ('_log', '_has_sinks', '_latest', '_gap', '_due')
+
+    def __init__(self, base, latest, min_gap_ns=0):
+        self._log = base.log
+        self._has_sinks = base.has_sinks
+        self._latest = latest
+        self._gap = min_gap_ns
+        self._due = 0
+
+    def wanted(self):
+        return self._has_sinks() and (not self._gap or time.monotonic_ns() >= self._due)
+
+    def __call__(self, item):
         try:
             cdr = item[1]
-            sec, nanosec = unpack(cdr, 4)
+            sec, nanosec = _STAMP.unpack_from(cdr, 4)
             stamp = sec * 1_000_000_000 + nanosec
-            latest[0] = stamp
-            if min_gap_ns:
-                now = clock()
-                if now < due[0]:
+            self._latest[0] = stamp
+            if self._gap:
+                now = time.monotonic_ns()
+                if now < self._due:
                     return
-                due[0] = now + min_gap_ns
-            log(cdr, stamp)
+                self._due = now + self._gap
+            self._log(cdr, stamp)
         except Exception:  # noqa: B902 - never the loop's failure
             pass
-    return append
 
 
 def _ignore(*_args, **_kwargs):

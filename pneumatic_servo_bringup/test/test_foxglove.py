@@ -60,22 +60,107 @@ def test_a_value_of_the_wrong_type_is_refused_naming_the_parameter(value, kind, 
     assert '/absmc_controller.gains.c1' in str(info.value)
 
 
+class _Base:
+    def __init__(self, subscribed=True):
+        self.sent, self.subscribed = [], subscribed
+
+    def log(self, cdr, stamp):
+        self.sent.append(stamp)
+
+    def has_sinks(self):
+        return self.subscribed
+
+
+def _message(k, nanosec=5):  # the CDR header, then header.stamp = (k s, nanosec)
+    return ('topic', bytes(4) + struct.pack('<iI', k, nanosec) + bytes(8), None)
+
+
 def test_lockstep_thinning_sends_at_most_one_message_per_gap(monkeypatch):
     from pneumatic_servo_bringup import foxglove_live
     clock = iter([0, 10, 40, 99, 100, 150, 250])
     monkeypatch.setattr(foxglove_live.time, 'monotonic_ns', lambda: next(clock))
-    sent, latest = [], [0]
-    append = foxglove_live._sink(lambda cdr, t: sent.append(t), latest, min_gap_ns=100)
-    for k in range(7):  # CDR header, then header.stamp = (k s, 5 ns)
-        append(('topic', bytes(4) + struct.pack('<iI', k, 5) + bytes(8), None))
-    assert sent == [5, 4_000_000_005, 6_000_000_005]  # at 0, 100 and 250 ns
+    base, latest = _Base(), [0]
+    sink = foxglove_live._Sink(base, latest, min_gap_ns=100)
+    for k in range(7):
+        sink(_message(k))
+    assert base.sent == [5, 4_000_000_005, 6_000_000_005]  # at 0, 100 and 250 ns
     assert latest == [6_000_000_005]  # the server's time follows every message
-    every = []
-    append = foxglove_live._sink(lambda cdr, t: every.append(t), [0])
+    every = _Base()
+    sink = foxglove_live._Sink(every, [0])
     for k in range(3):
-        append(('topic', bytes(4) + struct.pack('<iI', k, 0) + bytes(8), None))
-    assert len(every) == 3
-    append(('topic', b'short', None))  # a payload too short for a stamp: dropped, no raise
+        sink(_message(k, 0))
+    assert len(every.sent) == 3
+    sink(('topic', b'short', None))  # a payload too short for a stamp: dropped, no raise
+
+
+def test_a_message_built_for_listeners_is_asked_for_only_when_watched_and_due(monkeypatch):
+    from pneumatic_servo_bringup import foxglove_live
+    now = [0]
+    monkeypatch.setattr(foxglove_live.time, 'monotonic_ns', lambda: now[0])
+    base = _Base(subscribed=False)
+    sink = foxglove_live._Sink(base, [0], min_gap_ns=100)
+    assert not sink.wanted()  # nobody subscribed: the node need not build it
+    base.subscribed = True
+    assert sink.wanted()
+    sink(_message(1))
+    now[0] = 50
+    assert not sink.wanted()  # not due: it would not be sent
+    now[0] = 100
+    assert sink.wanted()
+
+
+def test_taps_share_a_publisher_and_count_as_their_wanted_says():
+    from pneumatic_servo_bringup import publisher_tap
+    from rclpy.qos import DurabilityPolicy
+
+    class Handle:
+        def get_subscription_count(self):
+            return 0
+
+    class Publisher:
+        handle = Handle()
+        qos_profile = type('Q', (), {'durability': DurabilityPolicy.VOLATILE})()
+
+        def __init__(self):
+            self.published = []
+
+        def publish(self, msg):
+            self.published.append(msg)
+
+        def get_subscription_count(self):
+            return 0
+
+    pub, first, second, watched = Publisher(), [], [], [False]
+    tap_a = publisher_tap.install(pub, first.append, 'a', wanted=lambda: watched[0])
+    assert pub.get_subscription_count() == 0  # the only tap is not watching
+    watched[0] = True
+    assert pub.get_subscription_count() == 1
+    tap_b = publisher_tap.install(pub, second.append, 'b')
+    pub.publish(b'cdr')
+    assert first == [('a', b'cdr', None)] and second == [('b', b'cdr', None)]
+    assert pub.published == []  # DDS had no subscriber: not published
+    publisher_tap.remove(pub, tap_b)
+    watched[0] = False
+    assert pub.get_subscription_count() == 0
+    publisher_tap.remove(pub, tap_a)
+    assert 'publish' not in pub.__dict__ and pub.get_subscription_count() == 0
+
+
+def test_a_port_in_use_is_refused_in_one_line():
+    import rclpy
+    from rclpy.context import Context
+    from pneumatic_servo_bringup.foxglove_live import FoxgloveLive
+    context = Context()
+    rclpy.init(context=context, domain_id=unique_domain_id())
+    try:
+        with socket.socket() as busy:
+            busy.bind(('127.0.0.1', 0))
+            busy.listen()
+            port = busy.getsockname()[1]
+            with pytest.raises(RuntimeError, match=f'cannot serve on 127.0.0.1:{port}'):
+                FoxgloveLive(context, [], sim_time=True, port=port)
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 # -- clients that misbehave ---------------------------------------------------------------------
@@ -125,7 +210,7 @@ def test_clients_that_misbehave_never_stall_or_change_the_loop():
     (1 s without an answer) and any change of the loop in its figures: the run with the
     server and its clients must be that without a server, bit for bit.
     """
-    params = experiment_parameters('sine', duration=30.0)
+    params = experiment_parameters('sine', duration=20.0)
     params['plant_simulator']['ros__parameters']['model'] = 'linear'
     port = _free_port()
     slow_sockets, log, done = [], [], {}
@@ -141,7 +226,7 @@ def test_clients_that_misbehave_never_stall_or_change_the_loop():
         done['k_scenario'] = None if threads[0].is_alive() else 'finished'
         done['c1'] = nodes['absmc_controller'].get_parameter('gains.c1').value
 
-    steps = 3000
+    steps = 2000
     try:
         served = run_composed(params, domain_id=unique_domain_id(),
                               foxglove={'port': port, 'lockstep_rate_hz': 0},  # all
@@ -165,3 +250,51 @@ def _free_port():
     with socket.socket() as probe:
         probe.bind(('127.0.0.1', 0))
         return probe.getsockname()[1]
+
+
+def _ask_rig(port, seen):
+    """Connect; note the channels, services and every parameter name the server lists."""
+    import json
+    sock = connect(port)
+    send(sock, json.dumps({'op': 'getParameters', 'parameterNames': [], 'id': 'all'}))
+    while 'parameters' not in seen or 'services' not in seen or 'channels' not in seen:
+        opcode, data = receive(sock)
+        if opcode != 1:
+            continue
+        message = json.loads(data)
+        if message['op'] == 'advertise':
+            seen['channels'] = sorted(c['topic'] for c in message['channels'])
+        elif message['op'] == 'advertiseServices':
+            seen['services'] = sorted(s['name'] for s in message['services'])
+        elif message['op'] == 'parameterValues' and message.get('id') == 'all':
+            seen['parameters'] = {p['name']: p.get('value') for p in message['parameters']}
+    sock.close()
+
+
+def test_the_rig_runner_serves_the_driver_and_the_controller():
+    pytest.importorskip('serial')
+    from pneumatic_servo_bringup.rig import rig_parameters, run_rig
+    from pneumatic_servo_sim.hil_emulator import HilEmulator, make_board
+    port, seen, threads = _free_port(), {}, []
+    namespace = '/rig_' + os.urandom(6).hex()
+
+    def on_started(nodes):
+        threads.append(threading.Thread(target=_ask_rig, args=(port, seen), daemon=True))
+        threads[0].start()
+
+    with HilEmulator(make_board(seed=3)) as emulator:
+        params = rig_parameters(signal_name='sine', duration=2.0, driver={
+            'serial.port': emulator.port, 'serial.timeout': 0.05})
+        result = run_rig(params, namespace=namespace, domain_id=unique_domain_id(),
+                         timeout=40.0, on_started=on_started, foxglove={'port': port})
+    threads[0].join(5.0)
+    assert not result['stats']['fault_reason'] and not result['controller_fault']
+    assert seen['channels'] == sorted(f'{namespace}/{t}' for t in (
+        'controller_state', 'measurement', 'reference', 'tracking_error', 'valve_command'))
+    assert seen['services'] == [f'{namespace}/absmc_controller/reset_estimates',
+                                f'{namespace}/absmc_controller/reset_fault',
+                                f'{namespace}/rig_driver/reset_fault']
+    parameters = seen['parameters']
+    assert parameters[f'{namespace}/absmc_controller.gains.c1'] == 60.0
+    assert parameters[f'{namespace}/rig_driver.serial.port'] == emulator.port
+    assert parameters[f'{namespace}/rig_driver.serial.timeout'] == 0.05

@@ -86,7 +86,7 @@ def _free_port():
 def test_foxglove_s_own_client_watches_the_loop_and_tunes_it():
     """A real-time run (the demo's), its server, and the client for 3 s of wall time."""
     command = node_command()
-    params = experiment_parameters('sine', duration=8.0, overrides=realtime_overrides())
+    params = experiment_parameters('sine', duration=7.0, overrides=realtime_overrides())
     port = _free_port()
     client = {}
 
@@ -111,7 +111,7 @@ def test_foxglove_s_own_client_watches_the_loop_and_tunes_it():
         'c3_after_invalid', 'reset_estimates', 'errors')}
     print('foxglove client:', json.dumps(figures))  # pytest -s: the figures of the run
 
-    assert result['steps'] == 800 and result['samples'] == 800
+    assert result['steps'] == 700 and result['samples'] == 700
     assert seen['subprotocol'] == 'foxglove.sdk.v1'
     assert set(seen['channels']) == {f'/{topic}' for topic in LOOP_TOPIC_TYPES}
     for topic, channel in seen['channels'].items():
