@@ -12,6 +12,11 @@ One JSON line per figure:
 - foxglove_overhead_pct_every_message: the same with every message sent (no thinning);
 - foxglove_overhead_pct_no_client: the server up but no client (the taps' and the SDK's
   cost when nobody watches);
+- foxglove_overhead_pct_cpu: the first figure from the CPU time of the loop's thread per
+  step instead of the wall time (median of 100 * (CPU watched / CPU without - 1) per
+  iteration): the loop's own extra work (taps, the messages built for the app, handing them
+  to the SDK), which the other load on a shared machine disturbs less; the SDK's threads
+  and the client are not in it;
 - foxglove_client_msgs_per_s: message frames the client received per second of wall time
   in the watched runs (median);
 - lockstep_rtf_foxglove_watched / lockstep_rtf_no_foxglove: the real-time factors behind the
@@ -87,7 +92,7 @@ class Watcher:
         self.messages = int(out.split()[-1])
 
 
-def lockstep(variant):
+def lockstep(variant, cpu):
     """Return (RTF, client messages per wall second or None) of one 20 s sine run."""
     params = experiment_parameters('sine')
     watcher = None
@@ -101,6 +106,7 @@ def lockstep(variant):
             watcher = Watcher(port)
             kwargs['hooks'] = [(1, watcher)]
     result = run_composed(params, domain_id=unique_domain_id(), **kwargs)
+    cpu.append(result['thread_cpu_s'] / result['steps'])
     wall = result['wall_s']
     if watcher is None:
         return result['sim_time_s'] / wall, None
@@ -145,13 +151,14 @@ def _median(values):
 def main():
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
     rt_runs = int(sys.argv[2]) if len(sys.argv) > 2 else 2
-    lockstep('watched')  # warm-up: imports, compiled kernels, DDS start-up
+    lockstep('watched', [])  # warm-up: imports, compiled kernels, DDS start-up
     names = ['off', 'served', 'watched', 'every']
     rtf = {name: [] for name in names}
     rates = {name: [] for name in names}
+    cpu = {name: [] for name in names}
     for i in range(runs):
         for name in names[i % len(names):] + names[:i % len(names)]:
-            value, rate = lockstep(name)
+            value, rate = lockstep(name, cpu[name])
             rtf[name].append(value)
             if rate is not None:
                 rates[name].append(rate)
@@ -163,6 +170,8 @@ def main():
                               ('foxglove_overhead_pct_every_message', 'every', None),
                               ('foxglove_overhead_pct_no_client', 'served', None)):
         emit(name, _median(overhead(key)), '%', target, overhead(key))
+    cpu_overhead = [100 * (w / o - 1) for w, o in zip(cpu['watched'], cpu['off'])]
+    emit('foxglove_overhead_pct_cpu', _median(cpu_overhead), '%', None, cpu_overhead)
     emit('foxglove_client_msgs_per_s', _median(rates['watched']), 'msg/s', None,
          rates['watched'])
     emit('foxglove_client_msgs_per_s_every_message', _median(rates['every']), 'msg/s', None,

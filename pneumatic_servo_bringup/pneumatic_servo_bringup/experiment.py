@@ -25,6 +25,7 @@ import random
 import sys
 
 from pneumatic_servo_bringup import config as run_config
+from pneumatic_servo_bringup import foxglove_cli
 from pneumatic_servo_bringup.experiment_processes import run_processes
 from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, SIMULATED, SIMULATOR
 from pneumatic_servo_bringup.run_dirs import new_run_dir
@@ -230,11 +231,6 @@ def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode=
     return result
 
 
-def _foxglove_options(args):
-    from pneumatic_servo_bringup.foxglove_live import options
-    return options(args)
-
-
 def _report(name, result):
     rtf = result['sim_time_s'] / result['wall_s'] if result.get('wall_s') else math.nan
     print(f"  {name:<11} RMSE {result['rmse_mm']:8.3f} mm over "
@@ -287,8 +283,7 @@ def parse_args(argv=None):
     parser.add_argument('--realtime', action='store_true',
                         help='pace the simulator by the wall clock (every node on it), to '
                         'watch and tune the run live; default: lockstep sim time')
-    from pneumatic_servo_bringup.foxglove_live import add_arguments
-    add_arguments(parser)
+    foxglove_cli.add_arguments(parser)
     args = parser.parse_args(argv)
     for path in args.config or ():
         if not pathlib.Path(path).is_file():
@@ -335,7 +330,7 @@ def main(argv=None):
                                 run_dir=run_root / name, config_file=args.config,
                                 domain_id=args.domain_id, record=args.record,
                                 overrides=overrides, progress=args.progress,
-                                handle_signals=True, foxglove=_foxglove_options(args),
+                                handle_signals=True, foxglove=foxglove_cli.options(args),
                                 realtime=args.realtime)
         except KeyboardInterrupt:  # Ctrl-C / SIGTERM: the nodes are stopped; keep what ran
             print(f'  {name:<11} interrupted', file=sys.stderr)

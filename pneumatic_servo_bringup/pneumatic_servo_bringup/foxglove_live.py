@@ -45,6 +45,7 @@ import threading
 import time
 
 from pneumatic_servo_bringup import foxglove_params, publisher_tap
+from pneumatic_servo_bringup.foxglove_cli import DEFAULT_HOST, DEFAULT_PORT
 from pneumatic_servo_bringup.graph import CONTROLLER, LOOP_TOPIC_TYPES, RIG_DRIVER
 from rcl_interfaces.msg import ParameterEvent, ParameterType as RosType
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParametersAtomically
@@ -55,8 +56,6 @@ from std_srvs.srv import Trigger
 
 #: The SDK release this is written and tested against (tools/requirements-extra.txt).
 FOXGLOVE_SDK = 'foxglove-sdk==0.30.3'
-DEFAULT_PORT = 8765
-DEFAULT_HOST = '127.0.0.1'
 #: Nodes whose parameters and reset services are offered, when the run has them.
 TUNED = (CONTROLLER.name, RIG_DRIVER.name)
 RESET_SERVICES = ('reset_fault', 'reset_estimates')
@@ -84,23 +83,6 @@ def import_foxglove():
         raise RuntimeError(f'--foxglove needs the Python module foxglove: install it (pip '
                            f'install {FOXGLOVE_SDK})') from None
     return foxglove
-
-
-def add_arguments(parser):
-    """Add ``--foxglove [PORT]`` and ``--foxglove-host`` (the experiment and rig runners)."""
-    parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, default=None,
-                        metavar='PORT', help='serve the run to the Foxglove app (WebSocket, '
-                        'default port 8765): topics, time, parameters, reset services')
-    parser.add_argument('--foxglove-host', default=DEFAULT_HOST, metavar='ADDRESS',
-                        help='address the Foxglove server binds (default 127.0.0.1: this '
-                        'machine only; docs/security.md before anything else)')
-
-
-def options(args):
-    """Return ``run_composed``'s ``foxglove`` from parsed arguments (None: no server)."""
-    if args.foxglove is None:
-        return None
-    return {'port': args.foxglove, 'host': args.foxglove_host}
 
 
 def attach(run, port=DEFAULT_PORT, host=DEFAULT_HOST, backlog=1024,

@@ -227,8 +227,8 @@ def main(argv=None):
     parser.add_argument('--record', default=None, metavar='DIR',
                         help='record the run into this new bag directory (rosbag2 MCAP, wall '
                         'time; never overwritten)')
-    from pneumatic_servo_bringup import foxglove_live
-    foxglove_live.add_arguments(parser)
+    from pneumatic_servo_bringup import foxglove_cli
+    foxglove_cli.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.record is not None and os.path.lexists(args.record):
         parser.error(f'--record {args.record}: exists already; choose another (a bag is '
@@ -261,7 +261,7 @@ def main(argv=None):
                          priority=args.priority, handle_signals=True,
                          switch_interval=args.switch_interval, params_files=files,
                          given=given, bag_dir=args.record,
-                         foxglove=foxglove_live.options(args))
+                         foxglove=foxglove_cli.options(args))
     except Exception as exc:  # start-up refusal or a failure mid-run: the valve is centred
         from pneumatic_servo_bringup.dependencies import describe
         print(f'run_rig: {describe(exc)}', file=sys.stderr)
