@@ -24,6 +24,7 @@ or any scheduler by address, :mod:`cluster`). Every path gives the same numbers,
 """
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -38,8 +39,12 @@ import numpy as np
 DT = 0.01
 DURATION = 20.0
 T_WINDOW = (5.0, 20.0)
-#: Largest chunk (runs per task) on Dask: a worker lost mid-study costs at most this much
-#: work, and the scheduler's per-task cost (about a millisecond) stays far below a chunk's.
+#: Runs per chunk on Dask and on the in-process path, whatever the worker count: a chunk's
+#: rigs are rows of one compiled plant call per step whose fixed cost (about 40 us, against
+#: about 1.5 us per row) is shared by the rows, so a run costs less in a larger chunk (CPU
+#: per 8-s run measured here: 114 ms alone, 97 in 2, 80 in 4, 58 in 16, 51-54 in 32-64).
+#: Chunks are cut to this size, not to a number per worker, so that 1 and 2 workers do the
+#: same work per run; a worker lost mid-study costs at most one chunk.
 CHUNK_RUNS = 16
 
 
@@ -208,9 +213,40 @@ def job_digest(job):
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _worker_init():
+def chunk_count(runs, workers=1, chunks=None):
+    """
+    Return how many chunks ``runs`` jobs are cut into for ``workers`` workers.
+
+    ``chunks`` if given, else chunks of at most :data:`CHUNK_RUNS` runs, and at least one
+    chunk per worker (a small study on many workers: smaller chunks, each worker busy).
+    """
+    if chunks:
+        return max(1, min(runs, int(chunks)))
+    return max(1, min(runs, max(int(workers), -(-runs // CHUNK_RUNS))))
+
+
+def _numba():
+    """Return numba, its threading layer chosen first (the plant's module picks workqueue)."""
     import numba
-    numba.set_num_threads(1)
+
+    import pneumatic_servo_sim.core.batch  # noqa: F401 (sets numba's threading layer)
+    return numba
+
+
+@contextlib.contextmanager
+def numba_threads(count):
+    """Run the block with ``count`` numba threads in this thread; restore the count after."""
+    numba = _numba()
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(count, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def _worker_init():
+    _numba().set_num_threads(1)
 
 
 def _run_chunk_tagged(jobs, keep_traces):
@@ -230,8 +266,9 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
         jobs: sequence of :class:`Job`.
         workers: worker processes of the local paths (default: CPU count; 1 = in this
             process) and of a LocalCluster started here for ``executor='local'``.
-        chunks: how many chunks to split the jobs into (default: 3 per worker; on Dask also
-            at most :data:`CHUNK_RUNS` runs per chunk).
+        chunks: how many chunks to split the jobs into (default on Dask and in this
+            process: :func:`chunk_count`, chunks of :data:`CHUNK_RUNS` runs; on the process
+            pool: 3 per worker).
         keep_traces: keep the time series of each run (for plots).
         progress: callable(done_runs, total_runs, seconds) called as chunks finish.
         executor: None (a process pool on this host, or this process for ``workers=1``),
@@ -249,9 +286,7 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
         with cluster.connect(None if executor == 'local' else executor, workers) as client:
             return run_jobs(jobs, chunks=chunks, keep_traces=keep_traces, progress=progress,
                             executor=client, on_results=on_results)
-    count = max(1, min(len(jobs), chunks or max(3 * cluster.worker_count(executor),
-                                                -(-len(jobs) // CHUNK_RUNS))))
-    parts, index = _split(jobs, count)
+    parts, index = _split(jobs, chunk_count(len(jobs), cluster.worker_count(executor), chunks))
     results = [None] * len(jobs)
     start = time.perf_counter()
     done = [0]
@@ -270,10 +305,8 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
 
 def run_chunk_on_worker(jobs, keep_traces):
     """Dask task: run one chunk on this worker with one numba thread; tag each result."""
-    import numba
-
     from pneumatic_servo_bringup.cluster import worker_address
-    numba.set_num_threads(1)
+    _numba().set_num_threads(1)
     results = run_chunk(jobs, keep_traces)
     worker = worker_address()
     for result in results:
@@ -281,22 +314,26 @@ def run_chunk_on_worker(jobs, keep_traces):
     return results
 
 
-def _warm(duration):
-    import numba
+def warm_up_jobs(duration=0.05):
+    """One short run per law (every controller type, the default preset): loads every kernel."""
+    from pneumatic_servo_control.schema.controller import CONTROLLER_TYPES, preset_values
+    return [Job(values={**preset_values('default'), 'controller.type': kind}, signal='sine',
+                seed=0, duration=duration) for kind in CONTROLLER_TYPES]
 
-    from pneumatic_servo_control.schema.controller import preset_values
-    numba.set_num_threads(1)
-    run_chunk([Job(values=preset_values('default'), signal='sine', seed=0, duration=duration)],
-              False)
+
+def _warm(duration):
+    _numba().set_num_threads(1)
+    run_chunk(warm_up_jobs(duration), False)
     return os.getpid()
 
 
 def warm_up_workers(client, duration=0.05):
     """
-    Import the project and load the compiled kernels on every Dask worker; return the pids.
+    Import the project and load every law's and the plant's kernels on every Dask worker.
 
-    A new worker pays this once (seconds) with its first task; benches call it first so
-    that they time the runs, not the start-up.
+    Returns the workers' pids. A new worker pays this once (seconds: imports, and numba
+    loading or compiling each kernel in its own process) with its first task; benches call
+    it first so that they time the runs, not the start-up.
     """
     return client.run(_warm, duration)
 
@@ -320,18 +357,27 @@ def _place(results, idx, chunk_results, on_results):
 
 
 def _run_local(jobs, workers, chunks, keep_traces, progress, on_results):
-    """Run on the in-process path (``workers=1``) or a process pool on this host."""
-    chunks = max(1, min(len(jobs), chunks or 3 * workers))
-    parts, index = _split(jobs, chunks)
+    """
+    Run on the in-process path (``workers=1``) or a process pool on this host.
+
+    The in-process path runs as one Dask worker does: chunks of :func:`chunk_count`, one
+    numba thread (the plant's row loop on more threads waits for them at every step, which
+    costs more than it saves on a chunk's few rows, and far more on a loaded host).
+    """
+    if workers == 1:
+        parts, index = _split(jobs, chunk_count(len(jobs), 1, chunks))
+    else:
+        parts, index = _split(jobs, max(1, min(len(jobs), chunks or 3 * workers)))
     results = [None] * len(jobs)
     start = time.perf_counter()
     done = 0
     if workers == 1:
-        for part, idx in zip(parts, index):
-            _place(results, idx, _run_chunk_tagged(part, keep_traces), on_results)
-            done += len(part)
-            if progress:
-                progress(done, len(jobs), time.perf_counter() - start)
+        with numba_threads(1):
+            for part, idx in zip(parts, index):
+                _place(results, idx, _run_chunk_tagged(part, keep_traces), on_results)
+                done += len(part)
+                if progress:
+                    progress(done, len(jobs), time.perf_counter() - start)
         return results
     context = multiprocessing.get_context('fork' if 'fork' in
                                           multiprocessing.get_all_start_methods() else 'spawn')

@@ -21,17 +21,38 @@ import os
 import uuid
 
 
-#: Worker settings for runs: Dask's statistical profiler samples every thread's stack every
-#: 10 ms from another thread, and on a loaded host each sample can leave the run's thread
-#: waiting for the GIL while the sampler waits for a core; studies need no profile.
+#: Worker settings for runs. A worker's run thread shares the interpreter with the worker's
+#: event loop, and every time the loop wakes it takes the GIL from the run; on a loaded host
+#: the run then also waits for the OS to schedule it again. So the loop wakes less: no
+#: statistical profiler (it samples every thread's stack every 10 ms; studies need no
+#: profile), the loop's blocked-check tick every 1 s instead of 20 ms, the memory monitor
+#: (spilling, pausing) every 1 s instead of 100 ms (a chunk's memory is a few MB), the
+#: dashboard's system monitor every 5 s instead of 0.5 s. Measured here on one worker at a
+#: load average of 9-12, 16 runs per task: wall 3.9 s a task with these, as in a plain
+#: process (3.9 s), against 5.1 s with Dask's defaults; the CPU time per task was the same.
 WORKER_CONFIG = {'distributed.worker.profile.enabled': False,
-                 'distributed.admin.system-monitor.gil.enabled': False}
+                 'distributed.admin.system-monitor.gil.enabled': False,
+                 'distributed.admin.tick.interval': '1s',
+                 'distributed.worker.memory.monitor-interval': '1s',
+                 'distributed.admin.system-monitor.interval': '5s'}
+
+
+#: One thread for every numerical library in a worker: a worker is one single-threaded
+#: process per core, so a pool of threads per library (numba's, OpenMP's, a BLAS's) would
+#: only compete with the other workers for the cores. Dask's nanny sets the OMP/MKL/OpenBLAS
+#: ones by default (``distributed.nanny.pre-spawn-environ``); numba's is not among them,
+#: and without it each worker starts a numba pool of one thread per core (its parallel
+#: launch costs about 8 us more per plant step than a pool of one, measured here).
+WORKER_THREADS = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
+                  'OPENBLAS_NUM_THREADS': '1'}
 
 
 def worker_environment():
-    """Environment variables that give a worker :data:`WORKER_CONFIG` (``dask worker``)."""
-    return {'DASK_' + key.upper().replace('.', '__').replace('-', '_'): str(value)
-            for key, value in WORKER_CONFIG.items()}
+    """Environment of a worker (``dask worker``): :data:`WORKER_CONFIG`, :data:`WORKER_THREADS`."""
+    environment = {'DASK_' + key.upper().replace('.', '__').replace('-', '_'): str(value)
+                   for key, value in WORKER_CONFIG.items()}
+    environment.update(WORKER_THREADS)
+    return environment
 
 
 def local_cluster(workers=None, **options):
