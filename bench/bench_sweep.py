@@ -1,28 +1,42 @@
 """Throughput of the sweep's runs on Dask LocalClusters of 1 and 2 workers, and Dask's overhead.
 
-The same 12 closed-loop runs (absmc and boubakir21 on six randomised rigs, 8 s each, the
-sweep's path: ``batch.run_jobs`` without traces) are run, interleaved in each repetition
-(the order rotating), on three paths: in this process, on a LocalCluster of one worker and
-on a LocalCluster of two workers (both clusters started and warmed up before timing: the
-workers' imports and kernel loading are not timed). One JSON line per figure:
+The same 96 closed-loop runs (absmc and boubakir21 on 48 randomised rigs, 6 s each, the
+sweep's path: ``batch.run_jobs`` without traces, its default chunks: 6 of 16 runs on every
+path) run on five paths, interleaved in each repetition (the order rotating): in this
+process; on a LocalCluster of one worker and on one of two workers (both started and warmed
+up before any timing: the workers' imports and kernel loading are not timed); and, as the
+pure-CPU baseline that tells the machine's load apart from Dask's cost, the same chunks on
+a plain process pool (spawn) of one and of two processes. One JSON line per figure, each
+with the raw values, the number of runs and the 1-minute load average at start and end:
 
-- sweep_runs_per_s_1worker, sweep_runs_per_s_2workers: runs / wall, median over REPEATS;
-- sweep_speedup_2_vs_1: median of the per-repetition ratios 2 workers / 1 worker; target
-  >= 1.8 on 2 cores (only reachable on an otherwise idle machine);
-- sweep_task_overhead_ms: wall per task of 200 empty tasks on the 2-worker cluster (the
-  scheduler's round trip per task, which a chunk of runs pays once);
-- sweep_dask_overhead_pct: median of the per-repetition (1-worker Dask wall / in-process
-  wall - 1) x 100, same chunks on both paths: what a task costs over running the chunk
-  here (submission, pickling the jobs and results, scheduling); target <= 10 %.
+- sweep_runs_per_s_in_process, _1worker, _2workers, pool_runs_per_s_1proc, _2procs:
+  runs / wall, median over REPEATS;
+- sweep_speedup_2_vs_1: median of the per-repetition ratios 2 workers / 1 worker (target
+  >= 1.8 on 2 cores); pool_speedup_2_vs_1: the same ratio for the process pool, measured in
+  the same repetitions (what the machine gives two processes at that moment);
+  sweep_scaling_vs_pool: the Dask ratio over the pool ratio per repetition (1 = Dask scales
+  as well as plain processes do on this machine now);
+- sweep_dask_overhead_pct: median of the per-repetition (1-worker wall / in-process wall
+  - 1) x 100 (target <= 10 %); sweep_dask_overhead_vs_pool_pct: the same against the
+  1-process pool (the same runs in a process of their own, with no event loop beside them);
+- sweep_outside_task_ms: per task, the 1-worker wall minus the time the worker spent
+  computing its tasks (Dask's task stream): submission, scheduling, transfers, gaps;
+- sweep_task_overhead_ms: wall per task of 200 empty tasks on the 2-worker cluster;
+- sweep_job_bytes_per_run, sweep_result_bytes_per_run: a chunk's jobs and its results,
+  pickled, per run (what goes to and comes back from a worker);
+- sweep_task_compute_s_per_run: the worker's compute time per run (1-worker cluster).
 
-Each line carries ``load`` (the 1-minute load average when the bench ended) and the raw
-values. The results of the three paths are checked equal, bit for bit.
+The results of every path are checked equal, bit for bit.
 
-Run: ``python bench/bench_sweep.py`` (``make bench`` runs every bench).
+Run: ``python bench/bench_sweep.py`` (``make bench`` runs every bench);
+``BENCH_SWEEP_REPEATS`` sets the repetitions (default 3).
 """
 
+import concurrent.futures
 import json
+import multiprocessing
 import os
+import pickle
 import statistics
 import time
 
@@ -30,14 +44,27 @@ from pneumatic_servo_bringup import batch, cluster
 from pneumatic_servo_bringup.sweep_spec import parse
 
 REPEATS = int(os.environ.get('BENCH_SWEEP_REPEATS', '3'))
-SPEC = {'controller': ['absmc', 'boubakir21'], 'seed': {'from': 1, 'to': 6},
-        'randomise': [True], 'duration': 8}
+SPEC = {'controller': ['absmc', 'boubakir21'], 'seed': {'from': 1, 'to': 48},
+        'randomise': [True], 'duration': 6}
 
 
-def _timed(jobs, executor):
-    start = time.perf_counter()
-    results = batch.run_jobs(jobs, keep_traces=False, executor=executor)
-    return time.perf_counter() - start, [(r.rmse_mm, r.du_rms, r.max_error_mm) for r in results]
+def _figures(results):
+    return [(r.rmse_mm, r.du_rms, r.max_error_mm, r.fault) for r in results]
+
+
+def _on_pool(pool, parts, index, n):
+    results = [None] * n
+    futures = {pool.submit(batch._run_chunk_tagged, part, False): idx
+               for part, idx in zip(parts, index)}
+    for future in concurrent.futures.as_completed(futures):
+        for j, r in zip(futures[future], future.result()):
+            results[j] = r
+    return results
+
+
+def _compute_s(stream):
+    return sum(s['stop'] - s['start'] for task in stream
+               for s in task.get('startstops', ()) if s['action'] == 'compute')
 
 
 def _noop(i):
@@ -55,47 +82,105 @@ def _task_overhead_ms(client, count=200):
     return 1e3 * wall / count
 
 
+def _median_ratio(a, b):
+    return statistics.median(x / y for x, y in zip(a, b))
+
+
 def main():
-    from distributed import Client
+    from distributed import Client, get_task_stream
+    load_start = round(os.getloadavg()[0], 2)
     spec = parse(SPEC, 'bench')
     jobs = [spec.job(row, key=i) for i, row in enumerate(spec.runs())]
-    batch.run_jobs(jobs[:1], executor='in-process', keep_traces=False)  # load the kernels
-    walls = {'in-process': [], '1': [], '2': []}
+    n = len(jobs)
+    parts, index = batch._split(jobs, batch.chunk_count(n, 1))
+    batch.run_jobs(batch.warm_up_jobs(), executor='in-process', keep_traces=False)
+    walls = {k: [] for k in ('in-process', 'dask1', 'dask2', 'pool1', 'pool2')}
+    compute = []
+    spawn = multiprocessing.get_context('spawn')
     with cluster.local_cluster(1) as one, Client(one) as c1, \
-            cluster.local_cluster(2) as two, Client(two) as c2:
+            cluster.local_cluster(2) as two, Client(two) as c2, \
+            concurrent.futures.ProcessPoolExecutor(1, spawn, batch._worker_init) as p1, \
+            concurrent.futures.ProcessPoolExecutor(2, spawn, batch._worker_init) as p2:
         batch.warm_up_workers(c1)
         batch.warm_up_workers(c2)
-        paths = [('in-process', 'in-process'), ('1', c1), ('2', c2)]
+        # The pool's processes start now, with the workers' thread settings.
+        saved = dict(os.environ)
+        os.environ.update(cluster.WORKER_THREADS)
+        try:
+            for pool, count in ((p1, 1), (p2, 2)):
+                list(pool.map(batch._run_chunk_tagged, [batch.warm_up_jobs()] * count,
+                              [False] * count))
+        finally:
+            os.environ.clear()
+            os.environ.update(saved)
+
+        def dask1():
+            with get_task_stream(client=c1) as stream:
+                results = batch.run_jobs(jobs, keep_traces=False, executor=c1)
+            compute.append(_compute_s(stream.data))
+            return results
+
+        paths = [
+            ('in-process', lambda: batch.run_jobs(jobs, keep_traces=False,
+                                                  executor='in-process')),
+            ('dask1', dask1),
+            ('pool1', lambda: _on_pool(p1, parts, index, n)),
+            ('dask2', lambda: batch.run_jobs(jobs, keep_traces=False, executor=c2)),
+            ('pool2', lambda: _on_pool(p2, parts, index, n)),
+        ]
         reference = None
         for repeat in range(REPEATS):
-            for name, executor in paths[repeat % 3:] + paths[:repeat % 3]:
-                wall, figures = _timed(jobs, executor)
+            turn = repeat % len(paths)
+            for name, run in paths[turn:] + paths[:turn]:
+                start = time.perf_counter()
+                results = run()
+                walls[name].append(time.perf_counter() - start)
+                figures = _figures(results)
                 reference = reference or figures
                 assert figures == reference, f'{name}: results differ from the other paths'
-                walls[name].append(wall)
         task_ms = statistics.median(_task_overhead_ms(c2) for _ in range(3))
-    load = round(os.getloadavg()[0], 2)
-    n = len(jobs)
-    speedups = [a / b for a, b in zip(walls['1'], walls['2'])]
-    overheads = [100.0 * (d / p - 1.0) for d, p in zip(walls['1'], walls['in-process'])]
+    load = {'load_start': load_start, 'load_end': round(os.getloadavg()[0], 2)}
+    tasks = len(parts)
+    job_bytes = statistics.mean(len(pickle.dumps(p)) / len(p) for p in parts)
+    result_bytes = len(pickle.dumps(batch.run_chunk(parts[0], False))) / len(parts[0])
+    dask_ratio = [a / b for a, b in zip(walls['dask1'], walls['dask2'])]
+    pool_ratio = [a / b for a, b in zip(walls['pool1'], walls['pool2'])]
+    outside = [1e3 * (w - c) / tasks for w, c in zip(walls['dask1'], compute)]
     lines = [
-        ('sweep_runs_per_s_1worker', n / statistics.median(walls['1']), 'runs/s', None,
-         'walls_s', walls['1']),
-        ('sweep_runs_per_s_2workers', n / statistics.median(walls['2']), 'runs/s', None,
-         'walls_s', walls['2']),
-        ('sweep_runs_per_s_in_process', n / statistics.median(walls['in-process']), 'runs/s',
-         None, 'walls_s', walls['in-process']),
-        ('sweep_speedup_2_vs_1', statistics.median(speedups), 'x', 1.8, 'per_repeat',
-         speedups),
-        ('sweep_dask_overhead_pct', statistics.median(overheads), '%', 10.0, 'per_repeat',
-         overheads),
+        ('sweep_runs_per_s_in_process', n / statistics.median(walls['in-process']),
+         'runs/s', None, walls['in-process']),
+        ('sweep_runs_per_s_1worker', n / statistics.median(walls['dask1']), 'runs/s', None,
+         walls['dask1']),
+        ('sweep_runs_per_s_2workers', n / statistics.median(walls['dask2']), 'runs/s',
+         None, walls['dask2']),
+        ('pool_runs_per_s_1proc', n / statistics.median(walls['pool1']), 'runs/s', None,
+         walls['pool1']),
+        ('pool_runs_per_s_2procs', n / statistics.median(walls['pool2']), 'runs/s', None,
+         walls['pool2']),
+        ('sweep_speedup_2_vs_1', statistics.median(dask_ratio), 'x', 1.8, dask_ratio),
+        ('pool_speedup_2_vs_1', statistics.median(pool_ratio), 'x', None, pool_ratio),
+        ('sweep_scaling_vs_pool', _median_ratio(dask_ratio, pool_ratio), 'x', None,
+         [a / b for a, b in zip(dask_ratio, pool_ratio)]),
+        ('sweep_dask_overhead_pct', 100.0 * (_median_ratio(walls['dask1'],
+                                                           walls['in-process']) - 1.0),
+         '%', 10.0, [100.0 * (a / b - 1.0) for a, b in zip(walls['dask1'],
+                                                          walls['in-process'])]),
+        ('sweep_dask_overhead_vs_pool_pct', 100.0 * (_median_ratio(walls['dask1'],
+                                                                   walls['pool1']) - 1.0),
+         '%', None, [100.0 * (a / b - 1.0) for a, b in zip(walls['dask1'], walls['pool1'])]),
+        ('sweep_outside_task_ms', statistics.median(outside), 'ms', None, outside),
+        ('sweep_task_compute_s_per_run', statistics.median(compute) / n, 's', None,
+         [c / n for c in compute]),
     ]
-    print(json.dumps({'name': 'sweep_task_overhead_ms', 'value': round(task_ms, 3),
-                      'unit': 'ms', 'target': None, 'load': load}), flush=True)
-    for name, value, unit, target, label, raw in lines:
+    for name, value, unit in (('sweep_task_overhead_ms', task_ms, 'ms'),
+                              ('sweep_job_bytes_per_run', job_bytes, 'B'),
+                              ('sweep_result_bytes_per_run', result_bytes, 'B')):
         print(json.dumps({'name': name, 'value': round(value, 3), 'unit': unit,
-                          'target': target, 'runs': n, 'load': load,
-                          label: [round(v, 3) for v in raw]}), flush=True)
+                          'target': None, **load}), flush=True)
+    for name, value, unit, target, raw in lines:
+        print(json.dumps({'name': name, 'value': round(value, 4), 'unit': unit,
+                          'target': target, 'runs': n, 'tasks': tasks, **load,
+                          'per_repeat': [round(v, 4) for v in raw]}), flush=True)
 
 
 if __name__ == '__main__':

@@ -80,22 +80,34 @@ def test_a_worker_killed_mid_sweep_has_its_jobs_run_again(client, in_process, tm
     killed = {}
 
     def progress(done, total, seconds):
-        if killed:
+        # At the first chunk done (or the next, if no worker holds a task at that instant),
+        # SIGKILL a worker that holds tasks: the kill follows the sweep's progress, never a
+        # wall-clock delay, so a slow or loaded machine only makes the test slower.
+        if killed or done >= total:
             return
         busy = {w: keys for w, keys in client.processing().items() if keys and w in pids}
-        worker = sorted(busy)[0]
-        os.kill(pids[worker], signal.SIGKILL)
-        killed[worker] = list(busy[worker])
+        if busy:
+            worker = sorted(busy)[0]
+            os.kill(pids[worker], signal.SIGKILL)
+            killed[worker] = list(busy[worker])
 
     # One run per task, so that tasks are still queued and running after the first ends.
     rows, new = sweep.run_sweep(parse(SMALL, 'small'), tmp_path, executor=client,
                                 progress=progress, chunks=4)
-    assert killed and list(killed.values())[0], 'the killed worker was running a task'
+    assert killed, 'no worker held a task after the first chunk: nothing was killed'
+    (dead, keys), = killed.items()
+    assert keys, 'the killed worker held a task'
+    # Every job once: the rows, the journal (one line per run as its chunk came back) and
+    # the CSV; the figures those of the in-process runs, bit for bit.
     assert new == 4
     _same_figures(rows, in_process)
     journal = [json.loads(line) for line in (tmp_path / 'runs.jsonl').read_text().splitlines()]
     assert sorted(e['job_hash'] for e in journal) == sorted(in_process)
     assert len(_csv_rows(tmp_path / 'results.csv')) == 4
+    # The nanny restarts the killed worker: wait for it (on the scheduler's news, not a
+    # delay) so that the module's other tests find two workers again.
+    client.wait_for_workers(2, timeout=300)
+    assert dead not in client.scheduler_info()['workers']
 
 
 def test_resume_skips_the_runs_already_there(in_process, tmp_path):
