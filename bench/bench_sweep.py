@@ -1,7 +1,7 @@
 """Throughput of the sweep's runs on Dask LocalClusters of 1 and 2 workers, and Dask's overhead.
 
-The same 96 closed-loop runs (absmc and boubakir21 on 48 randomised rigs, 6 s each, the
-sweep's path: ``batch.run_jobs`` without traces, its default chunks: 6 of 16 runs on every
+The same 64 closed-loop runs (absmc and boubakir21 on 32 randomised rigs, 6 s each, the
+sweep's path: ``batch.run_jobs`` without traces, its default chunks: 4 of 16 runs on every
 path) run on five paths, interleaved in each repetition (the order rotating): in this
 process; on a LocalCluster of one worker and on one of two workers (both started and warmed
 up before any timing: the workers' imports and kernel loading are not timed); and, as the
@@ -19,8 +19,18 @@ with the raw values, the number of runs and the 1-minute load average at start a
 - sweep_dask_overhead_pct: median of the per-repetition (1-worker wall / in-process wall
   - 1) x 100 (target <= 10 %); sweep_dask_overhead_vs_pool_pct: the same against the
   1-process pool (the same runs in a process of their own, with no event loop beside them);
+- sweep_cpu_ms_per_run_in_process, _1worker, _2workers: CPU time (user + system) of this
+  process and all its children (schedulers, clients, nannies, workers, pools, busy or idle)
+  during the pass, per run; the load-independent view: sweep_dask_cpu_overhead_pct, the
+  median per-repetition (1-worker CPU / in-process CPU - 1) x 100, is the CPU a run costs
+  more on Dask, and sweep_cpu_2_vs_1_workers the 2-worker CPU over the 1-worker CPU (1 =
+  two workers do no more work per run; the wall speed-up is then a matter of free cores,
+  which pool_speedup_2_vs_1 shows), pool_cpu_2_vs_1_procs the same for the pool (how much
+  more CPU a run costs when two processes share the host's cores, without Dask);
 - sweep_outside_task_ms: per task, the 1-worker wall minus the time the worker spent
   computing its tasks (Dask's task stream): submission, scheduling, transfers, gaps;
+- sweep_cluster_start_s_1worker, _2workers: a LocalCluster started and warmed up (spawned
+  workers importing the project and loading every kernel), not part of any other figure;
 - sweep_task_overhead_ms: wall per task of 200 empty tasks on the 2-worker cluster;
 - sweep_job_bytes_per_run, sweep_result_bytes_per_run: a chunk's jobs and its results,
   pickled, per run (what goes to and comes back from a worker);
@@ -33,6 +43,7 @@ Run: ``python bench/bench_sweep.py`` (``make bench`` runs every bench);
 """
 
 import concurrent.futures
+import contextlib
 import json
 import multiprocessing
 import os
@@ -44,7 +55,7 @@ from pneumatic_servo_bringup import batch, cluster
 from pneumatic_servo_bringup.sweep_spec import parse
 
 REPEATS = int(os.environ.get('BENCH_SWEEP_REPEATS', '3'))
-SPEC = {'controller': ['absmc', 'boubakir21'], 'seed': {'from': 1, 'to': 48},
+SPEC = {'controller': ['absmc', 'boubakir21'], 'seed': {'from': 1, 'to': 32},
         'randomise': [True], 'duration': 6}
 
 
@@ -67,6 +78,11 @@ def _compute_s(stream):
                for s in task.get('startstops', ()) if s['action'] == 'compute')
 
 
+def _cpu_s(processes):
+    """CPU time (user + system) of ``processes`` so far, s."""
+    return sum(sum(p.cpu_times()[:2]) for p in processes)
+
+
 def _noop(i):
     return i
 
@@ -87,7 +103,9 @@ def _median_ratio(a, b):
 
 
 def main():
+    """Run the five paths side by side; print one JSON line per figure."""
     from distributed import Client, get_task_stream
+    import psutil  # a dependency of distributed
     load_start = round(os.getloadavg()[0], 2)
     spec = parse(SPEC, 'bench')
     jobs = [spec.job(row, key=i) for i, row in enumerate(spec.runs())]
@@ -95,14 +113,23 @@ def main():
     parts, index = batch._split(jobs, batch.chunk_count(n, 1))
     batch.run_jobs(batch.warm_up_jobs(), executor='in-process', keep_traces=False)
     walls = {k: [] for k in ('in-process', 'dask1', 'dask2', 'pool1', 'pool2')}
+    cpus = {k: [] for k in walls}
     compute = []
     spawn = multiprocessing.get_context('spawn')
-    with cluster.local_cluster(1) as one, Client(one) as c1, \
-            cluster.local_cluster(2) as two, Client(two) as c2, \
-            concurrent.futures.ProcessPoolExecutor(1, spawn, batch._worker_init) as p1, \
-            concurrent.futures.ProcessPoolExecutor(2, spawn, batch._worker_init) as p2:
-        batch.warm_up_workers(c1)
-        batch.warm_up_workers(c2)
+    startup, clients = {}, {}
+    with contextlib.ExitStack() as stack:
+        for workers in (1, 2):
+            start = time.perf_counter()
+            local = stack.enter_context(cluster.local_cluster(workers))
+            client = stack.enter_context(Client(local))
+            batch.warm_up_workers(client)
+            startup[workers] = time.perf_counter() - start
+            clients[workers] = client
+        c1, c2 = clients[1], clients[2]
+        p1 = stack.enter_context(concurrent.futures.ProcessPoolExecutor(
+            1, spawn, batch._worker_init))
+        p2 = stack.enter_context(concurrent.futures.ProcessPoolExecutor(
+            2, spawn, batch._worker_init))
         # The pool's processes start now, with the workers' thread settings.
         saved = dict(os.environ)
         os.environ.update(cluster.WORKER_THREADS)
@@ -128,13 +155,16 @@ def main():
             ('dask2', lambda: batch.run_jobs(jobs, keep_traces=False, executor=c2)),
             ('pool2', lambda: _on_pool(p2, parts, index, n)),
         ]
+        tree = [psutil.Process()] + psutil.Process().children(recursive=True)
         reference = None
         for repeat in range(REPEATS):
             turn = repeat % len(paths)
             for name, run in paths[turn:] + paths[:turn]:
+                cpu_start = _cpu_s(tree)
                 start = time.perf_counter()
                 results = run()
                 walls[name].append(time.perf_counter() - start)
+                cpus[name].append(_cpu_s(tree) - cpu_start)
                 figures = _figures(results)
                 reference = reference or figures
                 assert figures == reference, f'{name}: results differ from the other paths'
@@ -146,6 +176,11 @@ def main():
     dask_ratio = [a / b for a, b in zip(walls['dask1'], walls['dask2'])]
     pool_ratio = [a / b for a, b in zip(walls['pool1'], walls['pool2'])]
     outside = [1e3 * (w - c) / tasks for w, c in zip(walls['dask1'], compute)]
+    over_in_process = [a / b for a, b in zip(walls['dask1'], walls['in-process'])]
+    over_pool = [a / b for a, b in zip(walls['dask1'], walls['pool1'])]
+    cpu_over = [a / b for a, b in zip(cpus['dask1'], cpus['in-process'])]
+    cpu_two = [a / b for a, b in zip(cpus['dask2'], cpus['dask1'])]
+    pool_two = [a / b for a, b in zip(cpus['pool2'], cpus['pool1'])]
     lines = [
         ('sweep_runs_per_s_in_process', n / statistics.median(walls['in-process']),
          'runs/s', None, walls['in-process']),
@@ -161,18 +196,27 @@ def main():
         ('pool_speedup_2_vs_1', statistics.median(pool_ratio), 'x', None, pool_ratio),
         ('sweep_scaling_vs_pool', _median_ratio(dask_ratio, pool_ratio), 'x', None,
          [a / b for a, b in zip(dask_ratio, pool_ratio)]),
-        ('sweep_dask_overhead_pct', 100.0 * (_median_ratio(walls['dask1'],
-                                                           walls['in-process']) - 1.0),
-         '%', 10.0, [100.0 * (a / b - 1.0) for a, b in zip(walls['dask1'],
-                                                          walls['in-process'])]),
-        ('sweep_dask_overhead_vs_pool_pct', 100.0 * (_median_ratio(walls['dask1'],
-                                                                   walls['pool1']) - 1.0),
-         '%', None, [100.0 * (a / b - 1.0) for a, b in zip(walls['dask1'], walls['pool1'])]),
+        ('sweep_dask_overhead_pct', 100.0 * (statistics.median(over_in_process) - 1.0),
+         '%', 10.0, [100.0 * (r - 1.0) for r in over_in_process]),
+        ('sweep_dask_overhead_vs_pool_pct', 100.0 * (statistics.median(over_pool) - 1.0),
+         '%', None, [100.0 * (r - 1.0) for r in over_pool]),
+        ('sweep_cpu_ms_per_run_in_process', 1e3 * statistics.median(cpus['in-process']) / n,
+         'ms', None, [1e3 * c / n for c in cpus['in-process']]),
+        ('sweep_cpu_ms_per_run_1worker', 1e3 * statistics.median(cpus['dask1']) / n, 'ms',
+         None, [1e3 * c / n for c in cpus['dask1']]),
+        ('sweep_cpu_ms_per_run_2workers', 1e3 * statistics.median(cpus['dask2']) / n, 'ms',
+         None, [1e3 * c / n for c in cpus['dask2']]),
+        ('sweep_dask_cpu_overhead_pct', 100.0 * (statistics.median(cpu_over) - 1.0), '%',
+         10.0, [100.0 * (r - 1.0) for r in cpu_over]),
+        ('sweep_cpu_2_vs_1_workers', statistics.median(cpu_two), 'x', None, cpu_two),
+        ('pool_cpu_2_vs_1_procs', statistics.median(pool_two), 'x', None, pool_two),
         ('sweep_outside_task_ms', statistics.median(outside), 'ms', None, outside),
         ('sweep_task_compute_s_per_run', statistics.median(compute) / n, 's', None,
          [c / n for c in compute]),
     ]
-    for name, value, unit in (('sweep_task_overhead_ms', task_ms, 'ms'),
+    for name, value, unit in (('sweep_cluster_start_s_1worker', startup[1], 's'),
+                              ('sweep_cluster_start_s_2workers', startup[2], 's'),
+                              ('sweep_task_overhead_ms', task_ms, 'ms'),
                               ('sweep_job_bytes_per_run', job_bytes, 'B'),
                               ('sweep_result_bytes_per_run', result_bytes, 'B')):
         print(json.dumps({'name': name, 'value': round(value, 3), 'unit': unit,
