@@ -29,7 +29,7 @@ import uuid
 #: (spilling, pausing) every 1 s instead of 100 ms (a chunk's memory is a few MB), the
 #: dashboard's system monitor every 5 s instead of 0.5 s. Measured here on one worker at a
 #: load average of 9-12, 16 runs per task: wall 3.9 s a task with these, as in a plain
-#: process (3.9 s), against 5.1 s with Dask's defaults; the CPU time per task was the same.
+#: process (3.9 s), 5.1 s with only the profiler off (medians of 6); the same CPU time per task.
 WORKER_CONFIG = {'distributed.worker.profile.enabled': False,
                  'distributed.admin.system-monitor.gil.enabled': False,
                  'distributed.admin.tick.interval': '1s',
