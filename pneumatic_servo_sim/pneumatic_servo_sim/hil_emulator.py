@@ -64,6 +64,7 @@ class BoardEmulator(BoardFaults):
         (and the fault switches of :class:`~pneumatic_servo_sim.hil_faults.BoardFaults`)
         watchdog_trips: times the board's watchdog centred the valve.
         frames, bad_frames: frames received, and those refused (CRC, format).
+        lost_frames: frames lost to ``link_down``.
         history: (monotonic time, valve voltage) of every change of the valve voltage.
 
     """
@@ -87,6 +88,7 @@ class BoardEmulator(BoardFaults):
         self.valve_volts = PLANT_CENTRE
         self.watchdog_trips = 0
         self.frames = 0
+        self.lost_frames = 0
         self.bad_frames = 0
         self.history = []
         self._watchdog_flag = False
@@ -143,6 +145,7 @@ class BoardEmulator(BoardFaults):
         with self._lock:
             self._advance_locked(now)
             if self.link_down:
+                self.lost_frames += 1
                 return b''
             self.frames += 1
             return self._reply(line, now)
