@@ -61,7 +61,8 @@ def test_rate_factor_paces_playback(recorded):
         player = ros.add(BagPlayer(bag, rate=40.0, context=ros.context,
                                    topics=['/clock']))
         start = time.monotonic()
-        assert ros.spin_until(lambda: player.index >= 1000, timeout=20.0)
+        assert ros.spin_until(lambda: player.index >= 1000, timeout=20.0), (
+            player.index, player.published, player.refused, player.done_future.done())
         halfway = time.monotonic() - start
         assert ros.spin_until(lambda: player.done_future.done(), timeout=20.0)
         total = time.monotonic() - start
