@@ -39,12 +39,29 @@ TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
                'shutdown': Transition.TRANSITION_UNCONFIGURED_SHUTDOWN}
 
 
+#: The state each transition ends in (lifecycle_msgs/State ids).
+TARGET_STATES = {'configure': 2, 'activate': 3, 'deactivate': 2, 'cleanup': 1, 'shutdown': 4}
+
+
 def change_state(ros, node, driver, label, timeout=20.0):
-    """Ask ``driver`` (a name relative to ``node``'s namespace) for a lifecycle transition."""
+    """
+    Ask ``driver`` (a name relative to ``node``'s namespace) for a lifecycle transition.
+
+    A service found by ``wait_for_service`` may not have matched the reply's path yet (DDS
+    discovers the request and the reply topics apart; a loaded machine widens the gap), and
+    the reply is then lost. So an unanswered request is followed by ``get_state``: when the
+    driver is in the transition's target state, the transition happened.
+    """
     client = node.create_client(ChangeState, f'{driver}/change_state')
     assert client.wait_for_service(timeout_sec=timeout), f'no {driver}/change_state'
     request = ChangeState.Request(transition=Transition(id=TRANSITIONS[label]))
-    return ros.wait(client.call_async(request), timeout=timeout).success
+    try:
+        return ros.wait(client.call_async(request), timeout=timeout / 2).success
+    except TimeoutError:
+        state = node.create_client(GetState, f'{driver}/get_state')
+        assert state.wait_for_service(timeout_sec=timeout), f'no {driver}/get_state'
+        current = ros.wait(state.call_async(GetState.Request()), timeout=timeout).current_state
+        return current.id == TARGET_STATES[label]
 
 
 class Commander:
