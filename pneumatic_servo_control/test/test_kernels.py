@@ -3,7 +3,8 @@ The compiled step against the same functions run by the interpreter, bit for bit
 
 :mod:`core.kernels` is one implementation; with numba it is compiled, without numba (or with
 ``NUMBA_DISABLE_JIT=1``) the interpreter runs the same source with numpy, the documented
-fallback. A short trajectory of every law on every estimator (noise, saturation, a live gain
+fallback. A short trajectory of every law on every estimator (the disturbance estimators' fourth
+state too; noise, saturation, a live gain
 change with a bumpless transfer, new options mid-run) is computed here and in a subprocess
 with the JIT off; every number must agree exactly (their reprs are compared).
 """
@@ -23,7 +24,7 @@ from pneumatic_servo_control.core.references import make_reference
 import pytest
 
 METHODS = ('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21')
-ESTIMATORS = ('model_kf', 'kinematic_kf', 'hgo')
+ESTIMATORS = ('model_kf', 'kinematic_kf', 'hgo', 'model_kf_disturbance', 'eso')
 STEPS = 120
 
 
@@ -51,7 +52,8 @@ def trajectory(method, estimator):
         y = ref.position + 1e-3 * math.sin(0.3 * k) + 5e-5 * rng.standard_normal()
         out = controller.step(y, ref, 0.01, (3.1e5 + 1e3 * k, 2.9e5))
         rows.append([out.u, out.u_unsat, out.saturated, out.z1, out.z2, out.z3, out.s,
-                     *out.x_hat.tolist(), *out.tau_hat.tolist(), out.b_hat])
+                     *out.x_hat.tolist(), *out.tau_hat.tolist(), out.b_hat,
+                     getattr(controller.estimator, 'disturbance', None)])
     return [[repr(v) for v in row] for row in rows]
 
 
@@ -96,6 +98,25 @@ def test_the_control_core_runs_without_numba_on_the_same_source():
     controller.reset(0.2)
     out = controller.step(0.2, make_reference('sine').evaluate(0.0), 0.01)
     assert compiled == 'False' and u == repr(out.u)
+
+
+def test_an_edit_to_a_composed_source_drops_the_cached_composing_kernels(tmp_path):
+    here = os.path.dirname(kernels.__file__)
+    for name in kernels.COMPOSED_SOURCES:
+        (tmp_path / name).write_bytes(open(os.path.join(here, name), 'rb').read())
+    cache = tmp_path / '__pycache__'
+    kernels.drop_stale_cache(str(tmp_path))  # the first stamp
+    entries = ['kernels.step_rows-1.py311.nbi', 'kernels.step_rows-1.py311.1.nbc',
+               'estimator_kernels.estimator_update-1.py311.nbi']
+    for entry in entries:
+        (cache / entry).write_text('compiled')
+    kernels.drop_stale_cache(str(tmp_path))  # nothing changed: everything stays
+    assert sorted(p.name for p in cache.glob('*.nb?')) == sorted(entries)
+    with open(tmp_path / 'estimator_kernels.py', 'a') as stream:
+        stream.write('# an edit\n')
+    kernels.drop_stale_cache(str(tmp_path))
+    # The composing module's cache goes; the leaf's own is keyed on its file by numba.
+    assert [p.name for p in cache.glob('*.nb?')] == [entries[2]]
 
 
 if __name__ == '__main__':

@@ -8,16 +8,19 @@ from pneumatic_servo_control.core.parameters import build_controller, preset_val
 from pneumatic_servo_control.core.references import make_reference
 from pneumatic_servo_control.core.rows import ControlRows, supported
 from pneumatic_servo_control.core.supervisor import FaultSupervisor
+import pytest
 
 STEPS = 80
 CENTRE = 5.0
+ESTIMATORS = ('model_kf', 'kinematic_kf', 'hgo', 'model_kf_disturbance', 'eso')
 
 
-def _loops():
+def _loops(estimator):
     """Six runs: every law; one gets a NaN measurement, one diverges, one lacks pressures."""
     loops = []
     for method in ('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21'):
-        values = dict(preset_values('tuned'), **{'controller.type': method})
+        values = dict(preset_values('tuned'), **{'controller.type': method,
+                                                 'estimator.type': estimator})
         loops.append(ControlLoop(build_controller(values), 0.01, CENTRE))
     return loops
 
@@ -32,11 +35,12 @@ def _pressures(i, k):
     return (math.nan, math.nan) if i == 3 and k >= 40 else (3.0e5 + 100.0 * k, 2.9e5)
 
 
-def test_rows_equal_one_control_loop_per_run_bit_for_bit_faults_included():
+@pytest.mark.parametrize('estimator', ESTIMATORS)
+def test_rows_equal_one_control_loop_per_run_bit_for_bit_faults_included(estimator):
     reference = make_reference('s_curve')
     samples = [reference.evaluate(0.01 * k) for k in range(STEPS)]
     steps = [STEPS, STEPS, STEPS, STEPS, STEPS - 20, STEPS]
-    loops, rows_loops = _loops(), _loops()
+    loops, rows_loops = _loops(estimator), _loops(estimator)
     assert all(supported(loop) for loop in rows_loops)
     rows = ControlRows(rows_loops, [samples] * 6, steps)
     records = [RunRecord(m) for m in steps]
@@ -68,6 +72,8 @@ def test_rows_equal_one_control_loop_per_run_bit_for_bit_faults_included():
     assert 'have diverged' in records[2].fault
     assert 'needs the two measured chamber pressures' in records[3].fault
     assert not records[0].fault and not records[5].fault
+    for i in (0, 5):  # the estimator's own state is the loop's too
+        np.testing.assert_array_equal(rows.es[i], loops[i].controller.estimator.kernel_state)
 
 
 def test_a_loop_with_a_watchdog_or_already_started_is_not_a_row():

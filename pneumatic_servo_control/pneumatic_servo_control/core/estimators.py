@@ -12,7 +12,8 @@ sample ``update(y_k, u_{k-1}, dt)`` where ``u_{k-1}`` is the command applied (he
 interval that just ended and ``dt`` its length. The first update after a reset only
 corrects (the reset state is taken as the prior at the first sample's time).
 
-The three estimators here step through :func:`.kernels.estimator_update` (compiled): each
+The estimators here and in :mod:`.estimators_augmented` step through
+:func:`.kernels.estimator_update` (compiled, :mod:`.estimator_kernels`): each
 keeps its state in :attr:`kernel_state` and, per dt, its discretised matrices in a
 parameter array (:meth:`kernel_parameters`), the layout the batch runner steps as rows. An
 estimator without these (any other ``StateEstimator``) still works everywhere; the batch
@@ -127,6 +128,7 @@ class _KalmanBase(_CompiledEstimator):
         f, g, qd = self._matrices(dt)
         ep = np.zeros(kn.N_EST_PARAMS)
         ep[kn.E_KIND], ep[kn.E_R], ep[kn.E_DT] = kn.KALMAN, self.measurement_variance, dt
+        ep[kn.E_N] = 3
         ep[kn.E_F:kn.E_F + 9] = np.asarray(f).ravel()
         ep[kn.E_G:kn.E_G + 3] = g
         ep[kn.E_Q:kn.E_Q + 9] = np.asarray(qd).ravel()
@@ -284,6 +286,7 @@ class HighGainObserver(_CompiledEstimator):
         phi = scipy.linalg.expm(augmented * dt)
         ep = np.zeros(kn.N_EST_PARAMS)
         ep[kn.E_KIND], ep[kn.E_FOH], ep[kn.E_DT] = kn.HGO, self.hold == 'foh', dt
+        ep[kn.E_N] = 3
         ep[kn.E_F:kn.E_F + 9] = phi[:3, :3].ravel()
         ep[kn.E_G:kn.E_G + 3] = phi[:3, 3]  # h0, the weight of y_{k-1}
         ep[kn.E_Q:kn.E_Q + 3] = phi[:3, 4].copy() / dt  # h1, of the slope y_k - y_{k-1}

@@ -16,46 +16,23 @@ input and estimate it along with [x1, x2, x3]:
 
 Same call sequence as :mod:`.estimators` (``reset(position)``, then ``update(y_k, u_{k-1},
 dt)``; the first update after a reset only corrects); ``update`` returns [x1, x2, x3] and
-the disturbance estimate is the ``disturbance`` property. The per-sample work is done by the
-module-level functions :func:`kalman_predict`, :func:`kalman_correct` and
-:func:`observer_step`, which take and return only floats and float arrays (no Python
-objects), so that they can be compiled (numba) without change; the matrices they use are
-computed once per dt, in Python, by the classes.
+the disturbance estimate is the ``disturbance`` property. Like the others they step through
+the compiled :func:`.kernels.estimator_update` on their arrays (:class:`.estimators.
+_CompiledEstimator`), so the batch runner steps them as rows; the per-sample work is the
+functions :func:`kalman_predict`, :func:`kalman_correct` and :func:`observer_step` of
+:mod:`.estimator_kernels` (re-exported here), which the model Kalman filter uses too. The
+matrices they use are computed once per dt, in Python, by the classes.
 """
 
 import math
 
 import numpy as np
+import pneumatic_servo_control.core.kernels as kn
 import scipy.linalg
 
-from .estimators import DEFAULT_LSB, DEFAULT_SIGMA_Y, ESTIMATORS, StateEstimator
-
-
-def kalman_predict(x, p, f, g, qd, u):
-    """Kalman time update over one step: return (F x + G u, F P F^T + Qd)."""
-    return f @ x + g * u, f @ p @ f.T + qd
-
-
-def kalman_correct(x, p, y, r):
-    """
-    Kalman measurement update for y = x[0] + v, E[v^2] = r: return (x+, P+).
-
-    Joseph form, which keeps P symmetric and positive although its SI-scaled entries span
-    twenty decades.
-    """
-    k = p[:, 0] / (p[0, 0] + r)
-    x_new = x + k * (y - x[0])
-    i_kh = np.eye(x.shape[0])
-    i_kh[:, 0] -= k
-    p_new = i_kh @ p @ i_kh.T + r * np.outer(k, k)
-    return x_new, p_new
-
-
-def observer_step(z, phi, gamma, gain, u, y, predict):
-    """Current-form observer step: predict with (phi, gamma) if ``predict``, then correct."""
-    if predict:
-        z = phi @ z + gamma * u
-    return z + gain * (y - z[0])
+from .estimator_kernels import (  # noqa: F401  (the step functions, part of this API)
+    kalman_correct, kalman_predict, observer_step)
+from .estimators import _CompiledEstimator, DEFAULT_LSB, DEFAULT_SIGMA_Y, ESTIMATORS
 
 
 def zoh(a, b, dt):
@@ -109,7 +86,7 @@ def _check_model(a1, a2, a3, g):
         raise ValueError(f'g = {g!r} m/(V s^3) must be > 0 (the disturbance is in volts)')
 
 
-class DisturbanceKalmanFilter(StateEstimator):
+class DisturbanceKalmanFilter(_CompiledEstimator):
     """
     Kalman filter on the third-order model with an input-disturbance state in volts.
 
@@ -159,48 +136,55 @@ class DisturbanceKalmanFilter(StateEstimator):
         self.a_matrix[0, 1] = self.a_matrix[1, 2] = 1.0
         self.a_matrix[2, :] = (a1, a2, a3, g)
         self.b_vector = np.array([0.0, 0.0, float(g), 0.0])
-        self._cache = {}
-        self.reset(0.0)
+        self._matrix_cache = {}
+        self._init_kernel()
 
     def _matrices(self, dt):
         key = float(dt)
-        matrices = self._cache.get(key)
+        matrices = self._matrix_cache.get(key)
         if matrices is None:
             f, g = zoh(self.a_matrix, self.b_vector, key)
             qd = van_loan(self.a_matrix, (0.0, 0.0, self.jerk_noise, self.disturbance_noise),
                           key)
             matrices = (f, g, qd)
-            self._cache[key] = matrices
+            self._matrix_cache[key] = matrices
         return matrices
+
+    def _pack(self, dt):
+        f, g, qd = self._matrices(dt)
+        ep = np.zeros(kn.N_EST_PARAMS)
+        ep[kn.E_KIND], ep[kn.E_R], ep[kn.E_DT] = kn.KALMAN, self.measurement_variance, dt
+        ep[kn.E_N] = 4
+        ep[kn.E_F:kn.E_F + 16] = f.ravel()
+        ep[kn.E_G:kn.E_G + 4] = g
+        ep[kn.E_Q:kn.E_Q + 16] = qd.ravel()
+        return ep
 
     def reset(self, position):
         """Start from rest at ``position``, no disturbance, covariance diag(initial_std)^2."""
-        self._z = np.array([float(position), 0.0, 0.0, 0.0])
-        self._p = np.diag(np.square(self.initial_std))
-        self._fresh = True
+        kn.estimator_reset(self.kernel_state, float(position))
+        self.kernel_state[kn.X_P:kn.X_P + 16] = np.diag(np.square(self.initial_std)).ravel()
 
     def update(self, y_measured, u_applied_previous, dt):
-        """Predict over ``dt`` with the held command, then correct with ``y_measured``."""
-        z, p = self._z, self._p
-        if not self._fresh:
-            f, g, qd = self._matrices(dt)
-            z, p = kalman_predict(z, p, f, g, qd, float(u_applied_previous))
-        self._fresh = False
-        self._z, self._p = kalman_correct(z, p, float(y_measured), self.measurement_variance)
-        return self._z[:3].copy()
+        """
+        Predict over ``dt`` with the held command, then correct with ``y_measured``.
+
+        :func:`kalman_predict` (not on the first sample after a reset), then
+        :func:`kalman_correct`, on [x1, x2, x3, d]; returns [x1, x2, x3].
+        """
+        return super().update(y_measured, u_applied_previous, dt)
 
     @property
-    def state(self):
-        """Latest estimate of [x1, x2, x3], shape (3,)."""
-        return self._z[:3].copy()
+    def _p(self):
+        return self.kernel_state[kn.X_P:kn.X_P + 16].reshape(4, 4).copy()
 
     @property
     def disturbance(self):
         """Latest estimate of the input disturbance d, V (added to the command)."""
-        return float(self._z[3])
+        return float(self.kernel_state[kn.X_X + 3])
 
 
-class ExtendedStateObserver(StateEstimator):
+class ExtendedStateObserver(_CompiledEstimator):
     """
     Linear extended-state observer (LESO), bandwidth-parameterised.
 
@@ -246,41 +230,44 @@ class ExtendedStateObserver(StateEstimator):
         if self.model_assisted:
             self.a_matrix[2, :3] = (a1, a2, a3)
         self.b_vector = np.array([0.0, 0.0, self.g, 0.0])
-        self._cache = {}
-        self.reset(0.0)
+        self._matrix_cache = {}
+        self._init_kernel()
 
     def _matrices(self, dt):
         key = float(dt)
-        matrices = self._cache.get(key)
+        matrices = self._matrix_cache.get(key)
         if matrices is None:
             phi, gamma = zoh(self.a_matrix, self.b_vector, key)
             gain = current_observer_gain(phi, math.exp(-self.bandwidth * key))
             matrices = (phi, gamma, gain)
-            self._cache[key] = matrices
+            self._matrix_cache[key] = matrices
         return matrices
+
+    def _pack(self, dt):
+        phi, gamma, gain = self._matrices(dt)
+        ep = np.zeros(kn.N_EST_PARAMS)
+        ep[kn.E_KIND], ep[kn.E_DT], ep[kn.E_N] = kn.ESO, dt, 4
+        ep[kn.E_F:kn.E_F + 16] = phi.ravel()
+        ep[kn.E_G:kn.E_G + 4] = gamma
+        ep[kn.E_Q:kn.E_Q + 4] = gain  # the observer gain L
+        return ep
 
     def reset(self, position):
         """Start from rest at ``position`` with no disturbance."""
-        self._z = np.array([float(position), 0.0, 0.0, 0.0])
-        self._fresh = True
+        kn.estimator_reset(self.kernel_state, float(position))
 
     def update(self, y_measured, u_applied_previous, dt):
-        """Predict over ``dt`` with the held command (not after a reset), then correct."""
-        phi, gamma, gain = self._matrices(dt)
-        self._z = observer_step(self._z, phi, gamma, gain, float(u_applied_previous),
-                                float(y_measured), not self._fresh)
-        self._fresh = False
-        return self._z[:3].copy()
+        """
+        Predict over ``dt`` with the held command (not after a reset), then correct.
 
-    @property
-    def state(self):
-        """Latest estimate of [x1, x2, x3], shape (3,)."""
-        return self._z[:3].copy()
+        :func:`observer_step` on [z1, z2, z3, z4]; returns [z1, z2, z3].
+        """
+        return super().update(y_measured, u_applied_previous, dt)
 
     @property
     def disturbance(self):
         """Latest estimate of the total disturbance z4, m/s^3 (divide by g for volts)."""
-        return float(self._z[3])
+        return float(self.kernel_state[kn.X_X + 3])
 
 
 #: The estimators of this module by ``estimator.type``, registered in the one registry

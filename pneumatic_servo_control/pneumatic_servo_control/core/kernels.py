@@ -1,9 +1,10 @@
 """
 The compiled inner step of every law and estimator: one implementation for every front end.
 
-The Python objects (:mod:`.law`, :mod:`.absmc`, :mod:`.baselines`, :mod:`.estimators`) are
-the public API, with the paper's equations in their docstrings; each keeps its numbers in
-flat float64 arrays laid out here and calls these functions for its step. The batch runner
+The Python objects (:mod:`.law`, :mod:`.absmc`, :mod:`.baselines`, :mod:`.estimators`,
+:mod:`.estimators_augmented`) are the public API, with the paper's equations in their
+docstrings; each keeps its numbers in flat float64 arrays laid out here and calls these
+functions for its step. The batch runner
 steps many rows of the same arrays with :func:`step_rows`, which calls the same functions,
 so a batch row, the offline loop and the controller node compute the same numbers.
 
@@ -17,25 +18,57 @@ float64 arrays, which numpy and numba both hand to OpenBLAS. Compiled with numba
 
 Layouts (indices below): a law's parameters ``lp`` (one snapshot: kind, limits, nominal
 model, options, structure, gains), its state ``ls`` (estimates, error integral, blend), a
-step's output ``out``; an estimator's parameters ``ep`` (kind, hold, R, discretised
-matrices for one dt) and its state ``es`` (x, P, previous y, fresh flag).
+step's output ``out``; an estimator's parameters ``ep`` (kind, hold, R, dt, n, discretised
+matrices for one dt) and its state ``es`` (x, P, previous y, fresh flag), whose kernels are
+in :mod:`.estimator_kernels` (re-exported here).
 """
 
+import glob
+import hashlib
 import math
+import os
 
 import numpy as np
 
-try:
-    from numba import njit
-    COMPILED = True
-except ImportError:  # the same functions, run by the interpreter
-    COMPILED = False
+import pneumatic_servo_control.core.estimator_kernels as ek
 
-    def njit(*args, **kwargs):
-        """Return the function itself (numba is not installed)."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda function: function
+from .estimator_kernels import (  # noqa: F401  (the estimators' layouts, re-exported)
+    COMPILED, E_DT, E_F, E_FOH, E_G, E_KIND, E_N, E_Q, E_R, ESO, estimator_reset,
+    estimator_update, HGO, KALMAN, N_EST_PARAMS, N_EST_STATE, njit, X_FRESH, X_P, X_X,
+    X_YPREV)
+
+#: Sources a kernel of this file is compiled from: numba keys its cache on this file only,
+#: so an edit there drops this file's cached kernels (:func:`drop_stale_cache`).
+COMPOSED_SOURCES = ('kernels.py', 'estimator_kernels.py')
+
+
+def drop_stale_cache(here=None):
+    """Delete this module's numba cache when a source it composes changed (run on import)."""
+    here = here or os.path.dirname(os.path.abspath(__file__))
+    cache_dir = os.path.join(here, '__pycache__')
+    try:
+        digest = hashlib.sha256()
+        for name in COMPOSED_SOURCES:
+            with open(os.path.join(here, name), 'rb') as stream:
+                digest.update(stream.read())
+        stamp = os.path.join(cache_dir, 'control_kernel_sources.sha256')
+        try:
+            with open(stamp, encoding='ascii') as stream:
+                if stream.read() == digest.hexdigest():
+                    return
+        except OSError:
+            pass
+        for pattern in ('kernels.*.nbi', 'kernels.*.nbc'):
+            for path in glob.glob(os.path.join(cache_dir, pattern)):
+                os.remove(path)
+        os.makedirs(cache_dir, exist_ok=True)
+        with open(stamp, 'w', encoding='ascii') as stream:
+            stream.write(digest.hexdigest())
+    except OSError:  # a read-only install: its sources do not change
+        pass
+
+
+drop_stale_cache()
 
 # Law kinds.
 ABSMC, REN11, REN12, NGUYEN14, BONE16, BOUBAKIR21 = range(6)
@@ -54,12 +87,6 @@ O_A1, O_A1D, O_A2, O_A2D, O_TAU, O_BHAT, O_ADAPTED = 7, 8, 9, 10, 11, 14, 15
 N_OUT = 16
 # Step status (0: done).
 OK, BAD_INPUT, BAD_DT, NO_PRESSURES, DIVERGED = range(5)
-# Estimator kinds, parameters ep and state es.
-KALMAN, HGO = 0, 1
-E_KIND, E_FOH, E_R, E_DT, E_F, E_G, E_Q = 0, 1, 2, 3, 4, 13, 16
-N_EST_PARAMS = 25
-X_X, X_P, X_YPREV, X_FRESH = 0, 3, 12, 13
-N_EST_STATE = 14
 NAN = math.nan
 
 
@@ -302,55 +329,6 @@ def law_step(lp, previous, changed, ls, x0, x1, x2, r0, r1, r2, r3, pa, pb, dt, 
     return OK
 
 
-@njit(cache=True)
-def estimator_reset(es, position):
-    """Start from rest at ``position`` (the Kalman covariance is set by the caller)."""
-    es[X_X], es[X_X + 1], es[X_X + 2] = position, 0.0, 0.0
-    es[X_YPREV] = position
-    es[X_FRESH] = 1.0
-
-
-@njit(cache=True)
-def estimator_update(ep, es, y, u_previous):
-    """
-    Take the sample ``y`` (m) after ``u_previous`` (V) was held over ep's dt; update ``es``.
-
-    Kalman (model or kinematic, ``estimators._KalmanBase``): predict with F, G, Qd, then
-    correct, Joseph form. High-gain observer (``estimators.HighGainObserver``): the exact
-    discretisation F, h0, h1 with a first- or zero-order hold of y.
-    """
-    x = es[X_X:X_X + 3].copy()
-    f = ep[E_F:E_F + 9].copy().reshape((3, 3))
-    if int(ep[E_KIND]) == HGO:
-        if es[X_FRESH] > 0.5:
-            es[X_FRESH] = 0.0
-            x[0], x[1], x[2] = y, 0.0, 0.0
-        else:
-            y_previous = es[X_YPREV]
-            slope = (y - y_previous) if ep[E_FOH] > 0.5 else 0.0
-            x = f @ x + ep[E_G:E_G + 3] * y_previous + ep[E_Q:E_Q + 3] * slope
-        es[X_YPREV] = y
-        es[X_X:X_X + 3] = x
-        return
-    p = es[X_P:X_P + 9].copy().reshape((3, 3))
-    r = ep[E_R]
-    if es[X_FRESH] < 0.5:
-        x = f @ x + ep[E_G:E_G + 3] * u_previous
-        p = f @ p @ f.T + ep[E_Q:E_Q + 9].reshape((3, 3))
-    es[X_FRESH] = 0.0
-    gain = p[:, 0] / (p[0, 0] + r)
-    x = x + gain * (y - x[0])
-    i_kh = np.eye(3)
-    for i in range(3):
-        i_kh[i, 0] -= gain[i]
-    p = i_kh @ p @ i_kh.T
-    for i in range(3):
-        for j in range(3):
-            p[i, j] = p[i, j] + r * (gain[i] * gain[j])
-    es[X_X:X_X + 3] = x
-    es[X_P:X_P + 9] = p.reshape(9)
-
-
 #: Status of a row whose measurement latched a fault (``loop.ControlLoop``'s supervisor).
 BAD_MEASUREMENT = 10
 # Per-row fault data: x (3), r (4), pressures (2), u_unsat, theta (3), rho.
@@ -420,8 +398,9 @@ def warm_up():
     lp, ls = np.zeros(N_LAW_PARAMS), np.zeros(N_LAW_STATE)
     lp[L_UMIN], lp[L_UMAX], lp[L_G] = -1.0, 1.0, 1.0
     ep, es = np.zeros(N_EST_PARAMS), np.zeros(N_EST_STATE)
+    ek.warm_up()
+    ep[E_N] = 3
     estimator_reset(es, 0.0)
-    estimator_update(ep, es, 0.0, 0.0)
     law_step(lp, lp, False, ls, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e5, 1e5, 0.01,
              np.zeros(N_OUT))
     project(lp, ls)
