@@ -12,11 +12,12 @@ with the JIT off; every number must agree exactly (their reprs are compared).
 import json
 import math
 import os
+import pathlib
 import subprocess
 import sys
 
 import numpy as np
-from pneumatic_servo_control.core import kernels
+from pneumatic_servo_control.core import kernel_cache, kernels
 from pneumatic_servo_control.core.law import AdaptationOptions
 from pneumatic_servo_control.core.parameters import (build_controller, live_gains_from_values,
                                                      preset_values)
@@ -80,7 +81,7 @@ def test_compiled_step_equals_the_interpreted_step_bit_for_bit():
 WITHOUT_NUMBA = '''
 import sys
 sys.modules['numba'] = None  # as if numba were not installed
-from pneumatic_servo_control.core import kernels
+from pneumatic_servo_control.core import kernel_cache, kernels
 from pneumatic_servo_control.core.parameters import build_controller, preset_values
 from pneumatic_servo_control.core.references import make_reference
 controller = build_controller(preset_values('default'))
@@ -100,21 +101,29 @@ def test_the_control_core_runs_without_numba_on_the_same_source():
     assert compiled == 'False' and u == repr(out.u)
 
 
-def test_an_edit_to_a_composed_source_drops_the_cached_composing_kernels(tmp_path):
-    here = os.path.dirname(kernels.__file__)
-    for name in kernels.COMPOSED_SOURCES:
-        (tmp_path / name).write_bytes(open(os.path.join(here, name), 'rb').read())
-    cache = tmp_path / '__pycache__'
-    kernels.drop_stale_cache(str(tmp_path))  # the first stamp
+@pytest.mark.parametrize('numba_cache_dir', [False, True], ids=['pycache', 'NUMBA_CACHE_DIR'])
+def test_an_edit_to_a_composed_source_drops_the_cached_composing_kernels(tmp_path, monkeypatch,
+                                                                          numba_cache_dir):
+    here = tmp_path / 'core'
+    here.mkdir()
+    source_dir = os.path.dirname(kernels.__file__)
+    for name in kernel_cache.COMPOSED_SOURCES:
+        (here / name).write_bytes(open(os.path.join(source_dir, name), 'rb').read())
+    if numba_cache_dir:
+        from numba.core import config
+        monkeypatch.setattr(config, 'CACHE_DIR', str(tmp_path / 'numba_cache'))
+    cache = pathlib.Path(kernel_cache._cache_dirs(str(here))[-1])
+    assert cache.parent.parent == tmp_path if numba_cache_dir else cache.parent == here
+    kernel_cache.drop_stale_cache(str(here))  # the first stamp
     entries = ['kernels.step_rows-1.py311.nbi', 'kernels.step_rows-1.py311.1.nbc',
                'estimator_kernels.estimator_update-1.py311.nbi']
     for entry in entries:
         (cache / entry).write_text('compiled')
-    kernels.drop_stale_cache(str(tmp_path))  # nothing changed: everything stays
+    kernel_cache.drop_stale_cache(str(here))  # nothing changed: everything stays
     assert sorted(p.name for p in cache.glob('*.nb?')) == sorted(entries)
-    with open(tmp_path / 'estimator_kernels.py', 'a') as stream:
+    with open(here / 'estimator_kernels.py', 'a') as stream:
         stream.write('# an edit\n')
-    kernels.drop_stale_cache(str(tmp_path))
+    kernel_cache.drop_stale_cache(str(here))
     # The composing module's cache goes; the leaf's own is keyed on its file by numba.
     assert [p.name for p in cache.glob('*.nb?')] == [entries[2]]
 

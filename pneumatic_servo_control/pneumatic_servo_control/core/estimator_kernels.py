@@ -11,7 +11,7 @@ are the functions :func:`kalman_predict`, :func:`kalman_correct` and
 Python with numpy, with the same numbers (the products are ``@`` on float64 arrays, which
 numpy and numba both hand to OpenBLAS). This module calls only its own functions, so
 numba's cache of it cannot go stale; :mod:`.kernels` composes it and guards its own cache
-against an edit here (:func:`.kernels.drop_stale_cache`).
+against an edit here (:mod:`.kernel_cache`).
 """
 
 import numpy as np

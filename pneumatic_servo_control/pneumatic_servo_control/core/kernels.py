@@ -23,52 +23,19 @@ matrices for one dt) and its state ``es`` (x, P, previous y, fresh flag), whose 
 in :mod:`.estimator_kernels` (re-exported here).
 """
 
-import glob
-import hashlib
 import math
-import os
 
 import numpy as np
-
 import pneumatic_servo_control.core.estimator_kernels as ek
+from pneumatic_servo_control.core.kernel_cache import drop_stale_cache
 
 from .estimator_kernels import (  # noqa: F401  (the estimators' layouts, re-exported)
     COMPILED, E_DT, E_F, E_FOH, E_G, E_KIND, E_N, E_Q, E_R, ESO, estimator_reset,
     estimator_update, HGO, KALMAN, N_EST_PARAMS, N_EST_STATE, njit, X_FRESH, X_P, X_X,
     X_YPREV)
 
-#: Sources a kernel of this file is compiled from: numba keys its cache on this file only,
-#: so an edit there drops this file's cached kernels (:func:`drop_stale_cache`).
-COMPOSED_SOURCES = ('kernels.py', 'estimator_kernels.py')
+drop_stale_cache()  # before any kernel below is loaded from numba's cache
 
-
-def drop_stale_cache(here=None):
-    """Delete this module's numba cache when a source it composes changed (run on import)."""
-    here = here or os.path.dirname(os.path.abspath(__file__))
-    cache_dir = os.path.join(here, '__pycache__')
-    try:
-        digest = hashlib.sha256()
-        for name in COMPOSED_SOURCES:
-            with open(os.path.join(here, name), 'rb') as stream:
-                digest.update(stream.read())
-        stamp = os.path.join(cache_dir, 'control_kernel_sources.sha256')
-        try:
-            with open(stamp, encoding='ascii') as stream:
-                if stream.read() == digest.hexdigest():
-                    return
-        except OSError:
-            pass
-        for pattern in ('kernels.*.nbi', 'kernels.*.nbc'):
-            for path in glob.glob(os.path.join(cache_dir, pattern)):
-                os.remove(path)
-        os.makedirs(cache_dir, exist_ok=True)
-        with open(stamp, 'w', encoding='ascii') as stream:
-            stream.write(digest.hexdigest())
-    except OSError:  # a read-only install: its sources do not change
-        pass
-
-
-drop_stale_cache()
 
 # Law kinds.
 ABSMC, REN11, REN12, NGUYEN14, BONE16, BOUBAKIR21 = range(6)
