@@ -3,7 +3,8 @@ The compiled step against the same functions run by the interpreter, bit for bit
 
 :mod:`core.kernels` is one implementation; with numba it is compiled, without numba (or with
 ``NUMBA_DISABLE_JIT=1``) the interpreter runs the same source with numpy, the documented
-fallback. A short trajectory of every law on every estimator (noise, saturation, a live gain
+fallback. A short trajectory of every law on every estimator (the disturbance estimators' fourth
+state too; noise, saturation, a live gain
 change with a bumpless transfer, new options mid-run) is computed here and in a subprocess
 with the JIT off; every number must agree exactly (their reprs are compared).
 """
@@ -11,11 +12,12 @@ with the JIT off; every number must agree exactly (their reprs are compared).
 import json
 import math
 import os
+import pathlib
 import subprocess
 import sys
 
 import numpy as np
-from pneumatic_servo_control.core import kernels
+from pneumatic_servo_control.core import kernel_cache, kernels
 from pneumatic_servo_control.core.law import AdaptationOptions
 from pneumatic_servo_control.core.parameters import (build_controller, live_gains_from_values,
                                                      preset_values)
@@ -23,7 +25,7 @@ from pneumatic_servo_control.core.references import make_reference
 import pytest
 
 METHODS = ('absmc', 'ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21')
-ESTIMATORS = ('model_kf', 'kinematic_kf', 'hgo')
+ESTIMATORS = ('model_kf', 'kinematic_kf', 'hgo', 'model_kf_disturbance', 'eso')
 STEPS = 120
 
 
@@ -51,7 +53,8 @@ def trajectory(method, estimator):
         y = ref.position + 1e-3 * math.sin(0.3 * k) + 5e-5 * rng.standard_normal()
         out = controller.step(y, ref, 0.01, (3.1e5 + 1e3 * k, 2.9e5))
         rows.append([out.u, out.u_unsat, out.saturated, out.z1, out.z2, out.z3, out.s,
-                     *out.x_hat.tolist(), *out.tau_hat.tolist(), out.b_hat])
+                     *out.x_hat.tolist(), *out.tau_hat.tolist(), out.b_hat,
+                     getattr(controller.estimator, 'disturbance', None)])
     return [[repr(v) for v in row] for row in rows]
 
 
@@ -78,7 +81,7 @@ def test_compiled_step_equals_the_interpreted_step_bit_for_bit():
 WITHOUT_NUMBA = '''
 import sys
 sys.modules['numba'] = None  # as if numba were not installed
-from pneumatic_servo_control.core import kernels
+from pneumatic_servo_control.core import kernel_cache, kernels
 from pneumatic_servo_control.core.parameters import build_controller, preset_values
 from pneumatic_servo_control.core.references import make_reference
 controller = build_controller(preset_values('default'))
@@ -96,6 +99,33 @@ def test_the_control_core_runs_without_numba_on_the_same_source():
     controller.reset(0.2)
     out = controller.step(0.2, make_reference('sine').evaluate(0.0), 0.01)
     assert compiled == 'False' and u == repr(out.u)
+
+
+@pytest.mark.parametrize('numba_cache_dir', [False, True], ids=['pycache', 'NUMBA_CACHE_DIR'])
+def test_an_edit_to_a_composed_source_drops_the_cached_composing_kernels(tmp_path, monkeypatch,
+                                                                          numba_cache_dir):
+    here = tmp_path / 'core'
+    here.mkdir()
+    source_dir = os.path.dirname(kernels.__file__)
+    for name in kernel_cache.COMPOSED_SOURCES:
+        (here / name).write_bytes(open(os.path.join(source_dir, name), 'rb').read())
+    if numba_cache_dir:
+        from numba.core import config
+        monkeypatch.setattr(config, 'CACHE_DIR', str(tmp_path / 'numba_cache'))
+    cache = pathlib.Path(kernel_cache._cache_dirs(str(here))[-1])
+    assert cache.parent.parent == tmp_path if numba_cache_dir else cache.parent == here
+    kernel_cache.drop_stale_cache(str(here))  # the first stamp
+    entries = ['kernels.step_rows-1.py311.nbi', 'kernels.step_rows-1.py311.1.nbc',
+               'estimator_kernels.estimator_update-1.py311.nbi']
+    for entry in entries:
+        (cache / entry).write_text('compiled')
+    kernel_cache.drop_stale_cache(str(here))  # nothing changed: everything stays
+    assert sorted(p.name for p in cache.glob('*.nb?')) == sorted(entries)
+    with open(here / 'estimator_kernels.py', 'a') as stream:
+        stream.write('# an edit\n')
+    kernel_cache.drop_stale_cache(str(here))
+    # The composing module's cache goes; the leaf's own is keyed on its file by numba.
+    assert [p.name for p in cache.glob('*.nb?')] == [entries[2]]
 
 
 if __name__ == '__main__':
