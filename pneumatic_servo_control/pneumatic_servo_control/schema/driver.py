@@ -62,8 +62,8 @@ DRIVER_PARAMETERS = (
     read_only('calibration.stroke', 'double', 0.45, 'm', 'Distance between the end stops '
               '(DGPL-25-450: 0.45 m)', 0.01, 10.0),
     read_only('calibration.drive', 'double', 0.8, 'V', 'Valve voltage from the centre that '
-              'moves the carriage to the stops during calibration (beyond the valve\'s dead '
-              'band: Festo\'s MPYE-5 passes 10 % flow at 0.69 V below, 0.86 V above)',
+              "moves the carriage to the stops during calibration (beyond the valve's dead "
+              "band: Festo's MPYE-5 passes 10 % flow at 0.69 V below, 0.86 V above)",
               0.01, 5.0),
     read_only('calibration.still_band', 'double', 0.01, 'V', 'The carriage is at rest when '
               'the potentiometer stays within this band ...', 1e-5, 1.0),
