@@ -56,6 +56,7 @@ class _CompiledEstimator(StateEstimator):
 
     def _init_kernel(self):
         self.kernel_state = np.zeros(kn.N_EST_STATE)
+        self._matrix_cache = {}
         self._cache = {}
         self._last = (None, None)
         self.reset(0.0)
@@ -65,6 +66,18 @@ class _CompiledEstimator(StateEstimator):
     @abc.abstractmethod
     def _pack(self, dt):
         """Return the parameter array (kernels.E_*) for step ``dt``."""
+
+    def _discretise(self, dt):
+        """Return the discrete matrices of step ``dt`` (the subclasses that have them)."""
+        raise NotImplementedError
+
+    def _matrices(self, dt):
+        """Return :meth:`_discretise`'s matrices for step ``dt``, cached per dt."""
+        key = float(dt)
+        matrices = self._matrix_cache.get(key)
+        if matrices is None:
+            matrices = self._matrix_cache[key] = self._discretise(key)
+        return matrices
 
     def kernel_parameters(self, dt):
         """Return the parameter array of step ``dt`` (cached per dt; only ever read)."""
@@ -109,30 +122,14 @@ class _KalmanBase(_CompiledEstimator):
         self.sigma_y = float(sigma_y)
         self.lsb = float(lsb)
         self.initial_std = tuple(float(v) for v in initial_std)
-        self._matrix_cache = {}
         self._init_kernel()
 
     @abc.abstractmethod
     def _discretise(self, dt):
         """Return (F, G, Qd) for step ``dt``."""
 
-    def _matrices(self, dt):
-        """Return (F, G, Qd) for step ``dt``, cached per dt."""
-        key = float(dt)
-        matrices = self._matrix_cache.get(key)
-        if matrices is None:
-            matrices = self._matrix_cache[key] = self._discretise(key)
-        return matrices
-
     def _pack(self, dt):
-        f, g, qd = self._matrices(dt)
-        ep = np.zeros(kn.N_EST_PARAMS)
-        ep[kn.E_KIND], ep[kn.E_R], ep[kn.E_DT] = kn.KALMAN, self.measurement_variance, dt
-        ep[kn.E_N] = 3
-        ep[kn.E_F:kn.E_F + 9] = np.asarray(f).ravel()
-        ep[kn.E_G:kn.E_G + 3] = g
-        ep[kn.E_Q:kn.E_Q + 9] = np.asarray(qd).ravel()
-        return ep
+        return kalman_parameters(*self._matrices(dt), self.measurement_variance, dt)
 
     @property
     def _p(self):
@@ -152,6 +149,19 @@ class _KalmanBase(_CompiledEstimator):
         P symmetric and positive with SI-scaled (badly conditioned) P.
         """
         return super().update(y_measured, u_applied_previous, dt)
+
+
+def kalman_parameters(f, g, qd, measurement_variance, dt):
+    """Return a Kalman filter's parameter array (kernels.E_*): F, G, Qd of any state size."""
+    f, qd = np.asarray(f), np.asarray(qd)
+    n = len(g)
+    ep = np.zeros(kn.N_EST_PARAMS)
+    ep[kn.E_KIND], ep[kn.E_R], ep[kn.E_DT] = kn.KALMAN, measurement_variance, dt
+    ep[kn.E_N] = n
+    ep[kn.E_F:kn.E_F + n * n] = f.ravel()
+    ep[kn.E_G:kn.E_G + n] = g
+    ep[kn.E_Q:kn.E_Q + n * n] = qd.ravel()
+    return ep
 
 
 # (model, jerk noise, dt) -> (F, G, Qd); the arrays are only ever read.

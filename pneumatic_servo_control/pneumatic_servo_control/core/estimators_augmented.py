@@ -32,7 +32,8 @@ import scipy.linalg
 
 from .estimator_kernels import (  # noqa: F401  (the step functions, part of this API)
     kalman_correct, kalman_predict, observer_step)
-from .estimators import _CompiledEstimator, DEFAULT_LSB, DEFAULT_SIGMA_Y, ESTIMATORS
+from .estimators import (_CompiledEstimator, DEFAULT_LSB, DEFAULT_SIGMA_Y, ESTIMATORS,
+                         kalman_parameters)
 
 
 def zoh(a, b, dt):
@@ -136,29 +137,16 @@ class DisturbanceKalmanFilter(_CompiledEstimator):
         self.a_matrix[0, 1] = self.a_matrix[1, 2] = 1.0
         self.a_matrix[2, :] = (a1, a2, a3, g)
         self.b_vector = np.array([0.0, 0.0, float(g), 0.0])
-        self._matrix_cache = {}
         self._init_kernel()
 
-    def _matrices(self, dt):
-        key = float(dt)
-        matrices = self._matrix_cache.get(key)
-        if matrices is None:
-            f, g = zoh(self.a_matrix, self.b_vector, key)
-            qd = van_loan(self.a_matrix, (0.0, 0.0, self.jerk_noise, self.disturbance_noise),
-                          key)
-            matrices = (f, g, qd)
-            self._matrix_cache[key] = matrices
-        return matrices
+    def _discretise(self, dt):
+        """Return (F, G, Qd) of step ``dt``: zero-order hold, Van Loan's process noise."""
+        f, g = zoh(self.a_matrix, self.b_vector, dt)
+        qd = van_loan(self.a_matrix, (0.0, 0.0, self.jerk_noise, self.disturbance_noise), dt)
+        return f, g, qd
 
     def _pack(self, dt):
-        f, g, qd = self._matrices(dt)
-        ep = np.zeros(kn.N_EST_PARAMS)
-        ep[kn.E_KIND], ep[kn.E_R], ep[kn.E_DT] = kn.KALMAN, self.measurement_variance, dt
-        ep[kn.E_N] = 4
-        ep[kn.E_F:kn.E_F + 16] = f.ravel()
-        ep[kn.E_G:kn.E_G + 4] = g
-        ep[kn.E_Q:kn.E_Q + 16] = qd.ravel()
-        return ep
+        return kalman_parameters(*self._matrices(dt), self.measurement_variance, dt)
 
     def reset(self, position):
         """Start from rest at ``position``, no disturbance, covariance diag(initial_std)^2."""
@@ -230,18 +218,12 @@ class ExtendedStateObserver(_CompiledEstimator):
         if self.model_assisted:
             self.a_matrix[2, :3] = (a1, a2, a3)
         self.b_vector = np.array([0.0, 0.0, self.g, 0.0])
-        self._matrix_cache = {}
         self._init_kernel()
 
-    def _matrices(self, dt):
-        key = float(dt)
-        matrices = self._matrix_cache.get(key)
-        if matrices is None:
-            phi, gamma = zoh(self.a_matrix, self.b_vector, key)
-            gain = current_observer_gain(phi, math.exp(-self.bandwidth * key))
-            matrices = (phi, gamma, gain)
-            self._matrix_cache[key] = matrices
-        return matrices
+    def _discretise(self, dt):
+        """Return (Phi, Gamma, L) of step ``dt``: every error pole at exp(-bandwidth dt)."""
+        phi, gamma = zoh(self.a_matrix, self.b_vector, dt)
+        return phi, gamma, current_observer_gain(phi, math.exp(-self.bandwidth * dt))
 
     def _pack(self, dt):
         phi, gamma, gain = self._matrices(dt)
