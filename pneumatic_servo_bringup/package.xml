@@ -29,7 +29,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <!-- Studies on a cluster (sweep, and compare with a scheduler) need dask and distributed, and
-       Parquet output pyarrow: none has a rosdep key, pip installs them (README). -->
+       Parquet output pyarrow, and make tune optuna: none has a rosdep key, pip installs them
+       (README). -->
   <!-- Progress bars on a terminal (plain lines without it). -->
   <exec_depend>python3-tqdm</exec_depend>
 

@@ -52,7 +52,9 @@ OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driv
             'zstandard': 'pip install zstandard', 'lz4': 'pip install lz4',
             'pyarrow': 'pip install pyarrow',
             # Studies on a cluster (sweep, compare --scheduler): no rosdep keys.
-            'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed'}
+            'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed',
+            # make tune (no rosdep key).
+            'optuna': 'pip install optuna==5.0.0'}
 
 SNAPSHOT = pathlib.Path(os.environ.get('ROSDISTRO_SNAPSHOT',
                                        ROOT.parent / 'shared' / 'reference' / 'rosdistro'))

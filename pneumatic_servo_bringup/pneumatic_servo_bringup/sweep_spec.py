@@ -171,8 +171,7 @@ class Spec:
         gains = tuple((k, v) for k, v in row.items() if k in controller)
         key = (row['preset'], row['controller'], gains)
         if key not in self._values:
-            values = preset_values(row['preset'])
-            values['controller.type'] = row['controller']
+            values = preset_values(row['preset'], row['controller'])  # its own estimator
             values.update(gains)
             self._values[key] = values
         return self._values[key]

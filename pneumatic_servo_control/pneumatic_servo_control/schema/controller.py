@@ -19,6 +19,9 @@ Presets (:data:`PRESETS`) are complete parameter sets built from the files in
     tuned_smooth = default <- every method's gains of tuned_smooth.yaml
 
 ``tuned.yaml`` and ``tuned_smooth.yaml`` are written by ``pneumatic_servo_bringup.tune``.
+Their per-method blocks may also hold the method's own estimator settings
+(:data:`PER_METHOD_PREFIXES`): those stay out of the flat presets above (which keep
+``default``'s estimator) and are applied by ``preset_values(name, method)``.
 What each preset is for, and how it was measured, is in ``docs/presets.md``.
 
 Pure data: no ROS, no numpy, nothing of the control core.
@@ -38,6 +41,15 @@ ESTIMATOR_TYPES = ('model_kf', 'kinematic_kf', 'hgo')
 PRESET_NAMES = ('default', 'smooth', 'paper', 'tuned', 'tuned_smooth')
 
 
+#: Keys of a tuned file's per-method block that belong to that method alone (never merged
+#: into the flat presets, which every method shares).
+PER_METHOD_PREFIXES = ('estimator.',)
+
+
+def _shared(values):
+    return {k: v for k, v in values.items() if not k.startswith(PER_METHOD_PREFIXES)}
+
+
 def _is_baseline(name):
     return name.split('.')[0] in BASELINE_TYPES
 
@@ -50,19 +62,27 @@ def build_presets(directory=preset_files.PRESETS_DIR):
     default.update(files['default']['values'])
     for kind, tuned in files['tuned']['values'].items():
         if kind != 'absmc':
-            default.update(tuned)
+            default.update(_shared(tuned))
     out = {'default': default}
     for name in ('smooth', 'paper'):
         out[name] = {**default, **files[name]['values']}
-    out['tuned'] = {**default, **files['tuned']['values'].get('absmc', {})}
+    out['tuned'] = {**default, **_shared(files['tuned']['values'].get('absmc', {}))}
     out['tuned_smooth'] = dict(default)
     for tuned in files['tuned_smooth']['values'].values():
-        out['tuned_smooth'].update(tuned)
+        out['tuned_smooth'].update(_shared(tuned))
     return out
+
+
+def _method_blocks(directory=preset_files.PRESETS_DIR):
+    """{preset: {method: its block}} of the per-method (tuned) preset files."""
+    return {name: dict(preset_files.read(name, directory)['values'])
+            for name in ('tuned', 'tuned_smooth')}
 
 
 #: Named complete parameter sets (see the module docstring for how they are built).
 PRESETS = build_presets()
+#: The tuned files' per-method blocks, estimator settings included.
+METHOD_BLOCKS = _method_blocks()
 
 #: The printed values of the baselines' parameters (the 'paper' preset's), as SI numbers.
 PAPER_VALUES = {k: v for k, v in preset_files.read('paper')['values'].items()
@@ -233,12 +253,24 @@ PRESET_PARAMETER = read_only(
     'gain_preset)', choices=sorted(PRESET_NAMES))
 
 
-def preset_values(name='default'):
-    """Return a copy of the named preset (one of :data:`PRESET_NAMES`)."""
+def preset_values(name='default', method=None):
+    """
+    Return a copy of the named preset (one of :data:`PRESET_NAMES`).
+
+    With ``method`` (a controller type) the set is that method's: ``controller.type`` set,
+    and for a tuned preset the method's whole block laid over it, its own estimator
+    settings included.
+    """
     if name not in PRESETS:
         raise ValueError(f'unknown preset {name!r}; valid presets: '
                          + ', '.join(repr(p) for p in sorted(PRESETS)))
-    return dict(PRESETS[name])
+    values = dict(PRESETS[name])
+    if method is not None:
+        if method not in CONTROLLER_TYPES:
+            raise ValueError(f'unknown controller type {method!r}')
+        values.update(METHOD_BLOCKS.get(name, {}).get(method, {}))
+        values['controller.type'] = method
+    return values
 
 
 def live_preset_values(name):
