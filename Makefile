@@ -12,12 +12,12 @@ SETUP_STAMP := .venv/.setup-done
 BUILD_STAMP := install/.build-stamp
 PYTEST_ARGS ?=
 
-.PHONY: all setup build demo test lint bench compare sweep tune clean help
+.PHONY: all setup build demo test lint bench compare sweep tune robustness clean help
 
 all: build
 
 help:
-	@echo "make demo | make test | make lint | make bench | make compare | make sweep | make tune | make build | make setup | make clean"
+	@echo "make demo | make test | make lint | make bench | make compare | make sweep | make tune | make robustness | make build | make setup | make clean"
 
 setup: $(SETUP_STAMP)
 
@@ -43,7 +43,9 @@ test: build
 lint: setup
 	$(ENV) python tools/lint.py $(LINT_ARGS)
 
-# The paper's Tables 1-3 on the simulator (90 runs, about 10 s): results/compare/.
+# The paper's Tables 1-3 on the simulator, the paper's protocol (five repeats on the nominal
+# rig; 90 runs, 90 more with the adaptation frozen, and the adapted share of the command):
+# docs/results/tables.md, tables.csv, runs.json and plots.
 compare: build
 	$(ENV) python -m pneumatic_servo_bringup.compare $(COMPARE_ARGS)
 
@@ -53,11 +55,19 @@ SWEEP_SPEC ?= pneumatic_servo_bringup/config/sweep_example.yaml
 sweep: build
 	$(ENV) python -m pneumatic_servo_bringup.sweep $(SWEEP_SPEC) $(SWEEP_ARGS)
 
-# The common tuning procedure for all six methods, both variants (about 6 minutes); writes
-# the presets tuned and tuned_smooth into pneumatic_servo_control/schema/presets/*.yaml.
+# The common tuning procedure for all six methods (Optuna TPE, hard limits on the valve,
+# zero and one sample of delay; resumes from results/tune/journal.log); writes the presets
+# tuned and tuned_smooth into pneumatic_servo_control/schema/presets/*.yaml.
+TUNE_ARGS ?=
 tune: build
-	$(ENV) python -m pneumatic_servo_bringup.tune --write --variant rmse
-	$(ENV) python -m pneumatic_servo_bringup.tune --write --variant smooth
+	$(ENV) python -m pneumatic_servo_bringup.tune --write $(TUNE_ARGS)
+
+# Every method on 200 randomised rigs x 3 signals x io_delay_steps 0/1 on Dask (7200 runs;
+# resumable): results/robustness/results.csv, summary.md (and docs/results/robustness.md),
+# box plots. ROBUSTNESS_ARGS='--rigs 20' runs the first 20 rigs only.
+ROBUSTNESS_ARGS ?=
+robustness: build
+	$(ENV) python -m pneumatic_servo_bringup.robustness $(ROBUSTNESS_ARGS)
 
 bench: build
 	@for b in bench/bench_*.py; do $(ENV) python $$b || exit 1; done

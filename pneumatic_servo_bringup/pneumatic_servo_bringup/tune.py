@@ -1,39 +1,46 @@
 """
-Tune every method the same way: one bounded search with one budget, then save presets.
+Tune every method the same way with Optuna: one search space shape, one budget, hard limits.
 
-    python -m pneumatic_servo_bringup.tune [--write] [--variant smooth]     (or: make tune)
+    python -m pneumatic_servo_bringup.tune [--write] [--budget N]          (or: make tune)
 
 Procedure (the same for ABSMC and the five baselines):
 
 - **Tuning task:** the tuning signal of :func:`batch.tuning_reference` (a 100 mm, 0.4 Hz
-  sine; none of the three test signals), 20 s runs, RMSE over [5, 20) s, on two rigs that
-  the study never uses: the nominal rig (seed 900) and one randomised rig (seed 901).
-  Position-only feedback through the default estimator (model Kalman filter) and the
-  default adaptation options, for every method.
-- **Cost:** the mean RMSE over the two runs, in mm; a parameter set the controller's
-  validation refuses, a run whose law fails (diverged estimates), or a run whose command
-  is saturated more than :data:`MAX_SATURATED` (5 %) of the window costs
-  :data:`PENALTY_MM` + its RMSE, so that the search cannot trade a bang-bang command a real
-  valve would not survive for a few tenths of a millimetre.
-- **Variants:** ``rmse`` (preset ``tuned``) as above; ``smooth`` (preset
-  ``tuned_smooth``) also penalises a run whose command changes by more than 0.5 V rms from
-  one step to the next (:data:`MAX_DU_RMS`), the busyness of ABSMC's hand-tuned default.
-- **Search space:** 3-4 of each method's gains (:data:`SEARCH_SPACES`), each within a
-  bounded range, on a log scale; the others stay at the printed values.
-- **Budget:** :data:`BUDGET` = 128 evaluations per method (256 runs): the method's given
-  values (the printed ones; ABSMC's hand-tuned default), 63 scrambled Sobol points over the
-  box, then 32 points drawn around the best so far with a spread of 10 % of each range (in
-  the unit box), then 32 with 3 %. Seeds are fixed, so the search is repeatable.
-- **Ranges:** every designed rate (ABSMC's c1 = c2, the backstepping c's, the surface
-  bandwidths) is searched up to 100 1/s = 1/period, the limit the baselines' validation
-  enforces; the other ranges span several decades around the printed values or the values
-  that make the adaptation rates sensible in SI.
+  sine; none of the three test signals), 12 s runs (:data:`TUNING_DURATION`), RMSE over
+  [5, 12) s, on the rigs of
+  :data:`TUNING_RIGS` (the nominal rig with its own noise seed and randomised rigs drawn from
+  seeds that neither the comparison nor the robustness study uses; a test checks it), each
+  with zero and one sample of I/O delay (:data:`TUNING_DELAYS`): 6 runs per trial.
+- **Cost:** the mean RMSE (mm) over those runs; a failed run (fault) counts
+  :data:`PENALTY_MM`.
+- **Hard limits, on every run of a trial:** saturation <= :data:`MAX_SATURATED` (5 %) of
+  the window and rms step change of the command <= :data:`MAX_DU_RMS` (0.5 V), and no
+  fault. They are Optuna constraints (``Trial.set_constraint``: the TPE sampler ranks an
+  infeasible trial behind every feasible one, by its total violation) and the result
+  is the best *feasible* trial; a method with no feasible trial keeps its given values and
+  the report says so. A parameter set the controller's validation refuses is an infeasible
+  trial too.
+- **Search space:** 3-4 of each method's gains (:data:`SEARCH_SPACES`, log scale, tied
+  names move together) plus its estimator: the type (:data:`ESTIMATOR_SPACES`, every type
+  the controller offers) and that type's own setting (a Kalman filter's process noise, whose
+  ratio to the fixed measurement noise sets its gain; an observer's bandwidth or time
+  constant). Every method gets the same estimator choices.
+- **Sampler and budget:** Optuna's TPE, seeded per method (:data:`SAMPLER_SEED` + index),
+  :data:`BUDGET` trials per method: the method's given values first (the printed ones;
+  ABSMC's hand-tuned default; the default estimator), then :data:`STARTUP_TRIALS` random
+  ones, then TPE. Trials are asked in batches of :data:`BATCH` per method, every method's
+  batch together, and run through the batch engine (:func:`batch.run_jobs`).
+- **Journal:** each method's study is stored in one journal file (Optuna's JournalStorage,
+  file backend; ``results/tune/journal.log`` by default): an interrupted ``make tune``
+  resumes where it stopped (finished trials are kept, interrupted ones marked failed and
+  asked again). A resumed search is not bit-identical to an uninterrupted one (the sampler's
+  random state restarts).
 
-``--write`` saves the best set of each method into the variant's preset file,
-``schema/presets/tuned.yaml`` or ``tuned_smooth.yaml`` of ``pneumatic_servo_control`` (the
-``tuned`` presets; the baselines' gains in the others), keeping the methods it did not tune,
-and the report into ``results/tune/``. How the budget and the limits were chosen is in
-``docs/presets.md``.
+``--write`` saves the best feasible set of each method as preset ``tuned`` (gains and its
+estimator) and, from the same trials, the best one whose command steps stay within
+:data:`SMOOTH_DU_RMS` on every run as ``tuned_smooth`` (the quieter valve; the same trial
+as ``tuned`` when none is quieter), into ``schema/presets/`` of ``pneumatic_servo_control``,
+and the report into ``results/tune/``. ``docs/presets.md`` says how the budget was chosen.
 """
 
 import argparse
@@ -50,24 +57,24 @@ from pneumatic_servo_control.schema import presets as preset_files
 
 PENALTY_MM = 1000.0
 MAX_SATURATED = 0.05
-#: Variants: the limit on the rms step change of the command (V) a run may have.
-#: 'rmse' has none; 'smooth' holds every method to the busyness of ABSMC's hand-tuned
-#: default (0.3-0.64 V in the study), which the 'rmse' sets exceed 2-6 times.
-MAX_DU_RMS = {'rmse': math.inf, 'smooth': 0.5}
-#: Variants: the preset file each writes and the preset's one-line description.
-VARIANT_PRESETS = {
-    'rmse': ('tuned', 'every method tuned by the common procedure'),
-    'smooth': ('tuned_smooth', 'every method tuned by the common procedure, the command '
-               'busyness limited'),
-}
+MAX_DU_RMS = 0.5
+#: tuned_smooth: the best trial whose command steps stay within this on every run, V rms.
+SMOOTH_DU_RMS = 0.3
 #: Where --write puts the preset files (the source tree; `make build` installs them).
 PRESETS_SOURCE_DIR = 'pneumatic_servo_control/pneumatic_servo_control/schema/presets'
 #: [16]'s model for the search: the nominal model every method uses (as in the presets).
 NOMINAL_BONE16_MODEL = {'bone16.n2': 30.0, 'bone16.n1': 1217.0, 'bone16.n0': 0.0,
                         'bone16.m0': 1458.0}
-BUDGET = 128
-TUNING_SEEDS = ((900, False), (901, True))
-ROUNDS = ((63, None), (32, 0.10), (32, 0.03))
+#: (plant seed, randomised): the nominal rig and two randomised rigs, seeds of no study.
+TUNING_RIGS = ((900, False), (901, True), (902, True))
+TUNING_DELAYS = (0, 1)
+#: Run length of the tuning task, s (RMSE over [5 s, this)): 12 s, not the tests' 20 s, so
+#: that make tune fits a shared two-core machine (2.8 periods of the tuning sine per run).
+TUNING_DURATION = 12.0
+BUDGET = 24
+BATCH = 8
+STARTUP_TRIALS = 8
+SAMPLER_SEED = 1000
 
 #: Per method: [(parameter names set together, low, high)], all on a log scale.
 SEARCH_SPACES = {
@@ -85,27 +92,21 @@ SEARCH_SPACES = {
     'boubakir21': [(('boubakir21.k0',), 2.0, 100.0), (('boubakir21.k',), 0.1, 1000.0),
                    (('boubakir21.eta0',), 1e-6, 1e8)],
 }
+#: Per estimator type: its own settings searched [(name, low, high)], log scale.
+ESTIMATOR_SPACES = {
+    'model_kf': [('estimator.jerk_noise', 1.0, 1e8)],
+    'kinematic_kf': [('estimator.jerk_noise', 1.0, 1e8)],
+    'hgo': [('estimator.hgo_epsilon', 0.005, 0.2)],
+}
 
 
-def _decode(space, point):
-    """Unit-cube point -> {parameter: value} (log scale)."""
-    out = {}
-    for (names, low, high), x in zip(space, point):
-        value = float(math.exp(math.log(low) + float(x) * (math.log(high) - math.log(low))))
-        for name in names:
-            out[name] = value
-    return out
+def estimator_types():
+    """The estimator types searched: those of :data:`ESTIMATOR_SPACES` the controller has."""
+    from pneumatic_servo_control.schema.controller import ESTIMATOR_TYPES
+    return [t for t in ESTIMATOR_SPACES if t in ESTIMATOR_TYPES]
 
 
-def _encode(space, values):
-    point = []
-    for names, low, high in space:
-        v = min(max(values[names[0]], low), high)
-        point.append((math.log(v) - math.log(low)) / (math.log(high) - math.log(low)))
-    return np.array(point)
-
-
-def _base_values(kind):
+def base_values(kind):
     """
     Start of the search: ABSMC's hand-tuned default, the baselines' printed values.
 
@@ -119,128 +120,261 @@ def _base_values(kind):
     return values
 
 
-def _evaluate(candidates, workers, progress_label, max_du_rms=math.inf):
-    """candidates: [(kind, values)] -> costs (mm) and per-run RMSEs."""
+def searched_names(kind, values):
+    """The names a tuned block holds: the gains, ``estimator.type`` and its settings."""
+    names = [n for names, _, _ in SEARCH_SPACES[kind] for n in names]
+    names.append('estimator.type')
+    names += [n for n, _, _ in ESTIMATOR_SPACES.get(values['estimator.type'], ())]
+    return names
+
+
+def suggest(trial, kind, base):
+    """Draw a trial's complete parameter set (the base with the searched values)."""
+    values = dict(base)
+    for names, low, high in SEARCH_SPACES[kind]:
+        value = trial.suggest_float(names[0], low, high, log=True)
+        for name in names:
+            values[name] = value
+    values['estimator.type'] = trial.suggest_categorical('estimator.type', estimator_types())
+    for name, low, high in ESTIMATOR_SPACES[values['estimator.type']]:
+        values[name] = trial.suggest_float(name, low, high, log=True)
+    return values
+
+
+def given_params(kind, base):
+    """The base values as the trial's params (enqueued first), clipped to the box."""
+    params = {names[0]: min(max(base[names[0]], low), high)
+              for names, low, high in SEARCH_SPACES[kind]}
+    params['estimator.type'] = base['estimator.type']
+    for name, low, high in ESTIMATOR_SPACES[base['estimator.type']]:
+        params[name] = min(max(base[name], low), high)
+    return params
+
+
+def tuning_jobs(values, key, duration=TUNING_DURATION):
+    """The runs of one trial: every tuning rig with every delay."""
+    return [Job(values=values, signal='tuning', seed=seed, randomise=randomise,
+                duration=duration, key=(key, seed, delay),
+                plant={'rig.io_delay_steps': delay} if delay else None)
+            for seed, randomise in TUNING_RIGS for delay in TUNING_DELAYS]
+
+
+def score(runs):
+    """
+    Cost (mm) and constraints (feasible when every one is <= 0) of a trial's runs.
+
+    Constraints: [max saturation - 5 %, max rms command step - 0.5 V, number of faults].
+    """
+    rmses, saturation, steps, faults = [], [], [], 0
+    for r in runs:
+        failed = bool(r.fault) or not math.isfinite(r.rmse_mm)
+        faults += failed
+        rmses.append(PENALTY_MM if failed else r.rmse_mm)
+        saturation.append(r.saturated_fraction if math.isfinite(r.saturated_fraction) else 1.0)
+        steps.append(r.du_rms if math.isfinite(r.du_rms) else 10.0)
+    constraints = [max(saturation) - MAX_SATURATED, max(steps) - MAX_DU_RMS, float(faults)]
+    return float(np.mean(rmses)), constraints
+
+
+#: The names of :func:`score`'s constraints, as the trials store them.
+CONSTRAINTS = ('saturation', 'du_rms', 'faults')
+
+
+def _constraints(trial):
+    stored = trial.constraints
+    return [stored.get(name, 1.0) for name in CONSTRAINTS]
+
+
+def open_study(kind, storage, index, variant='tuned'):
+    """The method's study in ``storage`` (created or resumed), with its seeded TPE sampler."""
+    import optuna
+    sampler = optuna.samplers.TPESampler(seed=SAMPLER_SEED + index,
+                                         n_startup_trials=STARTUP_TRIALS)
+    return optuna.create_study(study_name=f'{variant}-{kind}', storage=storage,
+                               sampler=sampler, direction='minimize', load_if_exists=True)
+
+
+def journal_storage(path):
+    """Optuna's JournalStorage on a file (created with its folder)."""
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return JournalStorage(JournalFileBackend(str(path)))
+
+
+def _finished(study):
+    import optuna
+    return [t for t in study.get_trials(deepcopy=False)
+            if t.state == optuna.trial.TrialState.COMPLETE]
+
+
+def _fail_interrupted(study):
+    """Trials left running by an interrupted tuning are failed (and asked again)."""
+    import optuna
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+
+
+def run_batch(asked, workers=None, executor=None, duration=TUNING_DURATION, progress=None):
+    """asked: [(kind, trial, values)] -> [(cost, constraints, details)] through run_jobs."""
     from pneumatic_servo_control.core.parameters import validate_controller_parameters
-    jobs, owners = [], []
-    costs = [None] * len(candidates)
-    details = [None] * len(candidates)
-    for i, (kind, values) in enumerate(candidates):
+    jobs, owners, out = [], [], [None] * len(asked)
+    for i, (_, trial, values) in enumerate(asked):
         problems = validate_controller_parameters(values)
         if problems:
-            costs[i] = PENALTY_MM
-            details[i] = {'refused': problems[0]}
+            out[i] = (PENALTY_MM, [1.0, 1.0, 1.0], {'refused': problems[0]})
             continue
-        for seed, randomise in TUNING_SEEDS:
-            jobs.append(Job(values=values, signal='tuning', seed=seed, randomise=randomise,
-                            key=(i, seed)))
+        for job in tuning_jobs(values, i, duration):
+            jobs.append(job)
             owners.append(i)
-
-    from pneumatic_servo_bringup.progress import job_callback, Progress
-    with Progress(len(jobs), desc=f'  {progress_label}', unit='run') as bar:
-        results = run_jobs(jobs, workers=workers, keep_traces=False,
-                           progress=job_callback(bar))
+    results = run_jobs(jobs, workers=workers, keep_traces=False, progress=progress,
+                       executor=executor)
     per = {}
     for owner, result in zip(owners, results):
         per.setdefault(owner, []).append(result)
     for i, runs in per.items():
-        rmses = []
-        for r in runs:
-            value = r.rmse_mm
-            if r.fault or not math.isfinite(value):
-                value = PENALTY_MM
-            elif r.saturated_fraction > MAX_SATURATED or not r.du_rms <= max_du_rms:
-                value = PENALTY_MM + value
-            rmses.append(value)
-        costs[i] = float(np.mean(rmses))
-        details[i] = {'rmse_mm': [r.rmse_mm for r in runs],
-                      'faults': [r.fault for r in runs if r.fault]}
-    return costs, details
+        cost, constraints = score(runs)
+        out[i] = (cost, constraints, {
+            'rmse_mm': [r.rmse_mm for r in runs], 'du_rms_v': [r.du_rms for r in runs],
+            'saturated_fraction': [r.saturated_fraction for r in runs],
+            'faults': [r.fault for r in runs if r.fault]})
+    return out
 
 
-def tune(methods=None, workers=None, variant='rmse'):
-    """Run the procedure for ``methods``; return the report (dict)."""
-    from scipy.stats import qmc
+def tune(methods=None, workers=None, budget=BUDGET, batch=BATCH, journal='results/tune/'
+         'journal.log', executor=None, duration=TUNING_DURATION, progress=True):
+    """Run (or resume) the procedure for ``methods``; return the report (dict)."""
+    import optuna
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     methods = list(methods or SEARCH_SPACES)
-    report = {'procedure': {
-        'signal': 'tuning sine, 100 mm, 0.4 Hz, 20 s, RMSE over [5, 20) s',
-        'rigs': [f'seed {s}' + (' randomised' if r else ' nominal') for s, r in TUNING_SEEDS],
-        'budget': BUDGET, 'rounds': 'start + 63 Sobol + 32 (10 %) + 32 (3 %)',
-        'penalty_mm': PENALTY_MM, 'max_saturated_fraction': MAX_SATURATED,
-        'variant': variant,
-        'max_du_rms_v': MAX_DU_RMS[variant] if math.isfinite(MAX_DU_RMS[variant]) else None},
-        'methods': {}}
-    state = {}
-    for kind in methods:
-        base = _base_values(kind)
-        state[kind] = {'base': base, 'tried': [], 'best': None}
+    storage = journal_storage(journal)
+    bases = {kind: base_values(kind) for kind in methods}
+    studies = {}
+    for index, kind in enumerate(SEARCH_SPACES):
+        if kind not in methods:
+            continue
+        study = open_study(kind, storage, index)
+        _fail_interrupted(study)
+        if not study.get_trials(deepcopy=False):
+            study.enqueue_trial(given_params(kind, bases[kind]))
+        studies[kind] = study
     start = time.perf_counter()
-    # Round 0: the given values; then the rounds, every method together (one batch each).
-    for round_index, (count, spread) in enumerate(((1, 'given'),) + ROUNDS):
-        candidates = []
-        for m_index, kind in enumerate(methods):
-            space = SEARCH_SPACES[kind]
-            base = state[kind]['base']
-            if spread == 'given':
-                points = [_encode(space, base)]
-            elif spread is None:
-                sobol = qmc.Sobol(d=len(space), scramble=True, seed=1000 + m_index)
-                points = list(sobol.random(64)[:count])
-            else:
-                rng = np.random.default_rng([2000 + m_index, round_index])
-                centre = state[kind]['best'][2]
-                points = [np.clip(centre + spread * rng.standard_normal(len(space)), 0.0, 1.0)
-                          for _ in range(count)]
-            for point in points:
-                values = dict(base)
-                if spread != 'given':
-                    values.update(_decode(space, point))
-                candidates.append((kind, values, point))
-        costs, details = _evaluate([(k, v) for k, v, _ in candidates], workers,
-                                   f'round {round_index} ({len(candidates)} sets)',
-                                   MAX_DU_RMS[variant])
-        for (kind, values, point), cost, detail in zip(candidates, costs, details):
-            state[kind]['tried'].append((cost, values, point, detail))
-            best = state[kind]['best']
-            if best is None or cost < best[0]:
-                state[kind]['best'] = (cost, values, point, detail)
-    for kind in methods:
-        tried = state[kind]['tried']
-        assert len(tried) == BUDGET, (kind, len(tried))
-        cost, values, _, detail = state[kind]['best']
-        names = [n for names, _, _ in SEARCH_SPACES[kind] for n in names]
-        report['methods'][kind] = {
-            'given_cost_mm': tried[0][0], 'best_cost_mm': cost, 'best_runs': detail,
-            'evaluations': len(tried),
-            'refused_or_failed': sum(1 for t in tried if t[0] >= PENALTY_MM),
-            'values': {n: values[n] for n in names}}
-    report['wall_s'] = time.perf_counter() - start
-    report['date'] = datetime.date.today().isoformat()
+    round_index = 0
+    while True:
+        asked = []
+        for kind, study in studies.items():
+            left = budget - len(_finished(study))
+            for _ in range(max(0, min(batch, left))):
+                trial = study.ask()
+                asked.append((kind, trial, suggest(trial, kind, bases[kind])))
+        if not asked:
+            break
+        round_index += 1
+        done = {k: len(_finished(s)) for k, s in studies.items()}
+        label = f'batch {round_index}: {len(asked)} trials (' + ', '.join(
+            f'{k} {n}/{budget}' for k, n in done.items()) + ')'
+        from pneumatic_servo_bringup.progress import job_callback, Progress
+        with Progress(len(asked) * len(TUNING_RIGS) * len(TUNING_DELAYS), desc=label,
+                      unit='run', enabled=progress) as bar:
+            outcomes = run_batch(asked, workers, executor, duration, job_callback(bar))
+        for (kind, trial, _), (cost, constraints, details) in zip(asked, outcomes):
+            for name, value in zip(CONSTRAINTS, constraints):
+                trial.set_constraint(name, value)
+            trial.set_user_attr('details', details)
+            studies[kind].tell(trial, cost)
+    report = {'procedure': procedure(budget, batch, duration), 'methods': {},
+              'wall_s': time.perf_counter() - start,
+              'date': datetime.date.today().isoformat(), 'journal': str(journal)}
+    for kind, study in studies.items():
+        report['methods'][kind] = summarise(kind, _finished(study), bases[kind])
     return report
+
+
+def procedure(budget, batch, duration):
+    """The procedure's description, as the report and the preset files hold it."""
+    return {'signal': f'tuning sine, 100 mm, 0.4 Hz, {duration:g} s, RMSE over [5, '
+            f'{min(duration, 20.0):g}) s',
+            'rigs': [f'seed {s}' + (' randomised' if r else ' nominal') for s, r in TUNING_RIGS],
+            'io_delay_steps': list(TUNING_DELAYS), 'budget': budget, 'batch': batch,
+            'sampler': f'optuna TPE, seed {SAMPLER_SEED} + method index, '
+            f'{STARTUP_TRIALS} random trials after the given values',
+            'limits': f'every run: saturation <= {MAX_SATURATED}, rms command step <= '
+            f'{MAX_DU_RMS} V, no fault (optuna constraints; best feasible trial)',
+            'estimators': estimator_types(), 'smooth_du_rms_v': SMOOTH_DU_RMS}
+
+
+def _values_of(kind, base, trial):
+    values = dict(base)
+    for names, _, _ in SEARCH_SPACES[kind]:
+        for name in names:
+            values[name] = trial.params[names[0]]
+    values['estimator.type'] = trial.params['estimator.type']
+    for name, _, _ in ESTIMATOR_SPACES[values['estimator.type']]:
+        values[name] = trial.params[name]
+    return {n: values[n] for n in searched_names(kind, values)}
+
+
+def feasible(trial, du_limit=MAX_DU_RMS):
+    """Every constraint met, and every run's command steps within ``du_limit``."""
+    c = _constraints(trial)
+    steps = trial.user_attrs.get('details', {}).get('du_rms_v', [math.inf])
+    return all(v <= 0.0 for v in c) and max(steps) <= du_limit
+
+
+def summarise(kind, trials, base):
+    """The method's entry of the report: given, best feasible, best smooth."""
+    given = next((t for t in trials if t.number == 0), None)
+    out = {'evaluations': len(trials),
+           'infeasible': sum(1 for t in trials if not feasible(t)),
+           'given_cost_mm': given.value if given else math.nan}
+    for name, limit in (('tuned', MAX_DU_RMS), ('tuned_smooth', SMOOTH_DU_RMS)):
+        ok = [t for t in trials if feasible(t, limit)]
+        best = min(ok, key=lambda t: t.value) if ok else None
+        if best is None and name == 'tuned_smooth':
+            out[name] = dict(out['tuned'], note='no trial quieter: the tuned set')
+            continue
+        if best is None:
+            out[name] = {'feasible': False, 'cost_mm': math.nan,
+                         'values': {n: base[n] for n in searched_names(kind, base)},
+                         'note': 'no feasible trial: the given values'}
+            continue
+        out[name] = {'feasible': True, 'trial': best.number, 'cost_mm': best.value,
+                     'runs': best.user_attrs.get('details'),
+                     'values': _values_of(kind, base, best)}
+    return out
 
 
 def write_presets(report, directory):
     """
-    Write the report's variant preset file into ``directory``; return its path.
+    Write ``tuned.yaml`` and ``tuned_smooth.yaml`` from the report into ``directory``.
 
-    The methods the report did not tune keep their values and costs from the file already
-    there.
+    The methods the report did not tune keep their entries from the files already there.
+    Returns the paths.
     """
-    variant = report['procedure']['variant']
-    name, description = VARIANT_PRESETS[variant]
-    path = pathlib.Path(directory).expanduser().resolve() / f'{name}.yaml'
-    path.parent.mkdir(parents=True, exist_ok=True)
-    previous = preset_files.read(name, directory) if path.exists() else {}
-    values = dict(previous.get('values', {}))
-    costs = dict(previous.get('cost_mm', {}))
-    for kind, e in report['methods'].items():
-        values[kind] = e['values']
-        costs[kind] = {'given': round(e['given_cost_mm'], 4),
-                       'tuned': round(e['best_cost_mm'], 4)}
-    preset_files.write_tuned(path, {
-        'description': description, 'variant': variant, 'procedure': report['procedure'],
-        'date': report['date'], 'cost_mm': costs, 'values': values})
-    return path
+    paths = []
+    for name, description in (
+            ('tuned', 'every method tuned by the common procedure (hard limits on the valve)'),
+            ('tuned_smooth', 'the same trials, the best with rms command steps <= '
+             f'{SMOOTH_DU_RMS} V')):
+        path = pathlib.Path(directory).expanduser().resolve() / f'{name}.yaml'
+        path.parent.mkdir(parents=True, exist_ok=True)
+        previous = preset_files.read(name, directory) if path.exists() else {}
+        values = dict(previous.get('values', {}))
+        costs = dict(previous.get('cost_mm', {}))
+        for kind, e in report['methods'].items():
+            values[kind] = e[name]['values']
+            costs[kind] = {'given': _round(e['given_cost_mm']),
+                           'tuned': _round(e[name]['cost_mm'])}
+        preset_files.write_tuned(path, {
+            'description': description, 'variant': name, 'procedure': report['procedure'],
+            'date': report['date'], 'cost_mm': costs, 'values': values})
+        paths.append(path)
+    return paths
+
+
+def _round(v):
+    return round(float(v), 4) if math.isfinite(v) else None
 
 
 def source_presets_dir(start=None):
@@ -258,19 +392,24 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--methods', nargs='+', choices=sorted(SEARCH_SPACES), default=None,
                         help='methods to tune (default: all six)')
+    parser.add_argument('--budget', type=int, default=BUDGET,
+                        help=f'trials per method (default: {BUDGET})')
+    parser.add_argument('--batch', type=int, default=BATCH,
+                        help=f'trials per method asked together (default: {BATCH})')
     parser.add_argument('--workers', type=int, default=None,
                         help='worker processes (default: one per CPU)')
-    parser.add_argument('--variant', choices=sorted(MAX_DU_RMS), default='rmse',
-                        help="'rmse' (preset tuned) or 'smooth' (preset tuned_smooth: rms "
-                        'step change of the command <= 0.5 V)')
+    parser.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                        help="run the trials on Dask ('local' or a scheduler's address)")
     parser.add_argument('--write', action='store_true',
-                        help="save the tuned sets into the variant's preset file")
+                        help='save the tuned sets as presets tuned and tuned_smooth')
     parser.add_argument('--presets-dir', default=None,
-                        help='where --write puts the preset file (created if missing; '
+                        help='where --write puts the preset files (created if missing; '
                         f'default: {PRESETS_SOURCE_DIR} of the source tree this is run in)')
     parser.add_argument('--out', default='results/tune',
-                        help='folder of report.json, per variant (created; default: '
-                        'results/tune)')
+                        help='folder of report.json and journal.log (default: results/tune)')
+    parser.add_argument('--journal', default=None,
+                        help='journal file of the studies (default: OUT/journal.log); an '
+                        'existing one is resumed')
     args = parser.parse_args(argv)
     presets_dir = args.presets_dir
     if args.write and presets_dir is None:
@@ -278,30 +417,36 @@ def main(argv=None):
         if presets_dir is None:
             parser.error(f'--write: no {PRESETS_SOURCE_DIR} in {pathlib.Path.cwd()} or above; '
                          'run it in the source tree or give --presets-dir')
-    print(f'tuning {", ".join(args.methods or SEARCH_SPACES)}: budget {BUDGET} evaluations '
-          f'x {len(TUNING_SEEDS)} runs per method')
+    out = pathlib.Path(args.out)
+    journal = args.journal or out / 'journal.log'
+    runs = len(TUNING_RIGS) * len(TUNING_DELAYS)
+    print(f'tuning {", ".join(args.methods or SEARCH_SPACES)}: {args.budget} trials x {runs} '
+          f'runs per method, batches of {args.batch}; journal {journal}', flush=True)
     try:
-        report = tune(args.methods, args.workers, args.variant)
+        report = tune(args.methods, args.workers, args.budget, args.batch, journal,
+                      args.scheduler)
     except KeyboardInterrupt:
-        print('tune: interrupted; no report or preset written', file=sys.stderr)
+        print(f'tune: interrupted; the finished trials are in {journal} (run again to '
+              'resume)', file=sys.stderr)
         return 130
     except ModuleNotFoundError as exc:
         from pneumatic_servo_bringup.dependencies import describe
         print(f'tune: {describe(exc)}', file=sys.stderr)
         return 1
-    out = pathlib.Path(args.out) / args.variant
     out.mkdir(parents=True, exist_ok=True)
     with open(out / 'report.json', 'w') as f:
         json.dump(report, f, indent=2, default=str)
-    print(f"\n{'method':<12} {'given (mm)':>11} {'tuned (mm)':>11} {'refused/failed':>15}")
+    print(f"\n{'method':<12} {'given (mm)':>11} {'tuned (mm)':>11} {'smooth (mm)':>12} "
+          f"{'infeasible':>11}")
     for kind, e in report['methods'].items():
-        print(f"{kind:<12} {e['given_cost_mm']:11.3f} {e['best_cost_mm']:11.3f} "
-              f"{e['refused_or_failed']:>15}")
-        print('             ' + ', '.join(f'{k} = {v:.4g}' for k, v in e['values'].items()))
+        print(f"{kind:<12} {e['given_cost_mm']:11.3f} {e['tuned']['cost_mm']:11.3f} "
+              f"{e['tuned_smooth']['cost_mm']:12.3f} {e['infeasible']:>7}/{e['evaluations']}")
+        print('             ' + ', '.join(f'{k} = {v:.4g}' if isinstance(v, float) else
+                                          f'{k} = {v}' for k, v in e['tuned']['values'].items()))
     print(f"wall {report['wall_s']:.1f} s; report {out / 'report.json'}")
     if args.write:
-        path = write_presets(report, presets_dir)
-        print(f'presets written to {path} (make build installs them)')
+        for path in write_presets(report, presets_dir):
+            print(f'preset written to {path} (make build installs it)')
     return 0
 
 
