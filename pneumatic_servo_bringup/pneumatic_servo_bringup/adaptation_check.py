@@ -32,7 +32,7 @@ INERT_SHARE = 0.02
 
 
 def frozen(values):
-    """The same parameter set with the adaptation frozen at the initial estimates."""
+    """Return the same parameter set with the adaptation frozen at the initial estimates."""
     out = dict(values)
     out['adaptation.enabled'] = False
     return out
@@ -53,7 +53,7 @@ class Inertness:
 
 def command_share(job, window):
     """
-    The adapted terms' share of the command in the run of ``job`` (a :class:`batch.Job`).
+    Return the adapted terms' share of the command in the run of ``job`` (a :class:`batch.Job`).
 
     Runs it through :func:`offline.run_closed_loop` (the batch runner's numbers, bit for
     bit) with the law's step wrapped: before each step the law is also evaluated with its
@@ -123,7 +123,7 @@ def assess(method, signal, adapted_runs, frozen_runs, shares):
 
 
 def markdown(rows):
-    """The check as a markdown table (one row per method and signal)."""
+    """Return the check as a markdown table (one row per method and signal)."""
     lines = ['Adaptation check: each cell rerun with adaptation.enabled = false (same rig, '
              'noise and start). Inert = RMSE change below '
              f'{100 * INERT_RMSE:g} % and adapted share of the command below '

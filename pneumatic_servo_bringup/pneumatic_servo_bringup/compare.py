@@ -130,7 +130,7 @@ def run_study(methods=METHODS, signals=SIGNALS, trials=TRIALS, preset='tuned', w
 
 def adaptation_rows(results, methods=METHODS, signals=SIGNALS, trials=TRIALS, preset='tuned',
                     io_delay_steps=0, workers=None, duration=20.0):
-    """The :class:`adaptation_check.Inertness` of every method and signal."""
+    """Return the :class:`adaptation_check.Inertness` of every method and signal."""
     cells = [(m, s, t) for s in signals for m in methods for t in range(1, trials + 1)
              if m in adaptation_check.ADAPTIVE]
     jobs = [cell_job(m, s, t, preset, duration, io_delay_steps) for m, s, t in cells]
@@ -207,8 +207,8 @@ def markdown(table_rows, preset, trials=TRIALS, estimators=None, io_delay_steps=
                      f'{SIGNAL_TITLES.get(signal, signal)}; preset `{preset}`, nominal rig, '
                      f'io_delay_steps {io_delay_steps}')
         lines.append('')
-        header = ['Method'] + [f'Test {t}' for t in range(1, trials + 1)] + ['Avg.',
-                                                                              'Estimator']
+        tests = [f'Test {t}' for t in range(1, trials + 1)]
+        header = ['Method'] + tests + ['Avg.', 'Estimator']
         lines.append('| ' + ' | '.join(header) + ' |')
         lines.append('|' + '---|' * len(header))
         for method, values, avg, flags in rows:
@@ -382,7 +382,7 @@ def main(argv=None):
     print(f'  {total} runs in {wall:.1f} s wall')
     inert = None
     if args.adaptation_check:
-        print('adaptation check: the adapted terms\' share of the command, per adaptive cell')
+        print("adaptation check: the adapted terms' share of the command, per adaptive cell")
         inert = adaptation_rows(results, args.methods, args.signals, args.trials, args.preset,
                                 args.io_delay_steps, args.workers)
     rows = tables(results, args.methods, args.signals, args.trials, inert)

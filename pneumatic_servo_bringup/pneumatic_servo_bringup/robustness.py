@@ -40,7 +40,7 @@ DOCS_SUMMARY = 'docs/results/robustness.md'
 
 
 def spec_path():
-    """The SPEC file: the source tree's, else the installed package's share folder."""
+    """Return the SPEC file: the source tree's, else the installed package's share folder."""
     if SPEC.exists():
         return SPEC
     from ament_index_python.packages import get_package_share_directory
@@ -49,7 +49,7 @@ def spec_path():
 
 
 def load_spec(path=None, rigs=None):
-    """The checked SPEC; ``rigs`` keeps the first N seeds of its range."""
+    """Return the checked SPEC; ``rigs`` keeps the first N seeds of its range."""
     import yaml
 
     from pneumatic_servo_bringup import sweep_spec
@@ -73,7 +73,7 @@ def flag(row):
 
 
 def rows_of(table):
-    """The study's rows (:data:`COLUMNS`) from the sweep's table."""
+    """Return the study's rows (:data:`COLUMNS`) from the sweep's table."""
     out = []
     for r in table:
         row = {k: r.get(k) for k in COLUMNS if k != 'flag'}
@@ -99,7 +99,7 @@ def _q(values, q):
 
 
 def summary(rows):
-    """[(controller, signal, delay, n, median, q90, median du, flagged)] in order."""
+    """Return [(controller, signal, delay, n, median, q90, median du, flagged)] in order."""
     groups = {}
     for r in rows:
         groups.setdefault((r['controller'], r['signal'], r['io_delay_steps']), []).append(r)
@@ -117,7 +117,7 @@ def _fmt(v):
 
 
 def markdown(rows, spec, wall=None, estimators=None):
-    """The summary table and the ranking per signal and delay."""
+    """Return the summary table and the ranking per signal and delay."""
     from pneumatic_servo_bringup.compare import LABELS
     stats = summary(rows)
     seeds = spec.factors['seed']

@@ -101,7 +101,7 @@ ESTIMATOR_SPACES = {
 
 
 def estimator_types():
-    """The estimator types searched: those of :data:`ESTIMATOR_SPACES` the controller has."""
+    """Return the types searched: those of :data:`ESTIMATOR_SPACES` the controller has."""
     from pneumatic_servo_control.schema.controller import ESTIMATOR_TYPES
     return [t for t in ESTIMATOR_SPACES if t in ESTIMATOR_TYPES]
 
@@ -121,7 +121,7 @@ def base_values(kind):
 
 
 def searched_names(kind, values):
-    """The names a tuned block holds: the gains, ``estimator.type`` and its settings."""
+    """Return the names a tuned block holds: the gains, ``estimator.type`` and its settings."""
     names = [n for names, _, _ in SEARCH_SPACES[kind] for n in names]
     names.append('estimator.type')
     names += [n for n, _, _ in ESTIMATOR_SPACES.get(values['estimator.type'], ())]
@@ -142,7 +142,7 @@ def suggest(trial, kind, base):
 
 
 def given_params(kind, base):
-    """The base values as the trial's params (enqueued first), clipped to the box."""
+    """Return the base values as the trial's params (enqueued first), clipped to the box."""
     params = {names[0]: min(max(base[names[0]], low), high)
               for names, low, high in SEARCH_SPACES[kind]}
     params['estimator.type'] = base['estimator.type']
@@ -152,7 +152,7 @@ def given_params(kind, base):
 
 
 def tuning_jobs(values, key, duration=TUNING_DURATION):
-    """The runs of one trial: every tuning rig with every delay."""
+    """Return the runs of one trial: every tuning rig with every delay."""
     return [Job(values=values, signal='tuning', seed=seed, randomise=randomise,
                 duration=duration, key=(key, seed, delay),
                 plant={'rig.io_delay_steps': delay} if delay else None)
@@ -186,7 +186,7 @@ def _constraints(trial):
 
 
 def open_study(kind, storage, index, variant='tuned'):
-    """The method's study in ``storage`` (created or resumed), with its seeded TPE sampler."""
+    """Return the method's study in ``storage`` (created or resumed), seeded TPE sampler."""
     import optuna
     sampler = optuna.samplers.TPESampler(seed=SAMPLER_SEED + index,
                                          n_startup_trials=STARTUP_TRIALS)
@@ -292,7 +292,7 @@ def tune(methods=None, workers=None, budget=BUDGET, batch=BATCH, journal='result
 
 
 def procedure(budget, batch, duration):
-    """The procedure's description, as the report and the preset files hold it."""
+    """Return the procedure's description, as the report and the preset files hold it."""
     return {'signal': f'tuning sine, 100 mm, 0.4 Hz, {duration:g} s, RMSE over [5, '
             f'{min(duration, 20.0):g}) s',
             'rigs': [f'seed {s}' + (' randomised' if r else ' nominal') for s, r in TUNING_RIGS],
@@ -323,7 +323,7 @@ def feasible(trial, du_limit=MAX_DU_RMS):
 
 
 def summarise(kind, trials, base):
-    """The method's entry of the report: given, best feasible, best smooth."""
+    """Return the method's entry of the report: given, best feasible, best smooth."""
     given = next((t for t in trials if t.number == 0), None)
     out = {'evaluations': len(trials),
            'infeasible': sum(1 for t in trials if not feasible(t)),

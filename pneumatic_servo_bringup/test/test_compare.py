@@ -35,14 +35,17 @@ def test_batch_runner_equals_the_offline_loop_bit_for_bit(sine_cells, method):
     assert math.isfinite(result.rmse_mm) and not result.fault
 
 
-def test_trials_differ_in_rig_noise_and_initial_position(sine_cells):
+def test_trials_repeat_the_nominal_rig_with_other_noise_and_start(sine_cells):
+    """The paper's protocol: one rig, five repeats differing in noise and start."""
     seeds = [compare.trial_conditions(t) for t in range(1, 6)]
     assert len({s for s, _ in seeds}) == 5
     assert len({o for _, o in seeds}) == 5
     assert all(abs(o) <= compare.INITIAL_OFFSET_M for _, o in seeds)
     jobs = [compare.cell_job('absmc', 'sine', t) for t in (1, 2)]
+    assert not any(j.randomise for j in jobs)
     rigs = [make_plant(plant_values(j)).parameters for j in jobs]
-    assert rigs[0].moving_mass != rigs[1].moving_mass
+    assert rigs[0] == rigs[1]
+    assert jobs[0].initial_position != jobs[1].initial_position
 
 
 @pytest.mark.parametrize('method', ['nguyen14', 'boubakir21'])
@@ -72,7 +75,8 @@ def test_a_pressure_controller_without_pressures_faults_to_the_valve_centre():
 
 def _fake(values):
     return {(m, s, t): RunResult(key=(m, s, t), rmse_mm=values[m] + 0.01 * t,
-                                 max_error_mm=1.0, saturated_fraction=0.0, fault='')
+                                 max_error_mm=1.0, saturated_fraction=0.0, fault='',
+                                 du_rms=0.1)
             for m in compare.METHODS for s in compare.SIGNALS for t in range(1, 6)}
 
 
@@ -80,8 +84,10 @@ def test_tables_have_the_papers_layout_and_rank_by_average(tmp_path):
     averages = {'ren11': 2.0, 'ren12': 1.5, 'nguyen14': 3.0, 'bone16': 2.5,
                 'boubakir21': 0.5, 'absmc': 1.0}
     rows = compare.tables(_fake(averages))
-    text = compare.markdown(rows, 'tuned')
-    assert text.count('| Method | Test 1 | Test 2 | Test 3 | Test 4 | Test 5 | Avg. |') == 3
+    text = compare.markdown(rows, 'tuned', estimators={'absmc': 'model_kf, jerk_noise 100'})
+    assert text.count('| Method | Test 1 | Test 2 | Test 3 | Test 4 | Test 5 | Avg. | '
+                      'Estimator |') == 3
+    assert text.count('| model_kf, jerk_noise 100 |') == 3
     for label in ('Ref.[11]', 'Ref.[12]', 'Ref.[14]', 'Ref.[16]', 'Ref.[21]', 'Proposed'):
         assert text.count(f'| {label} |') == 3
     assert 'Ref.[21] 0.5300 < Proposed 1.0300' in text
@@ -102,8 +108,10 @@ def test_compare_command_writes_tables_plots_and_agrees_with_its_cells(tmp_path,
     captured = capsys.readouterr()
     printed = captured.out
     # The tables on stdout; progress on stderr, one plain line per step when not a terminal.
-    assert 'Table 1.' in printed and '4 runs in' in printed
-    assert 'comparison: 100% (4/4 run)' in captured.err and '\r' not in captured.err
+    # 4 cells and their 4 reruns with the adaptation frozen.
+    assert 'Table 1.' in printed and '8 runs in' in printed
+    assert 'comparison: 100% (8/8 run)' in captured.err and '\r' not in captured.err
+    assert '| bone16 | sine |' in printed and 'fixed law' in printed
     for name in ('tables.md', 'tables.csv', 'runs.json', 'sine.png', 'summary.png'):
         assert (out / name).stat().st_size > 0
     with open(out / 'tables.csv') as f:
@@ -117,53 +125,63 @@ def test_compare_command_writes_tables_plots_and_agrees_with_its_cells(tmp_path,
 def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset):
     tuned = preset_files.read(preset)['values']
     assert method in tuned, 'run make tune'
-    space = tune.SEARCH_SPACES[method]
     values = tuned[method]
-    for names, low, high in space:
+    for names, low, high in tune.SEARCH_SPACES[method]:
         for name in names:
             assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
         assert len({values[n] for n in names}) == 1  # tied parameters move together
-    assert set(values) == {n for names, _, _ in space for n in names}
-    full = preset_values(preset)
-    full['controller.type'] = method
+    assert values['estimator.type'] in tune.ESTIMATOR_SPACES
+    for name, low, high in tune.ESTIMATOR_SPACES[values['estimator.type']]:
+        assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
+    assert set(values) == set(tune.searched_names(method, values))
+    full = preset_values(preset, method)
     assert validate_controller_parameters(full) == []
     assert all(full[k] == v for k, v in values.items())
+    # The flat preset (what another method meets) keeps the default estimator.
+    assert preset_values(preset)['estimator.type'] == preset_values('default')[
+        'estimator.type']
 
 
-def test_search_space_coding_round_trips():
-    space = tune.SEARCH_SPACES['bone16']
-    point = [0.25, 0.5, 0.75]
-    values = tune._decode(space, point)
-    assert values['bone16.lambda'] == pytest.approx(math.exp(
-        math.log(5.0) + 0.25 * (math.log(100.0) - math.log(5.0))))
-    assert tune._encode(space, values) == pytest.approx(point)
+def test_a_trial_sets_tied_gains_together_and_the_estimator_setting_of_its_type():
+    import optuna
+    base = tune.base_values('ren11')
+    trial = optuna.trial.FixedTrial({'ren11.c1': 20.0, 'ren11.gamma': 3.0,
+                                     'ren11.lambda': 1e-9, 'estimator.type': 'hgo',
+                                     'estimator.hgo_epsilon': 0.01})
+    values = tune.suggest(trial, 'ren11', base)
+    assert values['ren11.c1'] == values['ren11.c2'] == values['ren11.c3'] == 20.0
+    assert values['estimator.type'] == 'hgo' and values['estimator.hgo_epsilon'] == 0.01
+    assert values['estimator.jerk_noise'] == base['estimator.jerk_noise']
+    assert tune.searched_names('ren11', values)[-2:] == ['estimator.type',
+                                                         'estimator.hgo_epsilon']
 
 
-def _report(variant, methods):
-    return {'procedure': {'variant': variant,
-                          'max_du_rms_v': None if variant == 'rmse' else 0.5},
-            'date': '2026-12-12',
-            'methods': {kind: {'values': values, 'given_cost_mm': 2.0, 'best_cost_mm': 1.0}
+def _entry(values, cost=1.0):
+    return {'feasible': True, 'trial': 3, 'cost_mm': cost, 'values': values}
+
+
+def _report(methods):
+    return {'procedure': {'budget': 2}, 'date': '2026-12-12',
+            'methods': {kind: {'given_cost_mm': 2.0, 'tuned': _entry(values),
+                               'tuned_smooth': _entry(values, 1.5)}
                         for kind, values in methods.items()}}
 
 
 def test_written_preset_file_reads_back_exactly_and_keeps_what_was_not_tuned(tmp_path):
     # Floats a careless writer would round: 0.1 + 0.2, a tiny gain, a large one.
     c1, gamma = 0.1 + 0.2, 4.202036293531893e-10
-    path = tune.write_presets(_report('rmse', {'absmc': {'gains.c1': c1},
-                                               'ren11': {'ren11.gamma': gamma}}), tmp_path)
-    assert path == tmp_path / 'tuned.yaml'
-    assert path.read_text().startswith('# Generated by the common tuning procedure')
+    paths = tune.write_presets(_report({'absmc': {'gains.c1': c1},
+                                        'ren11': {'ren11.gamma': gamma}}), tmp_path)
+    assert paths == [tmp_path / 'tuned.yaml', tmp_path / 'tuned_smooth.yaml']
+    assert paths[0].read_text().startswith('# Generated by the common tuning procedure')
     assert preset_files.read('tuned', tmp_path)['values']['absmc'] == {'gains.c1': c1}
-    # A second run that tunes ABSMC alone keeps [11]; the other variant has its own file.
-    tune.write_presets(_report('rmse', {'absmc': {'gains.c1': 1e22}}), tmp_path)
-    tune.write_presets(_report('smooth', {'absmc': {'gains.c1': 40.0}}), tmp_path)
+    # A second run that tunes ABSMC alone keeps [11].
+    tune.write_presets(_report({'absmc': {'gains.c1': 1e22}}), tmp_path)
     tuned = preset_files.read('tuned', tmp_path)
     assert tuned['values'] == {'absmc': {'gains.c1': 1e22}, 'ren11': {'ren11.gamma': gamma}}
-    assert tuned['procedure']['max_du_rms_v'] is None and tuned['date'] == '2026-12-12'
+    assert tuned['date'] == '2026-12-12'
     assert tuned['cost_mm']['absmc'] == {'given': 2.0, 'tuned': 1.0}
-    assert preset_files.read('tuned_smooth', tmp_path)['values'] == {
-        'absmc': {'gains.c1': 40.0}}
+    assert preset_files.read('tuned_smooth', tmp_path)['cost_mm']['absmc']['tuned'] == 1.5
 
 
 def test_the_tuning_search_box_lies_within_the_schema_ranges():
@@ -173,13 +191,17 @@ def test_the_tuning_search_box_lies_within_the_schema_ranges():
         for names, low, high in space:
             for name in names:
                 assert specs[name].min <= low and high <= specs[name].max, (method, name)
+    for kind, space in tune.ESTIMATOR_SPACES.items():
+        assert kind in specs['estimator.type'].choices
+        for name, low, high in space:
+            assert specs[name].min <= low and high <= specs[name].max, (kind, name)
 
 
 def test_tune_write_puts_the_presets_where_asked_and_creates_the_folder(tmp_path,
                                                                           monkeypatch):
     target = tmp_path / 'new' / 'presets'
-    path = tune.write_presets(_report('rmse', {'absmc': {'gains.c1': 50.0}}), target)
-    assert path == (target / 'tuned.yaml').resolve() and path.is_file()
+    paths = tune.write_presets(_report({'absmc': {'gains.c1': 50.0}}), target)
+    assert paths[0] == (target / 'tuned.yaml').resolve() and paths[0].is_file()
     # The source tree's folder is found from any folder inside it, never relative to cwd.
     inside = tmp_path / 'tree' / 'a' / 'b'
     inside.mkdir(parents=True)
