@@ -147,15 +147,21 @@ def adaptation_rows(results, methods=METHODS, signals=SIGNALS, trials=TRIALS, pr
 def estimator_of(values):
     """Short description of a parameter set's estimator (type and its own settings)."""
     kind = values['estimator.type']
-    own = {k.split('.', 1)[1]: v for k, v in values.items()
-           if k.startswith('estimator.') and k != 'estimator.type'}
-    keys = ESTIMATOR_SETTINGS.get(kind, ())
-    return kind + ''.join(f', {k} {own[k]:.3g}' for k in keys if k in own)
+    parts = [kind]
+    for key in ESTIMATOR_SETTINGS.get(kind, ()):
+        value = values.get(f'estimator.{key}')
+        if isinstance(value, bool):
+            parts.append(f'{key} {str(value).lower()}')
+        elif value is not None:
+            parts.append(f'{key} {value:.3g}')
+    return ', '.join(parts)
 
 
 #: The settings of each estimator type that the tables name.
 ESTIMATOR_SETTINGS = {'model_kf': ('jerk_noise',), 'kinematic_kf': ('jerk_noise',),
-                      'hgo': ('hgo_epsilon',)}
+                      'hgo': ('hgo_epsilon',),
+                      'model_kf_disturbance': ('jerk_noise', 'disturbance_noise'),
+                      'eso': ('eso_bandwidth', 'eso_model_assisted')}
 
 
 def _fmt(value):

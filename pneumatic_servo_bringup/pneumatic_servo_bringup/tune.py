@@ -71,7 +71,7 @@ TUNING_DELAYS = (0, 1)
 #: Run length of the tuning task, s (RMSE over [5 s, this)): 12 s, not the tests' 20 s, so
 #: that make tune fits a shared two-core machine (2.8 periods of the tuning sine per run).
 TUNING_DURATION = 12.0
-BUDGET = 24
+BUDGET = 40
 BATCH = 8
 STARTUP_TRIALS = 8
 SAMPLER_SEED = 1000
@@ -92,12 +92,31 @@ SEARCH_SPACES = {
     'boubakir21': [(('boubakir21.k0',), 2.0, 100.0), (('boubakir21.k',), 0.1, 1000.0),
                    (('boubakir21.eta0',), 1e-6, 1e8)],
 }
-#: Per estimator type: its own settings searched [(name, low, high)], log scale.
+#: Per estimator type: its own settings searched, (name, low, high) on a log scale or
+#: (name, choices). The types searched are the model-based ones; ``kinematic_kf`` and ``hgo``
+#: stay selectable but are not searched: with ABSMC's gains they gave 10-50 times the RMSE of
+#: ``model_kf`` on the rig (docs/estimators.md), and a 24-trial budget cannot spare them.
+#: Ranges as docs/estimators.md measured them; sigma_y and lsb describe the sensor (fixed):
+#: a Kalman filter's gain is set by the ratio of its process noises to them.
 ESTIMATOR_SPACES = {
-    'model_kf': [('estimator.jerk_noise', 1.0, 1e8)],
-    'kinematic_kf': [('estimator.jerk_noise', 1.0, 1e8)],
-    'hgo': [('estimator.hgo_epsilon', 0.005, 0.2)],
+    'model_kf': [('estimator.jerk_noise', 1.0, 1e4)],
+    'model_kf_disturbance': [('estimator.jerk_noise', 1.0, 1e4),
+                             ('estimator.disturbance_noise', 1e-4, 1.0)],
+    'eso': [('estimator.eso_bandwidth', 30.0, 120.0),
+            ('estimator.eso_model_assisted', (True, False))],
 }
+
+
+def _suggest_setting(trial, entry):
+    if len(entry) == 2:
+        return trial.suggest_categorical(entry[0], list(entry[1]))
+    return trial.suggest_float(entry[0], entry[1], entry[2], log=True)
+
+
+def _clip(entry, value):
+    if len(entry) == 2:
+        return value
+    return min(max(value, entry[1]), entry[2])
 
 
 def estimator_types():
@@ -124,7 +143,7 @@ def searched_names(kind, values):
     """Return the names a tuned block holds: the gains, ``estimator.type`` and its settings."""
     names = [n for names, _, _ in SEARCH_SPACES[kind] for n in names]
     names.append('estimator.type')
-    names += [n for n, _, _ in ESTIMATOR_SPACES.get(values['estimator.type'], ())]
+    names += [entry[0] for entry in ESTIMATOR_SPACES.get(values['estimator.type'], ())]
     return names
 
 
@@ -136,8 +155,8 @@ def suggest(trial, kind, base):
         for name in names:
             values[name] = value
     values['estimator.type'] = trial.suggest_categorical('estimator.type', estimator_types())
-    for name, low, high in ESTIMATOR_SPACES[values['estimator.type']]:
-        values[name] = trial.suggest_float(name, low, high, log=True)
+    for entry in ESTIMATOR_SPACES[values['estimator.type']]:
+        values[entry[0]] = _suggest_setting(trial, entry)
     return values
 
 
@@ -146,8 +165,8 @@ def given_params(kind, base):
     params = {names[0]: min(max(base[names[0]], low), high)
               for names, low, high in SEARCH_SPACES[kind]}
     params['estimator.type'] = base['estimator.type']
-    for name, low, high in ESTIMATOR_SPACES[base['estimator.type']]:
-        params[name] = min(max(base[name], low), high)
+    for entry in ESTIMATOR_SPACES[base['estimator.type']]:
+        params[entry[0]] = _clip(entry, base[entry[0]])
     return params
 
 
@@ -310,8 +329,8 @@ def _values_of(kind, base, trial):
         for name in names:
             values[name] = trial.params[names[0]]
     values['estimator.type'] = trial.params['estimator.type']
-    for name, _, _ in ESTIMATOR_SPACES[values['estimator.type']]:
-        values[name] = trial.params[name]
+    for entry in ESTIMATOR_SPACES[values['estimator.type']]:
+        values[entry[0]] = trial.params[entry[0]]
     return {n: values[n] for n in searched_names(kind, values)}
 
 

@@ -131,8 +131,10 @@ def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset):
             assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
         assert len({values[n] for n in names}) == 1  # tied parameters move together
     assert values['estimator.type'] in tune.ESTIMATOR_SPACES
-    for name, low, high in tune.ESTIMATOR_SPACES[values['estimator.type']]:
-        assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
+    for entry in tune.ESTIMATOR_SPACES[values['estimator.type']]:
+        name, value = entry[0], values[entry[0]]
+        assert (value in entry[1]) if len(entry) == 2 else (
+            entry[1] * (1 - 1e-9) <= value <= entry[2] * (1 + 1e-9)), name
     assert set(values) == set(tune.searched_names(method, values))
     full = preset_values(preset, method)
     assert validate_controller_parameters(full) == []
@@ -145,15 +147,16 @@ def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset):
 def test_a_trial_sets_tied_gains_together_and_the_estimator_setting_of_its_type():
     import optuna
     base = tune.base_values('ren11')
+    base['estimator.jerk_noise'] = 123.0
     trial = optuna.trial.FixedTrial({'ren11.c1': 20.0, 'ren11.gamma': 3.0,
-                                     'ren11.lambda': 1e-9, 'estimator.type': 'hgo',
-                                     'estimator.hgo_epsilon': 0.01})
+                                     'ren11.lambda': 1e-9, 'estimator.type': 'model_kf',
+                                     'estimator.jerk_noise': 7.0})
     values = tune.suggest(trial, 'ren11', base)
     assert values['ren11.c1'] == values['ren11.c2'] == values['ren11.c3'] == 20.0
-    assert values['estimator.type'] == 'hgo' and values['estimator.hgo_epsilon'] == 0.01
-    assert values['estimator.jerk_noise'] == base['estimator.jerk_noise']
+    assert values['estimator.type'] == 'model_kf' and values['estimator.jerk_noise'] == 7.0
     assert tune.searched_names('ren11', values)[-2:] == ['estimator.type',
-                                                         'estimator.hgo_epsilon']
+                                                         'estimator.jerk_noise']
+    assert tune.estimator_types()[0] == 'model_kf'  # the others once the controller has them
 
 
 def _entry(values, cost=1.0):
@@ -186,15 +189,20 @@ def test_written_preset_file_reads_back_exactly_and_keeps_what_was_not_tuned(tmp
 
 def test_the_tuning_search_box_lies_within_the_schema_ranges():
     from pneumatic_servo_control.schema.controller import CONTROLLER_PARAMETERS
+    from pneumatic_servo_control.schema.spec import check_value
     specs = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
     for method, space in tune.SEARCH_SPACES.items():
         for names, low, high in space:
             for name in names:
                 assert specs[name].min <= low and high <= specs[name].max, (method, name)
-    for kind, space in tune.ESTIMATOR_SPACES.items():
+    for kind in tune.estimator_types():
         assert kind in specs['estimator.type'].choices
-        for name, low, high in space:
-            assert specs[name].min <= low and high <= specs[name].max, (kind, name)
+        for entry in tune.ESTIMATOR_SPACES[kind]:
+            spec = specs[entry[0]]
+            if len(entry) == 2:
+                assert all(check_value(spec, v) is None for v in entry[1]), (kind, entry)
+            else:
+                assert spec.min <= entry[1] and entry[2] <= spec.max, (kind, entry)
 
 
 def test_tune_write_puts_the_presets_where_asked_and_creates_the_folder(tmp_path,
