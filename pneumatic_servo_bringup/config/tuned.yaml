@@ -24,14 +24,14 @@ absmc_controller:
     use_sim_time: true
     preset: tuned
     gains:
-      c1: 55.126769347417216
-      c2: 55.126769347417216
-      c3: 0.05136093339513725
-      c4: 0.11947820342272826
+      c1: 25.64360908585691
+      c2: 25.64360908585691
+      c3: 0.09676600936186475
+      c4: 0.0013614866044343878
       k1: 1.0
       k2: 1.0
       beta1: 1.0
-      beta2: 1.6064853779417716
+      beta2: 31.350618982398476
       beta3: 100000.0
       lambda: 1000000000.0
     adaptation:
@@ -50,12 +50,12 @@ absmc_controller:
       a3: -30.0
       g: 1458.0
     estimator:
-      type: model_kf
-      jerk_noise: 100.0
+      type: model_kf_disturbance
+      jerk_noise: 27.55867727851622
       sigma_y: 5.0e-05
       lsb: 0.00010986328125
       hgo_epsilon: 0.04
-      disturbance_noise: 0.01
+      disturbance_noise: 0.023816501822777274
       eso_bandwidth: 70.0
       eso_model_assisted: true
     limits:
@@ -71,32 +71,32 @@ absmc_controller:
     controller:
       type: absmc
     ren11:
-      c1: 77.48464156200457
-      c2: 77.48464156200457
-      c3: 77.48464156200457
-      gamma: 11.950340348879452
-      lambda: 4.202036293531893e-10
+      c1: 56.86150272086839
+      c2: 56.86150272086839
+      c3: 56.86150272086839
+      gamma: 0.0001099861769622899
+      lambda: 2.8331831515406575e-12
     ren12:
-      c1: 76.90589593400432
-      c2: 76.90589593400432
-      c3: 76.90589593400432
-      beta0: 23.025851517324917
-      beta1: 23.025851517324917
-      beta2: 23.025851517324917
-      lambda: 0.3659555610281324
+      c1: 50.0
+      c2: 50.0
+      c3: 50.0
+      beta0: 1.0
+      beta1: 1.0
+      beta2: 1.0
+      lambda: 1.0
     nguyen14:
-      omega: 87.80969287035003
+      omega: 57.0278370517091
       xi: 1.0
-      ks2: 1.59455427191715
-      delta: 0.30644209708073117
+      ks2: 0.38913647375512683
+      delta: 0.02789677755745122
       acceleration_source: pressure
       mass: 2.0
       piston_area: 0.0004908738521234052
       viscous: 60.0
     bone16:
-      lambda: 55.3805990301975
-      ks1: 862.5177901018775
-      phi: 0.0350072952882931
+      lambda: 17.56974088515033
+      ks1: 1051.9522147276632
+      phi: 14.642375952534502
       normalised_surface: false
       n2: 30.0
       n1: 1217.0
@@ -106,9 +106,9 @@ absmc_controller:
       beta1: 1.0
       beta2: 3.0
       beta3: 3.0
-      k0: 53.32584941364662
-      k: 174.33249571391127
-      eta0: 0.00045397254396944774
+      k0: 30.99046103179818
+      k: 84.43881888339008
+      eta0: 1.0773212808371324
       sigma: 0.1
 rmse_evaluator:
   ros__parameters:

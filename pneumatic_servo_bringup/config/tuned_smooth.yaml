@@ -24,14 +24,14 @@ absmc_controller:
     use_sim_time: true
     preset: tuned_smooth
     gains:
-      c1: 90.25570673650415
-      c2: 90.25570673650415
-      c3: 0.01735015318825776
-      c4: 0.004140617051704809
+      c1: 18.681691471660535
+      c2: 18.681691471660535
+      c3: 0.09315293647777656
+      c4: 0.0015106499305477165
       k1: 1.0
       k2: 1.0
       beta1: 1.0
-      beta2: 0.14236623255229702
+      beta2: 0.4273990954423449
       beta3: 100000.0
       lambda: 1000000000.0
     adaptation:
@@ -50,12 +50,12 @@ absmc_controller:
       a3: -30.0
       g: 1458.0
     estimator:
-      type: model_kf
-      jerk_noise: 100.0
+      type: model_kf_disturbance
+      jerk_noise: 24.653783856959667
       sigma_y: 5.0e-05
       lsb: 0.00010986328125
       hgo_epsilon: 0.04
-      disturbance_noise: 0.01
+      disturbance_noise: 0.018918204561201527
       eso_bandwidth: 70.0
       eso_model_assisted: true
     limits:
@@ -71,32 +71,32 @@ absmc_controller:
     controller:
       type: absmc
     ren11:
-      c1: 77.48464156200457
-      c2: 77.48464156200457
-      c3: 77.48464156200457
-      gamma: 11.950340348879452
-      lambda: 4.202036293531893e-10
+      c1: 56.86150272086839
+      c2: 56.86150272086839
+      c3: 56.86150272086839
+      gamma: 0.0001099861769622899
+      lambda: 2.8331831515406575e-12
     ren12:
-      c1: 76.90589593400432
-      c2: 76.90589593400432
-      c3: 76.90589593400432
-      beta0: 23.025851517324917
-      beta1: 23.025851517324917
-      beta2: 23.025851517324917
-      lambda: 0.3659555610281324
+      c1: 50.0
+      c2: 50.0
+      c3: 50.0
+      beta0: 1.0
+      beta1: 1.0
+      beta2: 1.0
+      lambda: 1.0
     nguyen14:
-      omega: 71.61756133970997
+      omega: 78.5482414071834
       xi: 1.0
-      ks2: 0.48238323410260336
-      delta: 3.525286035806211
+      ks2: 0.3066619189677498
+      delta: 1.6961070491610069
       acceleration_source: pressure
       mass: 2.0
       piston_area: 0.0004908738521234052
       viscous: 60.0
     bone16:
-      lambda: 59.388619069636036
-      ks1: 774.1470931099725
-      phi: 10.196611183923208
+      lambda: 17.56974088515033
+      ks1: 1051.9522147276632
+      phi: 14.642375952534502
       normalised_surface: false
       n2: 30.0
       n1: 1217.0
@@ -106,9 +106,9 @@ absmc_controller:
       beta1: 1.0
       beta2: 3.0
       beta3: 3.0
-      k0: 46.1293424823964
-      k: 127.82874463544704
-      eta0: 0.004438254567594667
+      k0: 33.03431722220619
+      k: 84.7041521854548
+      eta0: 3.53327208543739
       sigma: 0.1
 rmse_evaluator:
   ros__parameters:

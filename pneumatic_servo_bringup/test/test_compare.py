@@ -139,9 +139,8 @@ def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset):
     full = preset_values(preset, method)
     assert validate_controller_parameters(full) == []
     assert all(full[k] == v for k, v in values.items())
-    # The flat preset (what another method meets) keeps the default estimator.
-    assert preset_values(preset)['estimator.type'] == preset_values('default')[
-        'estimator.type']
+    # The flat preset carries ABSMC's estimator (the node's default law).
+    assert preset_values(preset)['estimator.type'] == tuned['absmc']['estimator.type']
 
 
 def test_a_trial_sets_tied_gains_together_and_the_estimator_setting_of_its_type():

@@ -20,8 +20,8 @@ Presets (:data:`PRESETS`) are complete parameter sets built from the files in
 
 ``tuned.yaml`` and ``tuned_smooth.yaml`` are written by ``pneumatic_servo_bringup.tune``.
 Their per-method blocks may also hold the method's own estimator settings
-(:data:`PER_METHOD_PREFIXES`): those stay out of the flat presets above (which keep
-``default``'s estimator) and are applied by ``preset_values(name, method)``.
+(:data:`PER_METHOD_PREFIXES`): in the flat presets above only ABSMC's (the node's default
+law) are applied; ``preset_values(name, method)`` applies the method's own.
 What each preset is for, and how it was measured, is in ``docs/presets.md``.
 
 Pure data: no ROS, no numpy, nothing of the control core.
@@ -66,10 +66,12 @@ def build_presets(directory=preset_files.PRESETS_DIR):
     out = {'default': default}
     for name in ('smooth', 'paper'):
         out[name] = {**default, **files[name]['values']}
-    out['tuned'] = {**default, **_shared(files['tuned']['values'].get('absmc', {}))}
+    # ABSMC (the node's default law) brings its own estimator into the flat tuned presets.
+    out['tuned'] = {**default, **files['tuned']['values'].get('absmc', {})}
     out['tuned_smooth'] = dict(default)
     for tuned in files['tuned_smooth']['values'].values():
         out['tuned_smooth'].update(_shared(tuned))
+    out['tuned_smooth'].update(files['tuned_smooth']['values'].get('absmc', {}))
     return out
 
 
