@@ -10,7 +10,8 @@ Procedure (the same for ABSMC and the five baselines):
   [5, 12) s, on the rigs of
   :data:`TUNING_RIGS` (the nominal rig with its own noise seed and randomised rigs drawn from
   seeds that neither the comparison nor the robustness study uses; a test checks it), each
-  with zero and one sample of I/O delay (:data:`TUNING_DELAYS`): 6 runs per trial.
+  with zero and one sample of I/O delay (:data:`TUNING_DELAYS`, ``rig.io_delay_steps``, on
+  top of the plant's default fractional latency ``rig.io_delay``): 6 runs per trial.
 - **Cost:** the mean RMSE (mm) over those runs; a failed run (fault) counts
   :data:`PENALTY_MM`.
 - **Hard limits, on every run of a trial:** saturation <= :data:`MAX_SATURATED` (5 %) of
@@ -71,7 +72,7 @@ TUNING_DELAYS = (0, 1)
 #: Run length of the tuning task, s (RMSE over [5 s, this)): 12 s, not the tests' 20 s, so
 #: that make tune fits a shared two-core machine (2.8 periods of the tuning sine per run).
 TUNING_DURATION = 12.0
-BUDGET = 40
+BUDGET = 80
 BATCH = 8
 STARTUP_TRIALS = 8
 SAMPLER_SEED = 1000
@@ -95,7 +96,7 @@ SEARCH_SPACES = {
 #: Per estimator type: its own settings searched, (name, low, high) on a log scale or
 #: (name, choices). The types searched are the model-based ones; ``kinematic_kf`` and ``hgo``
 #: stay selectable but are not searched: with ABSMC's gains they gave 10-50 times the RMSE of
-#: ``model_kf`` on the rig (docs/estimators.md), and a 24-trial budget cannot spare them.
+#: ``model_kf`` on the rig (docs/estimators.md), and the budget cannot spare them.
 #: Ranges as docs/estimators.md measured them; sigma_y and lsb describe the sensor (fixed):
 #: a Kalman filter's gain is set by the ratio of its process noises to them.
 ESTIMATOR_SPACES = {

@@ -12,7 +12,7 @@ procedure:
   io_delay_steps:
   - 0
   - 1
-  budget: 40
+  budget: 80
   batch: 8
   sampler: optuna TPE, seed 1000 + method index, 8 random trials after the given values
   limits: 'every run: saturation <= 0.05, rms command step <= 0.5 V, no fault (optuna constraints;
@@ -25,68 +25,68 @@ procedure:
 date: '2026-12-23'
 cost_mm:
   absmc:
-    given: 2.1095
-    tuned: 2.7648
+    given: 5.8473
+    tuned: 3.762
   ren11:
-    given: 8.78
-    tuned: 2.6688
+    given: 8.9688
+    tuned: 4.2564
   ren12:
-    given: 3.3688
-    tuned: 3.3688
+    given: 6.9547
+    tuned: 6.2573
   nguyen14:
-    given: 6.8861
-    tuned: 11.1243
+    given: 8.1174
+    tuned: 71.1453
   bone16:
-    given: 5.1536
-    tuned: 23.9333
+    given: 5.8151
+    tuned: 13.6059
   boubakir21:
-    given: 47.6545
-    tuned: 1.8219
+    given: 79.7996
+    tuned: 3.7178
 values:
   absmc:
-    gains.c1: 25.64360908585691
-    gains.c2: 25.64360908585691
-    gains.c3: 0.09676600936186475
-    gains.c4: 0.0013614866044343878
-    gains.beta2: 31.350618982398476
+    gains.c1: 43.306978593315854
+    gains.c2: 43.306978593315854
+    gains.c3: 0.07679968499599059
+    gains.c4: 0.001775864018744444
+    gains.beta2: 3.670377060090414
     estimator.type: model_kf_disturbance
-    estimator.jerk_noise: 27.55867727851622
-    estimator.disturbance_noise: 0.023816501822777274
+    estimator.jerk_noise: 9.132944271690643
+    estimator.disturbance_noise: 0.009183079748646777
   ren11:
-    ren11.c1: 56.86150272086839
-    ren11.c2: 56.86150272086839
-    ren11.c3: 56.86150272086839
-    ren11.gamma: 0.0001099861769622899
-    ren11.lambda: 2.8331831515406575e-12
+    ren11.c1: 60.542878021127905
+    ren11.c2: 60.542878021127905
+    ren11.c3: 60.542878021127905
+    ren11.gamma: 0.009213810530181114
+    ren11.lambda: 1.953423975453886e-13
     estimator.type: eso
-    estimator.eso_bandwidth: 57.70143136796301
+    estimator.eso_bandwidth: 71.95836221300705
     estimator.eso_model_assisted: true
   ren12:
-    ren12.c1: 50.0
-    ren12.c2: 50.0
-    ren12.c3: 50.0
-    ren12.beta0: 1.0
-    ren12.beta1: 1.0
-    ren12.beta2: 1.0
-    ren12.lambda: 1.0
+    ren12.c1: 47.81659709694659
+    ren12.c2: 47.81659709694659
+    ren12.c3: 47.81659709694659
+    ren12.beta0: 0.23885116954625146
+    ren12.beta1: 0.23885116954625146
+    ren12.beta2: 0.23885116954625146
+    ren12.lambda: 2.950537573488302
     estimator.type: model_kf
-    estimator.jerk_noise: 100.0
+    estimator.jerk_noise: 246.25790559296843
   nguyen14:
-    nguyen14.omega: 57.0278370517091
-    nguyen14.ks2: 0.38913647375512683
-    nguyen14.delta: 0.02789677755745122
-    estimator.type: model_kf_disturbance
-    estimator.jerk_noise: 44.99803128286787
-    estimator.disturbance_noise: 0.07380033286142205
+    nguyen14.omega: 10.515553865861675
+    nguyen14.ks2: 0.7056261997905753
+    nguyen14.delta: 8.70898718250581
+    estimator.type: model_kf
+    estimator.jerk_noise: 3398.8372467427753
   bone16:
-    bone16.lambda: 17.56974088515033
-    bone16.ks1: 1051.9522147276632
-    bone16.phi: 14.642375952534502
+    bone16.lambda: 51.10784759709398
+    bone16.ks1: 5326.3021091456485
+    bone16.phi: 90.2682211395604
     estimator.type: model_kf
-    estimator.jerk_noise: 22.03248620658661
+    estimator.jerk_noise: 73.0093429061686
   boubakir21:
-    boubakir21.k0: 30.99046103179818
-    boubakir21.k: 84.43881888339008
-    boubakir21.eta0: 1.0773212808371324
-    estimator.type: model_kf
-    estimator.jerk_noise: 263.4366380812183
+    boubakir21.k0: 19.96460891765038
+    boubakir21.k: 140.59809678403747
+    boubakir21.eta0: 0.01849917367046502
+    estimator.type: model_kf_disturbance
+    estimator.jerk_noise: 48.390281532176296
+    estimator.disturbance_noise: 0.03400415110443704

@@ -12,7 +12,7 @@ procedure:
   io_delay_steps:
   - 0
   - 1
-  budget: 40
+  budget: 80
   batch: 8
   sampler: optuna TPE, seed 1000 + method index, 8 random trials after the given values
   limits: 'every run: saturation <= 0.05, rms command step <= 0.5 V, no fault (optuna constraints;
@@ -25,68 +25,67 @@ procedure:
 date: '2026-12-23'
 cost_mm:
   absmc:
-    given: 2.1095
-    tuned: 2.9816
+    given: 5.8473
+    tuned: 4.2631
   ren11:
-    given: 8.78
-    tuned: 2.6688
+    given: 8.9688
+    tuned: 5.6252
   ren12:
-    given: 3.3688
-    tuned: 3.3688
+    given: 6.9547
+    tuned: 6.2573
   nguyen14:
-    given: 6.8861
-    tuned: 37.9648
+    given: 8.1174
+    tuned: 71.1453
   bone16:
-    given: 5.1536
-    tuned: 23.9333
+    given: 5.8151
+    tuned: 13.6059
   boubakir21:
-    given: 47.6545
-    tuned: 1.9728
+    given: 79.7996
+    tuned: 3.9678
 values:
   absmc:
-    gains.c1: 18.681691471660535
-    gains.c2: 18.681691471660535
-    gains.c3: 0.09315293647777656
-    gains.c4: 0.0015106499305477165
-    gains.beta2: 0.4273990954423449
+    gains.c1: 45.28489221983349
+    gains.c2: 45.28489221983349
+    gains.c3: 0.04990250494844224
+    gains.c4: 0.002611675176500301
+    gains.beta2: 2.9037437130241956
     estimator.type: model_kf_disturbance
-    estimator.jerk_noise: 24.653783856959667
-    estimator.disturbance_noise: 0.018918204561201527
+    estimator.jerk_noise: 5.24086905931973
+    estimator.disturbance_noise: 0.008695602588915956
   ren11:
-    ren11.c1: 56.86150272086839
-    ren11.c2: 56.86150272086839
-    ren11.c3: 56.86150272086839
-    ren11.gamma: 0.0001099861769622899
-    ren11.lambda: 2.8331831515406575e-12
+    ren11.c1: 50.89559248592385
+    ren11.c2: 50.89559248592385
+    ren11.c3: 50.89559248592385
+    ren11.gamma: 0.12904336068072467
+    ren11.lambda: 3.0699455305875244e-13
     estimator.type: eso
-    estimator.eso_bandwidth: 57.70143136796301
+    estimator.eso_bandwidth: 91.16592250466236
     estimator.eso_model_assisted: true
   ren12:
-    ren12.c1: 50.0
-    ren12.c2: 50.0
-    ren12.c3: 50.0
-    ren12.beta0: 1.0
-    ren12.beta1: 1.0
-    ren12.beta2: 1.0
-    ren12.lambda: 1.0
+    ren12.c1: 47.81659709694659
+    ren12.c2: 47.81659709694659
+    ren12.c3: 47.81659709694659
+    ren12.beta0: 0.23885116954625146
+    ren12.beta1: 0.23885116954625146
+    ren12.beta2: 0.23885116954625146
+    ren12.lambda: 2.950537573488302
     estimator.type: model_kf
-    estimator.jerk_noise: 100.0
+    estimator.jerk_noise: 246.25790559296843
   nguyen14:
-    nguyen14.omega: 78.5482414071834
-    nguyen14.ks2: 0.3066619189677498
-    nguyen14.delta: 1.6961070491610069
-    estimator.type: model_kf_disturbance
-    estimator.jerk_noise: 503.8285731135639
-    estimator.disturbance_noise: 0.01659412197610148
+    nguyen14.omega: 10.515553865861675
+    nguyen14.ks2: 0.7056261997905753
+    nguyen14.delta: 8.70898718250581
+    estimator.type: model_kf
+    estimator.jerk_noise: 3398.8372467427753
   bone16:
-    bone16.lambda: 17.56974088515033
-    bone16.ks1: 1051.9522147276632
-    bone16.phi: 14.642375952534502
+    bone16.lambda: 51.10784759709398
+    bone16.ks1: 5326.3021091456485
+    bone16.phi: 90.2682211395604
     estimator.type: model_kf
-    estimator.jerk_noise: 22.03248620658661
+    estimator.jerk_noise: 73.0093429061686
   boubakir21:
-    boubakir21.k0: 33.03431722220619
-    boubakir21.k: 84.7041521854548
-    boubakir21.eta0: 3.53327208543739
+    boubakir21.k0: 28.946986253146825
+    boubakir21.k: 96.1348175392439
+    boubakir21.eta0: 14.986154737043924
     estimator.type: model_kf
-    estimator.jerk_noise: 55.030456859216585
+    estimator.jerk_noise: 84.15562852357566
