@@ -21,11 +21,11 @@ Procedure (the same for ABSMC and the five baselines):
   is the best *feasible* trial; a method with no feasible trial keeps its given values and
   the report says so. A parameter set the controller's validation refuses is an infeasible
   trial too.
-- **Search space:** 3-4 of each method's gains (:data:`SEARCH_SPACES`, log scale, tied
-  names move together) plus its estimator: the type (:data:`ESTIMATOR_SPACES`, every type
-  the controller offers) and that type's own setting (a Kalman filter's process noise, whose
-  ratio to the fixed measurement noise sets its gain; an observer's bandwidth or time
-  constant). Every method gets the same estimator choices.
+- **Search space** (:mod:`tune_space`): 3-4 of each method's gains (log scale, tied names
+  move together) plus its estimator: the type (``model_kf``, ``model_kf_disturbance``,
+  ``eso``) and that type's own settings (a Kalman filter's process noises, whose ratio to the
+  fixed measurement noise sets its gain; an observer's bandwidth and model assistance).
+  Every method gets the same estimator choices.
 - **Sampler and budget:** Optuna's TPE, seeded per method (:data:`SAMPLER_SEED` + index),
   :data:`BUDGET` trials per method: the method's given values first (the printed ones;
   ABSMC's hand-tuned default; the default estimator), then :data:`STARTUP_TRIALS` random
@@ -54,6 +54,9 @@ import time
 
 import numpy as np
 from pneumatic_servo_bringup.batch import Job, run_jobs
+from pneumatic_servo_bringup.tune_space import (base_values, estimator_types, given_params,
+                                                SEARCH_SPACES, searched_names, suggest,
+                                                values_of)
 from pneumatic_servo_control.schema import presets as preset_files
 
 PENALTY_MM = 1000.0
@@ -63,9 +66,6 @@ MAX_DU_RMS = 0.5
 SMOOTH_DU_RMS = 0.3
 #: Where --write puts the preset files (the source tree; `make build` installs them).
 PRESETS_SOURCE_DIR = 'pneumatic_servo_control/pneumatic_servo_control/schema/presets'
-#: [16]'s model for the search: the nominal model every method uses (as in the presets).
-NOMINAL_BONE16_MODEL = {'bone16.n2': 30.0, 'bone16.n1': 1217.0, 'bone16.n0': 0.0,
-                        'bone16.m0': 1458.0}
 #: (plant seed, randomised): the nominal rig and two randomised rigs, seeds of no study.
 TUNING_RIGS = ((900, False), (901, True), (902, True))
 TUNING_DELAYS = (0, 1)
@@ -76,99 +76,6 @@ BUDGET = 80
 BATCH = 8
 STARTUP_TRIALS = 8
 SAMPLER_SEED = 1000
-
-#: Per method: [(parameter names set together, low, high)], all on a log scale.
-SEARCH_SPACES = {
-    'absmc': [(('gains.c1', 'gains.c2'), 10.0, 100.0), (('gains.c3',), 0.003, 0.3),
-              (('gains.c4',), 0.001, 0.3), (('gains.beta2',), 1e-4, 100.0)],
-    'ren11': [(('ren11.c1', 'ren11.c2', 'ren11.c3'), 5.0, 100.0),
-              (('ren11.gamma',), 1e-4, 1e6), (('ren11.lambda',), 1e-16, 1e-2)],
-    'ren12': [(('ren12.c1', 'ren12.c2', 'ren12.c3'), 5.0, 100.0),
-              (('ren12.beta0', 'ren12.beta1', 'ren12.beta2'), 1e-4, 1e6),
-              (('ren12.lambda',), 1e-2, 1e7)],
-    'nguyen14': [(('nguyen14.omega',), 5.0, 100.0), (('nguyen14.ks2',), 0.1, 2.0),
-                 (('nguyen14.delta',), 0.01, 10.0)],
-    'bone16': [(('bone16.lambda',), 5.0, 100.0), (('bone16.ks1',), 1.0, 1e5),
-               (('bone16.phi',), 1e-3, 100.0)],
-    'boubakir21': [(('boubakir21.k0',), 2.0, 100.0), (('boubakir21.k',), 0.1, 1000.0),
-                   (('boubakir21.eta0',), 1e-6, 1e8)],
-}
-#: Per estimator type: its own settings searched, (name, low, high) on a log scale or
-#: (name, choices). The types searched are the model-based ones; ``kinematic_kf`` and ``hgo``
-#: stay selectable but are not searched: with ABSMC's gains they gave 10-50 times the RMSE of
-#: ``model_kf`` on the rig (docs/estimators.md), and the budget cannot spare them.
-#: Ranges as docs/estimators.md measured them; sigma_y and lsb describe the sensor (fixed):
-#: a Kalman filter's gain is set by the ratio of its process noises to them.
-ESTIMATOR_SPACES = {
-    'model_kf': [('estimator.jerk_noise', 1.0, 1e4)],
-    'model_kf_disturbance': [('estimator.jerk_noise', 1.0, 1e4),
-                             ('estimator.disturbance_noise', 1e-4, 1.0)],
-    'eso': [('estimator.eso_bandwidth', 30.0, 120.0),
-            ('estimator.eso_model_assisted', (True, False))],
-}
-
-
-def _suggest_setting(trial, entry):
-    if len(entry) == 2:
-        return trial.suggest_categorical(entry[0], list(entry[1]))
-    return trial.suggest_float(entry[0], entry[1], entry[2], log=True)
-
-
-def _clip(entry, value):
-    if len(entry) == 2:
-        return value
-    return min(max(value, entry[1]), entry[2])
-
-
-def estimator_types():
-    """Return the types searched: those of :data:`ESTIMATOR_SPACES` the controller has."""
-    from pneumatic_servo_control.schema.controller import ESTIMATOR_TYPES
-    return [t for t in ESTIMATOR_SPACES if t in ESTIMATOR_TYPES]
-
-
-def base_values(kind):
-    """
-    Start of the search: ABSMC's hand-tuned default, the baselines' printed values.
-
-    Never the result of an earlier tuning, so that the procedure does not depend on it.
-    """
-    from pneumatic_servo_control.schema.controller import PAPER_VALUES, preset_values
-    values = preset_values('default')
-    values.update(PAPER_VALUES)
-    values.update(NOMINAL_BONE16_MODEL)
-    values['controller.type'] = kind
-    return values
-
-
-def searched_names(kind, values):
-    """Return the names a tuned block holds: the gains, ``estimator.type`` and its settings."""
-    names = [n for names, _, _ in SEARCH_SPACES[kind] for n in names]
-    names.append('estimator.type')
-    names += [entry[0] for entry in ESTIMATOR_SPACES.get(values['estimator.type'], ())]
-    return names
-
-
-def suggest(trial, kind, base):
-    """Draw a trial's complete parameter set (the base with the searched values)."""
-    values = dict(base)
-    for names, low, high in SEARCH_SPACES[kind]:
-        value = trial.suggest_float(names[0], low, high, log=True)
-        for name in names:
-            values[name] = value
-    values['estimator.type'] = trial.suggest_categorical('estimator.type', estimator_types())
-    for entry in ESTIMATOR_SPACES[values['estimator.type']]:
-        values[entry[0]] = _suggest_setting(trial, entry)
-    return values
-
-
-def given_params(kind, base):
-    """Return the base values as the trial's params (enqueued first), clipped to the box."""
-    params = {names[0]: min(max(base[names[0]], low), high)
-              for names, low, high in SEARCH_SPACES[kind]}
-    params['estimator.type'] = base['estimator.type']
-    for entry in ESTIMATOR_SPACES[base['estimator.type']]:
-        params[entry[0]] = _clip(entry, base[entry[0]])
-    return params
 
 
 def tuning_jobs(values, key, duration=TUNING_DURATION):
@@ -324,17 +231,6 @@ def procedure(budget, batch, duration):
             'estimators': estimator_types(), 'smooth_du_rms_v': SMOOTH_DU_RMS}
 
 
-def _values_of(kind, base, trial):
-    values = dict(base)
-    for names, _, _ in SEARCH_SPACES[kind]:
-        for name in names:
-            values[name] = trial.params[names[0]]
-    values['estimator.type'] = trial.params['estimator.type']
-    for entry in ESTIMATOR_SPACES[values['estimator.type']]:
-        values[entry[0]] = trial.params[entry[0]]
-    return {n: values[n] for n in searched_names(kind, values)}
-
-
 def feasible(trial, du_limit=MAX_DU_RMS):
     """Every constraint met, and every run's command steps within ``du_limit``."""
     c = _constraints(trial)
@@ -361,7 +257,7 @@ def summarise(kind, trials, base):
             continue
         out[name] = {'feasible': True, 'trial': best.number, 'cost_mm': best.value,
                      'runs': best.user_attrs.get('details'),
-                     'values': _values_of(kind, base, best)}
+                     'values': values_of(kind, base, best)}
     return out
 
 

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from pneumatic_servo_bringup import compare, tune
+from pneumatic_servo_bringup import compare, tune, tune_space
 from pneumatic_servo_bringup.batch import make_signal, plant_values, run_chunk, RunResult
 from pneumatic_servo_bringup.experiment import run_composed
 from pneumatic_servo_bringup.offline import run_closed_loop
@@ -121,21 +121,21 @@ def test_compare_command_writes_tables_plots_and_agrees_with_its_cells(tmp_path,
 
 
 @pytest.mark.parametrize('preset', ['tuned', 'tuned_smooth'])
-@pytest.mark.parametrize('method', sorted(tune.SEARCH_SPACES))
+@pytest.mark.parametrize('method', sorted(tune_space.SEARCH_SPACES))
 def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset):
     tuned = preset_files.read(preset)['values']
     assert method in tuned, 'run make tune'
     values = tuned[method]
-    for names, low, high in tune.SEARCH_SPACES[method]:
+    for names, low, high in tune_space.SEARCH_SPACES[method]:
         for name in names:
             assert low * (1 - 1e-9) <= values[name] <= high * (1 + 1e-9), name
         assert len({values[n] for n in names}) == 1  # tied parameters move together
-    assert values['estimator.type'] in tune.ESTIMATOR_SPACES
-    for entry in tune.ESTIMATOR_SPACES[values['estimator.type']]:
+    assert values['estimator.type'] in tune_space.ESTIMATOR_SPACES
+    for entry in tune_space.ESTIMATOR_SPACES[values['estimator.type']]:
         name, value = entry[0], values[entry[0]]
         assert (value in entry[1]) if len(entry) == 2 else (
             entry[1] * (1 - 1e-9) <= value <= entry[2] * (1 + 1e-9)), name
-    assert set(values) == set(tune.searched_names(method, values))
+    assert set(values) == set(tune_space.searched_names(method, values))
     full = preset_values(preset, method)
     assert validate_controller_parameters(full) == []
     assert all(full[k] == v for k, v in values.items())
@@ -145,17 +145,17 @@ def test_tuned_presets_come_from_the_search_space_and_are_valid(method, preset):
 
 def test_a_trial_sets_tied_gains_together_and_the_estimator_setting_of_its_type():
     import optuna
-    base = tune.base_values('ren11')
+    base = tune_space.base_values('ren11')
     base['estimator.jerk_noise'] = 123.0
     trial = optuna.trial.FixedTrial({'ren11.c1': 20.0, 'ren11.gamma': 3.0,
                                      'ren11.lambda': 1e-9, 'estimator.type': 'model_kf',
                                      'estimator.jerk_noise': 7.0})
-    values = tune.suggest(trial, 'ren11', base)
+    values = tune_space.suggest(trial, 'ren11', base)
     assert values['ren11.c1'] == values['ren11.c2'] == values['ren11.c3'] == 20.0
     assert values['estimator.type'] == 'model_kf' and values['estimator.jerk_noise'] == 7.0
-    assert tune.searched_names('ren11', values)[-2:] == ['estimator.type',
+    assert tune_space.searched_names('ren11', values)[-2:] == ['estimator.type',
                                                          'estimator.jerk_noise']
-    assert tune.estimator_types()[0] == 'model_kf'  # the others once the controller has them
+    assert tune_space.estimator_types()[0] == 'model_kf'  # the others once the controller has them
 
 
 def _entry(values, cost=1.0):
@@ -190,13 +190,13 @@ def test_the_tuning_search_box_lies_within_the_schema_ranges():
     from pneumatic_servo_control.schema.controller import CONTROLLER_PARAMETERS
     from pneumatic_servo_control.schema.spec import check_value
     specs = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
-    for method, space in tune.SEARCH_SPACES.items():
+    for method, space in tune_space.SEARCH_SPACES.items():
         for names, low, high in space:
             for name in names:
                 assert specs[name].min <= low and high <= specs[name].max, (method, name)
-    for kind in tune.estimator_types():
+    for kind in tune_space.estimator_types():
         assert kind in specs['estimator.type'].choices
-        for entry in tune.ESTIMATOR_SPACES[kind]:
+        for entry in tune_space.ESTIMATOR_SPACES[kind]:
             spec = specs[entry[0]]
             if len(entry) == 2:
                 assert all(check_value(spec, v) is None for v in entry[1]), (kind, entry)

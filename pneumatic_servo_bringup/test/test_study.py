@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from pneumatic_servo_bringup import compare, robustness, tune
+from pneumatic_servo_bringup import compare, robustness, tune, tune_space
 from pneumatic_servo_bringup.batch import RunResult
 
 
@@ -38,7 +38,7 @@ def test_tuning_resumes_from_its_journal_and_keeps_only_feasible_results(tmp_pat
     assert entry['given_cost_mm'] > 0.0
     study = tune.open_study('absmc', tune.journal_storage(journal), 0)
     (trial,) = study.get_trials()
-    assert trial.params['gains.c1'] == tune.base_values('absmc')['gains.c1']
+    assert trial.params['gains.c1'] == tune_space.base_values('absmc')['gains.c1']
     assert set(trial.constraints) == set(tune.CONSTRAINTS)
     again = tune.tune(['absmc'], workers=1, budget=2, batch=1, journal=journal,
                       duration=6.0, progress=False)
