@@ -54,7 +54,9 @@ OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driv
             # Studies on a cluster (sweep, compare --scheduler): no rosdep keys.
             'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed',
             # make tune (no rosdep key).
-            'optuna': 'pip install optuna==5.0.0'}
+            'optuna': 'pip install optuna==5.0.0',
+            # The runners' --foxglove server (live view and tuning): no rosdep key.
+            'foxglove': 'pip install foxglove-sdk==0.30.3'}
 
 SNAPSHOT = pathlib.Path(os.environ.get('ROSDISTRO_SNAPSHOT',
                                        ROOT.parent / 'shared' / 'reference' / 'rosdistro'))
@@ -140,10 +142,10 @@ def test_every_import_is_declared_with_its_rosdep_key():
 
 
 def test_the_check_finds_a_gap(tmp_path, monkeypatch):
-    """An import the manifest lacks (numba in the control package) is reported."""
+    """An import the manifest lacks (serial in the control package) is reported."""
     fake = tmp_path / 'fake.py'
-    fake.write_text('import numba\nfrom rosbags.typesys import Stores\nimport os\n')
-    assert imports_of(fake) == {'numba', 'rosbags'}
+    fake.write_text('import serial\nfrom rosbags.typesys import Stores\nimport os\n')
+    assert imports_of(fake) == {'serial', 'rosbags'}
     real_files = _files
 
     def with_fake(package):
@@ -153,7 +155,7 @@ def test_the_check_finds_a_gap(tmp_path, monkeypatch):
 
     monkeypatch.setattr(sys.modules[__name__], '_files', with_fake)
     found = {(name, key) for path, name, key, _ in gaps() if path == fake}
-    assert found == {('numba', 'python3-numba'), ('rosbags', 'python3-rosbags-pip')}
+    assert found == {('serial', 'python3-serial'), ('rosbags', 'python3-rosbags-pip')}
 
 
 def _rosdep_keys():

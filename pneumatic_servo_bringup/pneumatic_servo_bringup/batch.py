@@ -5,9 +5,13 @@ Each run is a :class:`Job`: a complete controller parameter set (built with
 ``build_controller``, as the controller node does), a reference signal, and a nonlinear
 rig described exactly as the plant node's parameters describe it (``seed``,
 ``rig.randomise``, ``initial_position``; ``make_plant``'s rules). The rigs of a chunk of
-jobs are rows of one :class:`BatchPlant`, stepped by one compiled call per sample; the
-controllers are stepped one by one in Python. The step order per run is that of
-:func:`offline.run_closed_loop` (and of the lockstep graph), and each batch row is
+jobs are rows of one :class:`BatchPlant`, stepped by one compiled call per sample; their
+controllers are rows of one :class:`~pneumatic_servo_control.core.rows.ControlRows`, also
+one compiled call per sample (the same law and estimator kernels the controller node and
+the offline loop call; only the sensors' draws are made per run in Python). A controller
+whose estimator has no kernel layout is stepped in Python instead, with the same numbers.
+The step order per run is that of :func:`offline.run_closed_loop` (and of the lockstep
+graph), and each batch row is
 bit-identical to a ``NonlinearPlant``, so a run here gives the same numbers, bit for bit,
 as ``run_closed_loop`` or the ROS graph with the same parameters (test_compare.py checks
 both).
@@ -24,6 +28,7 @@ or any scheduler by address, :mod:`cluster`). Every path gives the same numbers,
 """
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -38,8 +43,12 @@ import numpy as np
 DT = 0.01
 DURATION = 20.0
 T_WINDOW = (5.0, 20.0)
-#: Largest chunk (runs per task) on Dask: a worker lost mid-study costs at most this much
-#: work, and the scheduler's per-task cost (about a millisecond) stays far below a chunk's.
+#: Runs per chunk on Dask and on the in-process path, whatever the worker count: a chunk's
+#: rigs are rows of one compiled plant call per step whose fixed cost (about 40 us, against
+#: about 1.5 us per row) is shared by the rows, so a run costs less in a larger chunk (CPU
+#: per 8-s run measured here: 114 ms alone, 97 in 2, 80 in 4, 58 in 16, 51-54 in 32-64).
+#: Chunks are cut to this size, not to a number per worker, so that 1 and 2 workers do the
+#: same work per run; a worker lost mid-study costs at most one chunk.
 CHUNK_RUNS = 16
 
 
@@ -134,6 +143,7 @@ def run_chunk(jobs, keep_traces=True):
     """Run ``jobs`` in this process on one :class:`BatchPlant`; return RunResults in order."""
     from pneumatic_servo_control.core.loop import ControlLoop, period_ns, RunRecord, sample_time
     from pneumatic_servo_control.core.parameters import build_controller
+    from pneumatic_servo_control.core.rows import supported
     from pneumatic_servo_sim.core.batch import BatchPlant
     from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
     from pneumatic_servo_sim.core.valve import COMMAND_CENTRE
@@ -164,23 +174,27 @@ def run_chunk(jobs, keep_traces=True):
     position_sensors = batch.position_sensors
     commands = np.zeros(len(jobs))
     states = batch._states  # read in place: positions and pressures of every row
-    for k, t_k in enumerate(times):
-        for i, (loop, row_samples, record, uses_pressures, m) in enumerate(rows):
-            if k >= m:
-                commands[i] = 0.0
-                continue
-            y = position_sensors[i].measure(states[i, S_Y])
-            p = None
-            if uses_pressures:
-                pa, pb = pressure_sensors[i]
-                p = (pa.measure(states[i, S_PA]), pb.measure(states[i, S_PB]))
-            r = row_samples[k]
-            step = loop.step(y, r, p)
-            record.add(k, t_k, y, r, step)
-            commands[i] = step.command
-        batch.step(commands, DT)
+    if all(supported(loop) for loop in loops):
+        records = _run_rows(loops, rows, times, batch, commands)
+    else:  # a loop without kernel layouts: every run stepped in Python
+        for k, t_k in enumerate(times):
+            for i, (loop, row_samples, record, uses_pressures, m) in enumerate(rows):
+                if k >= m:
+                    commands[i] = 0.0
+                    continue
+                y = position_sensors[i].measure(states[i, S_Y])
+                p = None
+                if uses_pressures:
+                    pa, pb = pressure_sensors[i]
+                    p = (pa.measure(states[i, S_PA]), pb.measure(states[i, S_PB]))
+                r = row_samples[k]
+                step = loop.step(y, r, p)
+                record.add(k, t_k, y, r, step)
+                commands[i] = step.command
+            batch.step(commands, DT)
+        records = [row[2] for row in rows]
     results = []
-    for job, (_, _, record, _, _) in zip(jobs, rows):
+    for job, record in zip(jobs, records):
         figures = record.figures(rmse_window(job.duration))
         result = RunResult(key=job.key, rmse_mm=1e3 * figures.rmse,
                            max_error_mm=1e3 * figures.max_error,
@@ -191,6 +205,30 @@ def run_chunk(jobs, keep_traces=True):
             result.measured, result.u, result.s = record.measured, record.command, record.s
         results.append(result)
     return results
+
+
+def _run_rows(loops, rows, times, batch, commands):
+    """Step every run as a row of one compiled control call per step; return the records."""
+    from pneumatic_servo_control.core.rows import ControlRows
+    from pneumatic_servo_sim.core.plant import S_PA, S_PB, S_Y
+
+    steps = [row[4] for row in rows]
+    control = ControlRows(loops, [row[1] for row in rows], steps)
+    n = len(loops)
+    ys, pas, pbs = np.zeros(n), np.full(n, math.nan), np.full(n, math.nan)
+    states = batch._states
+    sensors = list(zip(batch.position_sensors, batch.pressure_sensors, control.uses_pressures,
+                       steps))
+    for k in range(len(times)):
+        for i, (position, (pa, pb), uses_pressures, m) in enumerate(sensors):
+            if k < m:  # the same draws, in the same order, as a ControlLoop per run
+                ys[i] = position.measure(states[i, S_Y])
+                if uses_pressures:
+                    pas[i] = pa.measure(states[i, S_PA])
+                    pbs[i] = pb.measure(states[i, S_PB])
+        control.step(k, ys, pas, pbs, commands)
+        batch.step(commands, DT)
+    return [control.run_record(i, times) for i in range(n)]
 
 
 def job_digest(job):
@@ -208,9 +246,40 @@ def job_digest(job):
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _worker_init():
+def chunk_count(runs, workers=1, chunks=None):
+    """
+    Return how many chunks ``runs`` jobs are cut into for ``workers`` workers.
+
+    ``chunks`` if given, else chunks of at most :data:`CHUNK_RUNS` runs, and at least one
+    chunk per worker (a small study on many workers: smaller chunks, each worker busy).
+    """
+    if chunks:
+        return max(1, min(runs, int(chunks)))
+    return max(1, min(runs, max(int(workers), -(-runs // CHUNK_RUNS))))
+
+
+def _numba():
+    """Return numba, its threading layer chosen first (the plant's module picks workqueue)."""
     import numba
-    numba.set_num_threads(1)
+
+    import pneumatic_servo_sim.core.batch  # noqa: F401 (sets numba's threading layer)
+    return numba
+
+
+@contextlib.contextmanager
+def numba_threads(count):
+    """Run the block with ``count`` numba threads in this thread; restore the count after."""
+    numba = _numba()
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(count, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def _worker_init():
+    _numba().set_num_threads(1)
 
 
 def _run_chunk_tagged(jobs, keep_traces):
@@ -230,8 +299,9 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
         jobs: sequence of :class:`Job`.
         workers: worker processes of the local paths (default: CPU count; 1 = in this
             process) and of a LocalCluster started here for ``executor='local'``.
-        chunks: how many chunks to split the jobs into (default: 3 per worker; on Dask also
-            at most :data:`CHUNK_RUNS` runs per chunk).
+        chunks: how many chunks to split the jobs into (default on Dask and in this
+            process: :func:`chunk_count`, chunks of :data:`CHUNK_RUNS` runs; on the process
+            pool: 3 per worker).
         keep_traces: keep the time series of each run (for plots).
         progress: callable(done_runs, total_runs, seconds) called as chunks finish.
         executor: None (a process pool on this host, or this process for ``workers=1``),
@@ -249,9 +319,7 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
         with cluster.connect(None if executor == 'local' else executor, workers) as client:
             return run_jobs(jobs, chunks=chunks, keep_traces=keep_traces, progress=progress,
                             executor=client, on_results=on_results)
-    count = max(1, min(len(jobs), chunks or max(3 * cluster.worker_count(executor),
-                                                -(-len(jobs) // CHUNK_RUNS))))
-    parts, index = _split(jobs, count)
+    parts, index = _split(jobs, chunk_count(len(jobs), cluster.worker_count(executor), chunks))
     results = [None] * len(jobs)
     start = time.perf_counter()
     done = [0]
@@ -270,10 +338,8 @@ def run_jobs(jobs, workers=None, chunks=None, keep_traces=True, progress=None, e
 
 def run_chunk_on_worker(jobs, keep_traces):
     """Dask task: run one chunk on this worker with one numba thread; tag each result."""
-    import numba
-
     from pneumatic_servo_bringup.cluster import worker_address
-    numba.set_num_threads(1)
+    _numba().set_num_threads(1)
     results = run_chunk(jobs, keep_traces)
     worker = worker_address()
     for result in results:
@@ -281,22 +347,26 @@ def run_chunk_on_worker(jobs, keep_traces):
     return results
 
 
-def _warm(duration):
-    import numba
+def warm_up_jobs(duration=0.05):
+    """One short run per law (every controller type, the default preset): loads every kernel."""
+    from pneumatic_servo_control.schema.controller import CONTROLLER_TYPES, preset_values
+    return [Job(values={**preset_values('default'), 'controller.type': kind}, signal='sine',
+                seed=0, duration=duration) for kind in CONTROLLER_TYPES]
 
-    from pneumatic_servo_control.schema.controller import preset_values
-    numba.set_num_threads(1)
-    run_chunk([Job(values=preset_values('default'), signal='sine', seed=0, duration=duration)],
-              False)
+
+def _warm(duration):
+    _numba().set_num_threads(1)
+    run_chunk(warm_up_jobs(duration), False)
     return os.getpid()
 
 
 def warm_up_workers(client, duration=0.05):
     """
-    Import the project and load the compiled kernels on every Dask worker; return the pids.
+    Import the project and load every law's and the plant's kernels on every Dask worker.
 
-    A new worker pays this once (seconds) with its first task; benches call it first so
-    that they time the runs, not the start-up.
+    Returns the workers' pids. A new worker pays this once (seconds: imports, and numba
+    loading or compiling each kernel in its own process) with its first task; benches call
+    it first so that they time the runs, not the start-up.
     """
     return client.run(_warm, duration)
 
@@ -320,18 +390,27 @@ def _place(results, idx, chunk_results, on_results):
 
 
 def _run_local(jobs, workers, chunks, keep_traces, progress, on_results):
-    """Run on the in-process path (``workers=1``) or a process pool on this host."""
-    chunks = max(1, min(len(jobs), chunks or 3 * workers))
-    parts, index = _split(jobs, chunks)
+    """
+    Run on the in-process path (``workers=1``) or a process pool on this host.
+
+    The in-process path runs as one Dask worker does: chunks of :func:`chunk_count`, one
+    numba thread (the plant's row loop on more threads waits for them at every step, which
+    costs more than it saves on a chunk's few rows, and far more on a loaded host).
+    """
+    if workers == 1:
+        parts, index = _split(jobs, chunk_count(len(jobs), 1, chunks))
+    else:
+        parts, index = _split(jobs, max(1, min(len(jobs), chunks or 3 * workers)))
     results = [None] * len(jobs)
     start = time.perf_counter()
     done = 0
     if workers == 1:
-        for part, idx in zip(parts, index):
-            _place(results, idx, _run_chunk_tagged(part, keep_traces), on_results)
-            done += len(part)
-            if progress:
-                progress(done, len(jobs), time.perf_counter() - start)
+        with numba_threads(1):
+            for part, idx in zip(parts, index):
+                _place(results, idx, _run_chunk_tagged(part, keep_traces), on_results)
+                done += len(part)
+                if progress:
+                    progress(done, len(jobs), time.perf_counter() - start)
         return results
     context = multiprocessing.get_context('fork' if 'fork' in
                                           multiprocessing.get_all_start_methods() else 'spawn')

@@ -39,12 +39,29 @@ TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
                'shutdown': Transition.TRANSITION_UNCONFIGURED_SHUTDOWN}
 
 
+#: The state each transition ends in (lifecycle_msgs/State ids).
+TARGET_STATES = {'configure': 2, 'activate': 3, 'deactivate': 2, 'cleanup': 1, 'shutdown': 4}
+
+
 def change_state(ros, node, driver, label, timeout=20.0):
-    """Ask ``driver`` (a name relative to ``node``'s namespace) for a lifecycle transition."""
+    """
+    Ask ``driver`` (a name relative to ``node``'s namespace) for a lifecycle transition.
+
+    A service found by ``wait_for_service`` may not have matched the reply's path yet (DDS
+    discovers the request and the reply topics apart; a loaded machine widens the gap), and
+    the reply is then lost. So an unanswered request is followed by ``get_state``: when the
+    driver is in the transition's target state, the transition happened.
+    """
     client = node.create_client(ChangeState, f'{driver}/change_state')
     assert client.wait_for_service(timeout_sec=timeout), f'no {driver}/change_state'
     request = ChangeState.Request(transition=Transition(id=TRANSITIONS[label]))
-    return ros.wait(client.call_async(request), timeout=timeout).success
+    try:
+        return ros.wait(client.call_async(request), timeout=timeout / 2).success
+    except TimeoutError:
+        state = node.create_client(GetState, f'{driver}/get_state')
+        assert state.wait_for_service(timeout_sec=timeout), f'no {driver}/get_state'
+        current = ros.wait(state.call_async(GetState.Request()), timeout=timeout).current_state
+        return current.id == TARGET_STATES[label]
 
 
 class Commander:
@@ -249,18 +266,24 @@ def glitch_once(rig, volts=9.0, glitch=0.15, before=0.1, after=1.0):
     """
     Command ``volts`` every 10 ms, lose the link both ways for ``glitch`` s, command on.
 
+    The link comes back after ``glitch`` s and once the driver has lost two frames to it: a
+    loaded machine can starve the driver's thread for the whole glitch, and a glitch that
+    no frame met tests nothing (at most 2 s).
+
     Returns (seconds from the glitch's start to the valve's centring, or None when it was
     not centred, and the driver's fault reason). The board's valve history says when.
     """
     board = rig.board
     start = time.monotonic()
     t0 = None
-    while time.monotonic() < start + before + glitch + after:
+    t_up = None
+    while t_up is None or time.monotonic() < t_up + after:
         now = time.monotonic()
         if t0 is None and now >= start + before:
-            board.link_down, t0 = True, time.monotonic()
-        elif t0 is not None and board.link_down and now >= t0 + glitch:
-            board.link_down = False
+            board.link_down, t0, lost = True, time.monotonic(), board.lost_frames
+        elif (t0 is not None and board.link_down and now >= t0 + glitch
+              and (board.lost_frames >= lost + 2 or now >= t0 + 2.0)):
+            board.link_down, t_up = False, now
         cmd = ValveCommand(voltage=volts, u=volts - ValveCommand.CENTRE)
         cmd.header.stamp = rig.meas[-1].header.stamp
         rig.pub.publish(cmd)
