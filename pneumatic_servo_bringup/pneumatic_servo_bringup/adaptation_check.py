@@ -56,26 +56,36 @@ def command_share(job, window):
     Return the adapted terms' share of the command in the run of ``job`` (a :class:`batch.Job`).
 
     Runs it through :func:`offline.run_closed_loop` (the batch runner's numbers, bit for
-    bit) with the law's step wrapped: before each step the law is also evaluated with its
-    initial estimates (its ``_evaluate``, which changes nothing). Returns
+    bit) with the law's step wrapped: before each step the law's compiled step also runs on a
+    copy of its state holding the initial estimates (the copy is discarded). Returns
     rms(u - u_initial) / rms(u) over ``window``; NaN for a law that holds no estimates.
     """
     from pneumatic_servo_bringup.batch import make_signal, plant_values
     from pneumatic_servo_bringup.offline import run_closed_loop
     from pneumatic_servo_control.core.parameters import build_controller
     from pneumatic_servo_sim.plant_factory import make_plant
+    from pneumatic_servo_control.core import kernels
     controller = build_controller(job.values)
     law = controller.law
     original = law.step
     pairs = []
+    theta0, rho0 = law._initial()
+    probe_out = np.zeros(kernels.N_OUT)
 
     def step(x, ref, dt, pressures=None):
-        r = (float(ref.position), float(ref.velocity), float(ref.acceleration),
-             float(ref.jerk))
-        xf = (float(x[0]), float(x[1]), float(x[2]))
-        initial = law._evaluate(law.gains, xf, r, tuple(law._theta0), law._rho0, pressures)
+        # The law's own compiled step on a copy of its state with the initial estimates:
+        # the command it would give now had it never adapted (the copy is thrown away).
+        _, packed = law._current_packed()
+        state = law.kernel_state.copy()
+        state[kernels.S_THETA:kernels.S_THETA + 3] = theta0
+        state[kernels.S_RHO] = rho0
+        pa, pb = (float(pressures[0]), float(pressures[1])) if pressures else (math.nan,
+                                                                               math.nan)
+        kernels.law_step(packed, packed, False, state, float(x[0]), float(x[1]), float(x[2]),
+                         float(ref.position), float(ref.velocity), float(ref.acceleration),
+                         float(ref.jerk), pa, pb, float(dt), probe_out)
         out = original(x, ref, dt, pressures)
-        pairs.append((float(ref.t), out.u, law._clip(initial.u_unsat)))
+        pairs.append((float(ref.t), out.u, float(probe_out[kernels.O_U])))
         return out
 
     law.step = step
