@@ -31,7 +31,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <!-- Studies on a cluster (sweep, and compare with a scheduler) need dask and distributed, and
-       Parquet output pyarrow: none has a rosdep key, pip installs them (README). -->
+       Parquet output pyarrow, and make tune optuna: none has a rosdep key, pip installs them
+       (README). -->
   <!-- The runners' Foxglove server (watching and tuning a run from the Foxglove app) needs
        foxglove-sdk (pip install foxglove-sdk==0.30.3): no rosdep key; optional. -->
   <!-- Progress bars on a terminal (plain lines without it). -->

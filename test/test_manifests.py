@@ -53,6 +53,8 @@ OPTIONAL = {'nidaqmx': "NI's nidaqmx (pip install nidaqmx, and the NI-DAQmx driv
             'pyarrow': 'pip install pyarrow',
             # Studies on a cluster (sweep, compare --scheduler): no rosdep keys.
             'dask': 'pip install dask==2026.8.0', 'distributed': 'pip install distributed',
+            # make tune (no rosdep key).
+            'optuna': 'pip install optuna==5.0.0',
             # The runners' --foxglove server (live view and tuning): no rosdep key.
             'foxglove': 'pip install foxglove-sdk==0.30.3'}
 
