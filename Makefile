@@ -36,7 +36,7 @@ $(BUILD_STAMP): $(SETUP_STAMP) $(SOURCES)
 	@touch $@
 
 demo: build
-	$(ENV) python -m pneumatic_servo_bringup.experiment --signals sine s_curve multi_sine
+	$(ENV) python -m pneumatic_servo_bringup.experiment --signals sine s_curve multi_sine --preset tuned
 
 # Watch and tune the loop live: 60 s of the sine in real time, served to the Foxglove app on
 # ws://127.0.0.1:8765 (README, "Watch and tune live"); needs foxglove-sdk.
