@@ -36,6 +36,7 @@ import numpy as np
 from pneumatic_servo_bringup import adaptation_check
 from pneumatic_servo_bringup.batch import (Job, make_signal, plant_values, rmse_window,
                                            run_jobs, T_WINDOW)
+from pneumatic_servo_control.schema import tree
 
 METHODS = ('ren11', 'ren12', 'nguyen14', 'bone16', 'boubakir21', 'absmc')
 LABELS = {'ren11': 'Ref.[11]', 'ren12': 'Ref.[12]', 'nguyen14': 'Ref.[14]',
@@ -79,18 +80,6 @@ def cell_job(method, signal, trial, preset='tuned', duration=20.0, io_delay_step
                plant=plant)
 
 
-def _nested(flat):
-    """{'a.b': v} -> {'a': {'b': v}} (a node's ros__parameters)."""
-    out = {}
-    for name, value in flat.items():
-        node = out
-        *head, last = name.split('.')
-        for part in head:
-            node = node.setdefault(part, {})
-        node[last] = value
-    return out
-
-
 def graph_parameters(method, signal, trial, preset='tuned', duration=20.0):
     """Node-keyed parameters that run the same cell through the ROS graph (lockstep)."""
     from pneumatic_servo_bringup import config as run_config
@@ -98,7 +87,7 @@ def graph_parameters(method, signal, trial, preset='tuned', duration=20.0):
     plant = plant_values(job)
     own = {k: v for k, v in job.values.items() if k.startswith('estimator.')}
     overrides = {
-        'absmc_controller': {'ros__parameters': _nested({'controller.type': method, **own})},
+        'absmc_controller': {'ros__parameters': tree.nest({'controller.type': method, **own})},
         'plant_simulator': {'ros__parameters': {
             'model': 'nonlinear', 'rig': {'randomise': False},
             'initial_position': plant['initial_position'],

@@ -24,13 +24,14 @@ Outputs in OUT (default ``results/robustness``):
 """
 
 import argparse
-import csv
 import math
 import pathlib
 import sys
 import time
 
 import numpy as np
+
+from pneumatic_servo_bringup import sweep_report
 
 SPEC = pathlib.Path(__file__).resolve().parent.parent / 'config' / 'robustness.yaml'
 COLUMNS = ('controller', 'signal', 'seed', 'io_delay_steps', 'rmse_mm', 'max_error_mm',
@@ -85,12 +86,7 @@ def rows_of(table):
 
 def write_csv(rows, path):
     """results.csv: one row per run, floats exact (repr)."""
-    with open(path, 'w', newline='') as f:
-        writer = csv.writer(f)
-        writer.writerow(COLUMNS)
-        for row in rows:
-            writer.writerow([repr(row[k]) if isinstance(row[k], float) else row[k]
-                             for k in COLUMNS])
+    sweep_report.write_rows(COLUMNS, rows, path)
 
 
 def _q(values, q):

@@ -24,7 +24,11 @@ def columns(spec):
 
 def write_csv(spec, table, path):
     """One row per run; floats as ``repr`` (exact)."""
-    names = columns(spec)
+    write_rows(columns(spec), table, path)
+
+
+def write_rows(names, table, path):
+    """Write the ``names`` columns of each row (dicts) as CSV; floats as ``repr`` (exact)."""
     with open(path, 'w', newline='') as f:
         writer = csv.writer(f)
         writer.writerow(names)
