@@ -131,9 +131,15 @@ def test_presets_cover_every_controller_parameter():
 
 
 def test_experiment_cli_runs_a_comparison_controller_through_the_graph(tmp_path, capfd):
-    """--controller selects the law; [14] gets the plant's pressure sensors with it."""
+    """--controller selects the law; [14] gets the plant's pressure sensors with it.
+
+    With [14]'s printed gains (preset paper: 5.7 mm over 20 s on the nominal rig). Its tuned
+    set (in every other preset) does not move the carriage (118 mm, a still carriage's RMSE):
+    a relay law cannot keep its command steps within the tuning's 0.5 V limit and still
+    cross the valve's dead band, so the bound below could not tell it from a fault.
+    """
     assert experiment_main(['--signals', 'sine', '--duration', '6', '--controller',
-                            'nguyen14', '--no-record', '--runs-dir', str(tmp_path),
+                            'nguyen14', '--preset', 'paper', '--no-record', '--runs-dir', str(tmp_path),
                             '--domain-id', str(unique_domain_id())]) == 0
     out = capfd.readouterr().out  # capfd: the run needs real file descriptors
     assert 'controller nguyen14' in out and 'missed answers 0' in out
