@@ -116,6 +116,9 @@ rmse_evaluator:
     window_start: 5.0
     window_end: 20.0
     result_file: ''
+    start:
+      subscribers: 0
+      timeout: 30.0
 plant_simulator:
   ros__parameters:
     use_sim_time: false

@@ -138,9 +138,13 @@ def gate_on_recorder(params):
     Parameters of a processes-mode run recorded by a recorder process (a copy).
 
     The plant waits for the recorder's announcement that it has matched every publisher
-    (``lockstep.wait_for_recorder``), and for one more measurement subscriber.
+    (``lockstep.wait_for_recorder``), and for one more measurement subscriber; the
+    evaluator joins the loop once its tracking_error has matched the recorder
+    (``start.subscribers``), so the plant cannot start before the recorder gets it.
     """
-    return _with_lockstep(params, wait_for_recorder=True)
+    params = _with_lockstep(params, wait_for_recorder=True)
+    return tree.merge(params, {EVALUATOR.name: {'ros__parameters': {
+        'start': {'subscribers': 1}}}})
 
 
 def realtime_overrides():

@@ -17,6 +17,7 @@ Topics (relative names):
 
 import json
 import math
+import time
 
 from pneumatic_servo_control.core.metrics import RunningRmse
 from pneumatic_servo_control.ros.cdr import get_codec
@@ -26,6 +27,7 @@ from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscr
 from pneumatic_servo_control.ros.runner import run_node
 from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
 from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 
@@ -53,9 +55,34 @@ class RmseEvaluator(Node):
         self._last_stamp_ns = -1
         self._error_codec = get_codec(TrackingError)
         self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
+        self.dropped_messages = DroppedMessages(self.get_logger())
+        # A writer sends only to readers it has matched itself, which DDS may do well after
+        # the reader matched it (seen: 1.5 s between processes). The lockstep plant waits for
+        # its measurement's subscribers, so joining the loop only once tracking_error reaches
+        # its expected readers keeps a recorder in another process from missing the start.
+        self._start_wanted = values['start.subscribers']
+        self._start_deadline = time.monotonic() + values['start.timeout']
+        self._start_timer = None
+        if self._start_wanted > 0:
+            self._start_timer = self.create_timer(0.005, self._join_when_matched,
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._join_loop()
+
+    def _join_when_matched(self):
+        matched = self._pub.get_subscription_count()
+        if matched < self._start_wanted and time.monotonic() < self._start_deadline:
+            return
+        if matched < self._start_wanted:
+            self.get_logger().warning(
+                f'tracking_error has {matched} of {self._start_wanted} expected subscribers '
+                'matched; joining the loop anyway')
+        self._start_timer.cancel()
+        self._join_loop()
+
+    def _join_loop(self):
         # Raw (serialized) messages on the loop topics: see ros.cdr for why; payloads that
         # do not decode are dropped and counted (ros.raw_subscription).
-        self.dropped_messages = DroppedMessages(self.get_logger())
         subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
                           self.dropped_messages)
         subscribe_decoded(self, Reference, 'reference', self._on_reference, loop_qos(),
