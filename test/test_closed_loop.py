@@ -12,6 +12,7 @@ from pneumatic_servo_bringup.offline import run_closed_loop
 from pneumatic_servo_control.core.parameters import build_controller, PRESETS
 from pneumatic_servo_control.core.references import reference_from_values
 from pneumatic_servo_control.ros.testing import unique_domain_id
+from pneumatic_servo_control.schema.controller import NODE_PARAMETERS
 from pneumatic_servo_control.schema.plant import PLANT_PARAMETERS
 from pneumatic_servo_sim.plant_factory import make_plant
 
@@ -123,7 +124,8 @@ def test_infeasible_reference_is_refused_by_the_process(tmp_path):
 
 def test_presets_cover_every_controller_parameter():
     """Each preset gives every controller parameter a value ('preset' names the preset)."""
-    names = {s.name for s in run_config.schemas()['absmc_controller']} - {'preset'}
+    names = ({s.name for s in run_config.schemas()['absmc_controller']} - {'preset'}
+             - {s.name for s in NODE_PARAMETERS})  # the node's start gate: no law's
     assert len(names) > 50  # the schema itself, not an empty set
     for name, preset in PRESETS.items():
         assert sorted(names - set(preset)) == [], f'{name}: no value for these'

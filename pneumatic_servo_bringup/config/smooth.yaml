@@ -19,6 +19,9 @@ reference_generator:
     multi_sine:
       amplitude: 0.033495000000000004
       centre: 0.225
+    start:
+      subscribers: 0
+      timeout: 30.0
 absmc_controller:
   ros__parameters:
     use_sim_time: true
@@ -110,6 +113,9 @@ absmc_controller:
       k: 140.59809678403747
       eta0: 0.01849917367046502
       sigma: 0.1
+    start:
+      subscribers: 0
+      timeout: 30.0
 rmse_evaluator:
   ros__parameters:
     use_sim_time: true

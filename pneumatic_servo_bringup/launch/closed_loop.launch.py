@@ -49,7 +49,7 @@ from lifecycle_msgs.msg import Transition
 
 # The graph's nodes, names and executables (plain data: no ROS imported with it).
 from pneumatic_servo_bringup.graph import (CONTROL_SIDE, GRAPHS, RECORDER, REFERENCE, RIG,
-                                           SIMULATED)
+                                           SIMULATED, start_gate_counts)
 
 #: The controller presets (pneumatic_servo_control/schema/presets, docs/presets.md).
 PRESETS = {
@@ -104,6 +104,11 @@ def generate_launch_description():
                   if node.follows_clock}
     run_values[REFERENCE.name].update(signal=LaunchConfiguration('signal'),
                                       duration=LaunchConfiguration('duration'))
+    # Each node joins the loop once its output has matched its readers in the loop (and a
+    # recorder's): the plant's first sample is then answered, not sent again.
+    for name, count in start_gate_counts().items():
+        run_values.setdefault(name, {})['start.subscribers'] = PythonExpression(
+            [f"{count + 1} if '", record, f"' == 'true' else {count}"])
     run_values[SIMULATED.plant_node.name] = {
         'seed': LaunchConfiguration('seed'), 'duration': LaunchConfiguration('duration'),
         'mode': LaunchConfiguration('mode'),

@@ -40,10 +40,11 @@ def _defaults(specs, values=None):
 def schemas():
     """Parameter specs per node name."""
     from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
-                                                           PRESET_PARAMETER)
+                                                           NODE_PARAMETERS, PRESET_PARAMETER)
     return {
         'reference_generator': REFERENCE_PARAMETERS,
-        'absmc_controller': (PRESET_PARAMETER,) + tuple(CONTROLLER_PARAMETERS),
+        'absmc_controller': ((PRESET_PARAMETER,) + tuple(CONTROLLER_PARAMETERS)
+                             + tuple(NODE_PARAMETERS)),
         'rmse_evaluator': EVALUATOR_PARAMETERS,
         'plant_simulator': tuple(PLANT_PARAMETERS) + tuple(SIMULATOR_PARAMETERS),
         'rig_driver': DRIVER_PARAMETERS,  # the plant side on the hardware (launch plant:=rig)

@@ -27,7 +27,8 @@ import sys
 from pneumatic_servo_bringup import config as run_config
 from pneumatic_servo_bringup import foxglove_cli
 from pneumatic_servo_bringup.experiment_processes import run_processes
-from pneumatic_servo_bringup.graph import CONTROLLER, EVALUATOR, SIMULATED, SIMULATOR
+from pneumatic_servo_bringup.graph import (CONTROLLER, EVALUATOR, SIMULATED, SIMULATOR,
+                                           start_gate_counts)
 from pneumatic_servo_bringup.run_dirs import new_run_dir
 from pneumatic_servo_control.schema import tree
 import yaml
@@ -133,18 +134,24 @@ def run_composed_recorded(params, bag_dir, domain_id=None, timeout=600.0, record
                         recorder_kwargs=recorder_kwargs, return_recorder=True, tap=tap)
 
 
-def gate_on_recorder(params):
+def gate_processes(params, record=False):
     """
-    Parameters of a processes-mode run recorded by a recorder process (a copy).
+    Parameters of a run whose nodes are separate processes (a copy): the loop's start gates.
 
-    The plant waits for the recorder's announcement that it has matched every publisher
-    (``lockstep.wait_for_recorder``), and for one more measurement subscriber; the
-    evaluator joins the loop once its tracking_error has matched the recorder
-    (``start.subscribers``), so the plant cannot start before the recorder gets it.
+    Each node of the control side joins the loop once its output has matched its readers,
+    a recorder process among them with ``record`` (``graph.start_gate_counts``,
+    ``ros.start_gate``), so that nothing the plant's step 0 causes is lost; with ``record``
+    the plant also waits for the recorder's announcement that it has matched every publisher
+    (``lockstep.wait_for_recorder``) and for one more measurement subscriber.
     """
-    params = _with_lockstep(params, wait_for_recorder=True)
-    return tree.merge(params, {EVALUATOR.name: {'ros__parameters': {
-        'start': {'subscribers': 1}}}})
+    params = tree.merge(params, {name: {'ros__parameters': {'start': {'subscribers': count}}}
+                                 for name, count in start_gate_counts(record).items()})
+    return _with_lockstep(params, wait_for_recorder=True) if record else params
+
+
+def gate_on_recorder(params):
+    """Parameters of a run recorded by a recorder process (a copy): ``gate_processes``."""
+    return gate_processes(params, record=True)
 
 
 def realtime_overrides():
@@ -209,8 +216,8 @@ def run_signal(signal_name, *, preset='default', seed=None, duration=None, mode=
         signal_name, preset=preset, seed=seed, duration=duration, given=given,
         overrides=overrides, result_file=str(result_file.resolve()),
         stats_file=str(stats_file.resolve()))
-    if mode == 'processes' and record:
-        params = gate_on_recorder(params)
+    if mode == 'processes':
+        params = gate_processes(params, record)
     params_file = run_dir / 'params.yaml'
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)

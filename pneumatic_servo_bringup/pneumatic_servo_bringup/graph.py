@@ -107,3 +107,22 @@ SIMULATED = Graph('simulator', CONTROL_SIDE + (SIMULATOR,), sim_time=True)
 RIG = Graph('rig', CONTROL_SIDE + (RIG_DRIVER,), sim_time=False)
 #: The graph of each plant side, by the launch file's ``plant`` argument.
 GRAPHS = {graph.plant: graph for graph in (SIMULATED, RIG)}
+
+#: The loop's readers of each control-side node's output, by node name: what the node's start
+#: gate (``start.subscribers``, ``ros.start_gate``) waits to have matched before it subscribes
+#: to its inputs when the nodes run as separate processes.
+OUTPUT_READERS = {
+    REFERENCE.name: ('reference', (CONTROLLER.name, EVALUATOR.name)),
+    CONTROLLER.name: ('valve_command', ('plant side',)),
+    EVALUATOR.name: ('tracking_error', ()),
+}
+
+
+def start_gate_counts(recording=False):
+    """
+    Return ``{node name: start.subscribers}`` of a graph whose nodes are separate processes.
+
+    A recorder records every output: one more reader of each with ``recording``.
+    """
+    return {name: len(readers) + bool(recording)
+            for name, (_, readers) in OUTPUT_READERS.items()}

@@ -135,6 +135,20 @@ def test_namespace_log_level_and_record_reach_the_nodes(monkeypatch):
     assert simulator['lockstep.wait_for_recorder'].args == ('record',)
 
 
+def test_each_control_side_node_joins_the_loop_once_its_output_reaches_its_readers(monkeypatch):
+    """As separate processes, the start is ordered along the loop (ros.start_gate)."""
+    entities = _describe(monkeypatch)
+    nodes = {e.kwargs['executable']: e.kwargs['parameters'][1] for e in entities
+             if 'executable' in e.kwargs and e.kwargs['executable'] != 'record'}
+    # reference: read by the controller and the evaluator; valve_command: by the plant side;
+    # tracking_error: by nothing in the loop. A recorder is one more reader of each.
+    for name, count in {'reference_generator': 2, 'absmc_controller': 1,
+                        'rmse_evaluator': 0}.items():
+        expression = nodes[name]['start.subscribers'].args[0]
+        assert expression[0] == f"{count + 1} if '" and expression[1].args == ('record',)
+        assert expression[2] == f"' == 'true' else {count}"
+
+
 def test_plant_argument_swaps_the_simulator_for_the_rig_driver(monkeypatch):
     entities = _describe(monkeypatch)
     nodes = {e.kwargs['executable']: e.kwargs for e in entities if 'executable' in e.kwargs}

@@ -377,9 +377,6 @@ def test_in_process_tap_writes_the_same_bag_as_subscriptions(tmp_path):
     assert set(meta_tap) == set(meta_dds)
 
 
-@pytest.mark.xfail(strict=False, reason='open race (issue 12): about 1 run in 3 on an idle '
-                   'machine re-sends one sample (missed_answers 1), probably a writer not yet '
-                   'matched on the reference -> controller path, which the start gate cannot see')
 def test_processes_mode_records_every_message_of_every_run(tmp_path):
     """Five processes, the recorder one of them: the plant's start gate loses nothing."""
     import yaml
@@ -392,6 +389,10 @@ def test_processes_mode_records_every_message_of_every_run(tmp_path):
         params = yaml.safe_load((run_dir / 'params.yaml').read_text())
         assert params['plant_simulator']['ros__parameters']['lockstep'][
             'wait_for_recorder'] is True
+        # every node of the control side joins the loop once its output is matched
+        assert {name: params[name]['ros__parameters']['start']['subscribers'] for name in
+                ('reference_generator', 'absmc_controller', 'rmse_evaluator')} == {
+            'reference_generator': 3, 'absmc_controller': 2, 'rmse_evaluator': 1}
         assert result['steps'] == 600 and result['missed_answers'] == 0
         assert result['exit_codes'] == dict.fromkeys(result['exit_codes'], 0)
         bag = open_bag(result['bag'])

@@ -33,7 +33,9 @@ A payload on ``measurement`` or ``reference`` that does not decode is dropped, c
 is the loop's fault as above (a non-finite reference: the law refuses the step).
 
 Topics (relative names):
-    subscribes ``measurement`` (Measurement), ``reference`` (Reference)
+    subscribes ``measurement`` (Measurement), ``reference`` (Reference); with
+               ``start.subscribers`` > 0 only once valve_command has matched that many
+               readers (``ros.start_gate``)
     publishes  ``valve_command`` (ValveCommand), ``controller_state`` (ControllerState)
 Services: ``~/reset_estimates``, ``~/reset_fault`` (std_srvs/Trigger).
 """
@@ -53,7 +55,8 @@ from pneumatic_servo_control.ros.parameters import DeclaredParameters, describe
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
-from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
+from pneumatic_servo_control.ros.start_gate import StartGate
+from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS, NODE_PARAMETERS,
                                                        PRESET_PARAMETER, PRESETS)
 from pneumatic_servo_msgs.msg import ControllerState, Measurement, Reference, ValveCommand
 from rclpy.clock import Clock, ClockType
@@ -99,8 +102,8 @@ class AbsmcControllerNode(Node):
         # multi-threaded executor a step and the state it reports use one snapshot.
         self._lock = threading.Lock()
         self._params = DeclaredParameters(
-            self, CONTROLLER_PARAMETERS, defaults=PRESETS[preset], validate=applicable_problems,
-            on_applied=self._apply, expand=_expand_gain_preset)
+            self, CONTROLLER_PARAMETERS + NODE_PARAMETERS, defaults=PRESETS[preset],
+            validate=applicable_problems, on_applied=self._apply, expand=_expand_gain_preset)
         values = self._params.values
         if values['gain_preset']:
             # A preset named in the params file applies as it would at runtime.
@@ -131,10 +134,10 @@ class AbsmcControllerNode(Node):
         # Raw (serialized) messages on the loop topics: see ros.cdr for why; payloads that
         # do not decode are dropped and counted (ros.raw_subscription).
         self.dropped_messages = DroppedMessages(self.get_logger())
-        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
-                          self.dropped_messages)
-        subscribe_decoded(self, Reference, 'reference', self._on_reference, loop_qos(),
-                          self.dropped_messages)
+        # Subscribes to measurement and reference once valve_command has matched its
+        # readers (ros.start_gate).
+        self.start_gate = StartGate(self, self._cmd_pub, values['start.subscribers'],
+                                    values['start.timeout'], self._join_loop)
         self.create_service(Trigger, '~/reset_estimates', self._on_reset_estimates)
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         # Wall-clock watchdog: armed by the first step (the plant may wait for the graph
@@ -161,6 +164,12 @@ class AbsmcControllerNode(Node):
     def steps(self):
         """Control steps run (answers to re-sent samples not counted)."""
         return self.loop.steps
+
+    def _join_loop(self):
+        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
+                          self.dropped_messages)
+        subscribe_decoded(self, Reference, 'reference', self._on_reference, loop_qos(),
+                          self.dropped_messages)
 
     # -- parameters -----------------------------------------------------------------------
     def _apply(self, values):

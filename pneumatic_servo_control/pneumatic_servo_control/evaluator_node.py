@@ -11,13 +11,14 @@ the window [window_start, window_end) accumulated so far. The window is in refer
 there as JSON, so a runner in another process can read them.
 
 Topics (relative names):
-    subscribes ``measurement`` (Measurement), ``reference`` (Reference)
+    subscribes ``measurement`` (Measurement), ``reference`` (Reference); with
+               ``start.subscribers`` > 0 only once tracking_error has matched that many
+               readers (``ros.start_gate``)
     publishes  ``tracking_error`` (TrackingError)
 """
 
 import json
 import math
-import time
 
 from pneumatic_servo_control.core.metrics import RunningRmse
 from pneumatic_servo_control.ros.cdr import get_codec
@@ -25,9 +26,9 @@ from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.ros.start_gate import StartGate
 from pneumatic_servo_control.schema.evaluator import EVALUATOR_PARAMETERS
 from pneumatic_servo_msgs.msg import Measurement, Reference, TrackingError
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 
@@ -56,29 +57,10 @@ class RmseEvaluator(Node):
         self._error_codec = get_codec(TrackingError)
         self._pub = self.create_publisher(TrackingError, 'tracking_error', loop_qos())
         self.dropped_messages = DroppedMessages(self.get_logger())
-        # A writer sends only to readers it has matched itself, which DDS may do well after
-        # the reader matched it (seen: 1.5 s between processes). The lockstep plant waits for
-        # its measurement's subscribers, so joining the loop only once tracking_error reaches
-        # its expected readers keeps a recorder in another process from missing the start.
-        self._start_wanted = values['start.subscribers']
-        self._start_deadline = time.monotonic() + values['start.timeout']
-        self._start_timer = None
-        if self._start_wanted > 0:
-            self._start_timer = self.create_timer(0.005, self._join_when_matched,
-                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
-        else:
-            self._join_loop()
-
-    def _join_when_matched(self):
-        matched = self._pub.get_subscription_count()
-        if matched < self._start_wanted and time.monotonic() < self._start_deadline:
-            return
-        if matched < self._start_wanted:
-            self.get_logger().warning(
-                f'tracking_error has {matched} of {self._start_wanted} expected subscribers '
-                'matched; joining the loop anyway')
-        self._start_timer.cancel()
-        self._join_loop()
+        # Joins the loop once tracking_error has matched its readers (ros.start_gate): a
+        # recorder in another process then gets it from the first sample.
+        self.start_gate = StartGate(self, self._pub, values['start.subscribers'],
+                                    values['start.timeout'], self._join_loop)
 
     def _join_loop(self):
         # Raw (serialized) messages on the loop topics: see ros.cdr for why; payloads that

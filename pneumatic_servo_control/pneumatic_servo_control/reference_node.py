@@ -8,7 +8,9 @@ the sampling instants. Reference time is measured from the first measurement's s
 
 Topics (relative, so they can be namespaced and remapped):
     subscribes ``measurement`` (pneumatic_servo_msgs/Measurement; a payload that does not
-               decode is dropped, counted in ``dropped_messages`` and logged)
+               decode is dropped, counted in ``dropped_messages`` and logged); with
+               ``start.subscribers`` > 0 only once reference has matched that many readers
+               (``ros.start_gate``)
     publishes  ``reference`` (pneumatic_servo_msgs/Reference)
 """
 
@@ -18,6 +20,7 @@ from pneumatic_servo_control.ros.parameters import DeclaredParameters
 from pneumatic_servo_control.ros.qos import loop_qos
 from pneumatic_servo_control.ros.raw_subscription import DroppedMessages, subscribe_decoded
 from pneumatic_servo_control.ros.runner import run_node
+from pneumatic_servo_control.ros.start_gate import StartGate
 from pneumatic_servo_control.schema.reference import REFERENCE_PARAMETERS
 from pneumatic_servo_msgs.msg import Measurement, Reference
 from rclpy.node import Node
@@ -39,10 +42,15 @@ class ReferenceGenerator(Node):
         self._ref_codec = get_codec(Reference)
         self._pub = self.create_publisher(Reference, 'reference', loop_qos())
         self.dropped_messages = DroppedMessages(self.get_logger())
-        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
-                          self.dropped_messages)
+        # Subscribes to measurement once reference has matched its readers (ros.start_gate).
+        self.start_gate = StartGate(self, self._pub, values['start.subscribers'],
+                                    values['start.timeout'], self._join_loop)
         self.get_logger().info(f'reference {self.signal.description}, checked feasible for '
                                f"{values['duration']:g} s")
+
+    def _join_loop(self):
+        subscribe_decoded(self, Measurement, 'measurement', self._on_measurement, loop_qos(),
+                          self.dropped_messages)
 
     def _on_measurement(self, msg):
         stamp_ns = msg.stamp_ns

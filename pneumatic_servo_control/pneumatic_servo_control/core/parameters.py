@@ -12,7 +12,8 @@ stability conditions) and builds the law, the estimator and the
 from pneumatic_servo_control.schema.controller import (CONTROLLER_PARAMETERS,
                                                        CONTROLLER_TYPES,
                                                        LIVE_LAW_PARAMETERS, live_preset_values,
-                                                       PAPER_VALUES, PARAMETERS_BY_NAME,
+                                                       NODE_PARAMETERS, PAPER_VALUES,
+                                                       PARAMETERS_BY_NAME,
                                                        preset_values, PRESETS)
 from pneumatic_servo_control.schema.spec import check_value, ParamSpec
 
@@ -42,12 +43,16 @@ _RATE_NAMES = {
     'boubakir21': ('boubakir21.k0',),
 }
 
+#: The controller node's own parameters (its start gate): in its parameter set, in no law's.
+NODE_PARAMETER_NAMES = frozenset(spec.name for spec in NODE_PARAMETERS)
+
 
 def validate_controller_parameters(values):
     """
     Check a whole proposed parameter set; return one message per problem (empty = ok).
 
-    Checks names (missing, unknown), types, finiteness, ranges and choices of each value,
+    Checks names (missing, unknown; the node's own, its start gate, are no law's and left
+    alone), types, finiteness, ranges and choices of each value,
     then the cross-parameter rules: Theorem 1 (eq. 18) on the gains, u_min < 0 < u_max,
     0 < b_min < b_max, g > 0 and, with projection, b_hat0 = 1/g inside [b_min, b_max]; a
     positive jerk noise and measurement noise for the Kalman filters; and
@@ -55,7 +60,7 @@ def validate_controller_parameters(values):
     """
     problems = []
     for name in values:
-        if name not in PARAMETERS_BY_NAME:
+        if name not in PARAMETERS_BY_NAME and name not in NODE_PARAMETER_NAMES:
             problems.append(f'unknown parameter {name!r}')
     bad = set()
     for spec in CONTROLLER_PARAMETERS:

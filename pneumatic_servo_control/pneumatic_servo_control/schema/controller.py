@@ -29,6 +29,7 @@ Pure data: no ROS, no numpy, nothing of the control core.
 
 from pneumatic_servo_control.schema import presets as preset_files
 from pneumatic_servo_control.schema.spec import live, read_only
+from pneumatic_servo_control.schema.start import start_gate_parameters
 
 #: Selectable control laws (``controller.type``), ABSMC first; the core's law registry is
 #: keyed by these names (a test checks that they agree).
@@ -248,6 +249,8 @@ _BASELINE_PARAMETERS = (
 
 #: Every parameter of the controller node, in declaration order.
 CONTROLLER_PARAMETERS = _ABSMC_PARAMETERS + _BASELINE_PARAMETERS
+#: The node's own, outside the control law's parameter sets (and the presets): its start gate.
+NODE_PARAMETERS = start_gate_parameters('valve_command', 'the plant side')
 
 PARAMETERS_BY_NAME = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
 

@@ -6,6 +6,7 @@ from pneumatic_servo_control.core.references import (MID_STROKE, MULTI_SINE_AMPL
                                                      S_CURVE_AMPLITUDE, S_CURVE_OMEGA,
                                                      SINE_AMPLITUDE, SINE_OMEGA)
 from pneumatic_servo_control.schema.spec import read_only
+from pneumatic_servo_control.schema.start import start_gate_parameters
 
 SIGNALS = ('sine', 's_curve', 'multi_sine')
 
@@ -32,4 +33,5 @@ REFERENCE_PARAMETERS = (
               '(default A1/5; the printed 0.167475 m spans 1.12 m and is refused)', 0.0, 0.2),
     read_only('multi_sine.centre', 'double', MID_STROKE, 'm', 'Centre of the multi-sine',
               0.0, 0.45),
+    *start_gate_parameters('reference', 'the controller and the evaluator'),
 )
