@@ -266,9 +266,10 @@ def glitch_once(rig, volts=9.0, glitch=0.15, before=0.1, after=1.0):
     """
     Command ``volts`` every 10 ms, lose the link both ways for ``glitch`` s, command on.
 
-    The link comes back after ``glitch`` s and once the driver has lost two frames to it: a
-    loaded machine can starve the driver's thread for the whole glitch, and a glitch that
-    no frame met tests nothing (at most 2 s).
+    The link comes back after ``glitch`` s and once the driver has latched its fault (at
+    most 2 s): a loaded machine can starve the driver's thread for most of the glitch, and
+    a glitch shorter than ``io.max_consecutive_errors`` failed frames tests nothing (two
+    lost frames were not enough beside two CPU hogs: no fault latched).
 
     Returns (seconds from the glitch's start to the valve's centring, or None when it was
     not centred, and the driver's fault reason). The board's valve history says when.
@@ -280,9 +281,9 @@ def glitch_once(rig, volts=9.0, glitch=0.15, before=0.1, after=1.0):
     while t_up is None or time.monotonic() < t_up + after:
         now = time.monotonic()
         if t0 is None and now >= start + before:
-            board.link_down, t0, lost = True, time.monotonic(), board.lost_frames
+            board.link_down, t0 = True, time.monotonic()
         elif (t0 is not None and board.link_down and now >= t0 + glitch
-              and (board.lost_frames >= lost + 2 or now >= t0 + 2.0)):
+              and (rig.driver.fault_reason or now >= t0 + 2.0)):
             board.link_down, t_up = False, now
         cmd = ValveCommand(voltage=volts, u=volts - ValveCommand.CENTRE)
         cmd.header.stamp = rig.meas[-1].header.stamp
