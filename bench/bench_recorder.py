@@ -40,7 +40,7 @@ import time
 
 from pneumatic_servo_bringup import analyze
 from pneumatic_servo_bringup.config import experiment_parameters
-from pneumatic_servo_bringup.experiment import gate_on_recorder, run_composed_recorded
+from pneumatic_servo_bringup.experiment import gate_processes, run_composed_recorded
 from pneumatic_servo_control.ros.testing import unique_domain_id
 
 ALWAYS_PUBLISHED = ['measurement', 'reference', 'valve_command', '/clock']
@@ -78,7 +78,7 @@ def rtf_recorder_process(tmp, i):
                              f'{tmp}/proc{i}'], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
-        params = gate_on_recorder(experiment_parameters('sine'))  # wait for the recorder
+        params = gate_processes(experiment_parameters('sine'), record=True)  # the recorder's
         result, _ = run_composed_recorded(params, None, domain_id=domain_id, record=False)
     finally:
         proc.send_signal(signal.SIGINT)

@@ -149,11 +149,6 @@ def gate_processes(params, record=False):
     return _with_lockstep(params, wait_for_recorder=True) if record else params
 
 
-def gate_on_recorder(params):
-    """Parameters of a run recorded by a recorder process (a copy): ``gate_processes``."""
-    return gate_processes(params, record=True)
-
-
 def realtime_overrides():
     """
     Return the overrides of a real-time run: the plant paced by the wall clock, every node on it.

@@ -91,8 +91,9 @@ def run_processes(params_file, result_file, stats_file, domain_id=None, timeout=
     Run each node as its own process (the installed executables); return the figures.
 
     With ``bag_dir`` a recorder process (``record``) starts first and records the run there;
-    the parameters must then gate the plant on it (``gate_on_recorder``). It is stopped
-    last, after the nodes, and takes what is still queued before it closes the bag.
+    the parameters must then gate the loop on it (``experiment.gate_processes``, ``record``).
+    It is stopped last, after the nodes, and takes what is still queued before it closes
+    the bag.
     ``on_progress(stamp_ns)``: called with the stamp of the evaluator's latest answer.
     Ctrl-C (KeyboardInterrupt) stops every process the same way, then propagates.
     """
